@@ -1,0 +1,89 @@
+"""The typer app. Commands live one per module in ``distill/commands/``; this file only dispatches.
+
+Each command module defines ``register(app: typer.Typer) -> None`` and imports its heavy
+dependencies (torch, dask, cv2) inside the command, so ``distill --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+
+import typer
+
+from distill import __version__
+from distill.errors import EXIT_FAILURE, EXIT_USAGE, ConfigError
+
+app = typer.Typer(
+    name="distill",
+    help="Distil stereo/flow teachers into a DWARF scene-flow student on KITTI 2015.\n\n"
+    "Exit codes: 0 ok, 1 failure, 2 usage or config error, 3 finished with failed samples.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"distill {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+) -> None:
+    """Distil stereo/flow teachers into a DWARF scene-flow student on KITTI 2015."""
+
+
+def _register_commands() -> None:
+    from distill import commands
+
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"distill.commands.{info.name}")
+        module.register(app)
+
+
+_register_commands()
+
+
+def err(message: str) -> None:
+    """Print an error line on stderr (data goes to stdout, messages to stderr)."""
+    typer.echo(f"error: {message}", err=True)
+
+
+def main() -> None:
+    """Console entry point: run the app, turning known errors into messages and exit codes."""
+    from manifests.errors import DataError
+    from manifests.labels import LabelError
+
+    try:
+        app(standalone_mode=False)
+    except SystemExit:
+        raise
+    except typer.Exit as e:
+        sys.exit(e.exit_code)
+    except ConfigError as e:
+        err(str(e))
+        sys.exit(EXIT_USAGE)
+    except (DataError, LabelError, FileNotFoundError) as e:
+        err(str(e))
+        sys.exit(EXIT_FAILURE)
+    except KeyboardInterrupt:
+        err("interrupted")
+        sys.exit(130)
+    except Exception as e:  # click's usage errors carry their own exit code
+        import click
+
+        if isinstance(e, click.exceptions.ClickException):
+            e.show()
+            sys.exit(e.exit_code)
+        if isinstance(e, click.exceptions.Abort):
+            err("aborted")
+            sys.exit(EXIT_FAILURE)
+        raise
+    sys.exit(0)

@@ -1,0 +1,12 @@
+"""Errors that map onto DESIGN.md's exit codes (0 ok, 1 failure, 2 usage/config, 3 failed samples)."""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+EXIT_FAILED_SAMPLES = 3
+
+from manifests.errors import ConfigError, DataError
+
+__all__ = ["EXIT_FAILED_SAMPLES", "EXIT_FAILURE", "EXIT_OK", "EXIT_USAGE", "ConfigError", "DataError"]

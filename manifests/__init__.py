@@ -1,0 +1,38 @@
+"""The data contract (bottom layer): label schema, codecs, shards and manifests. numpy/h5py/pyarrow only."""
+
+from manifests.calib import Calib, read_calib_cam_to_cam
+from manifests.errors import DataError
+from manifests.flo import read_flo, write_flo
+from manifests.kitti_png import (
+    read_disp_png,
+    read_flow_png,
+    read_image,
+    read_obj_map,
+    write_disp_png,
+    write_flow_png,
+    write_image,
+    write_obj_map,
+)
+from manifests.labels import COMPONENTS, LabelError, Labels
+from manifests.pfm import read_pfm, write_pfm
+
+__all__ = [
+    "COMPONENTS",
+    "Calib",
+    "DataError",
+    "LabelError",
+    "Labels",
+    "read_calib_cam_to_cam",
+    "read_disp_png",
+    "read_flo",
+    "read_flow_png",
+    "read_image",
+    "read_obj_map",
+    "read_pfm",
+    "write_disp_png",
+    "write_flo",
+    "write_flow_png",
+    "write_image",
+    "write_obj_map",
+    "write_pfm",
+]

@@ -1,0 +1,47 @@
+"""Middlebury ``.flo`` optical flow: float32 magic 202021.25, int32 W, int32 H, H×W×2 float32 (LE)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from manifests.errors import DataError
+
+FLO_MAGIC = np.float32(202021.25)
+
+
+def read_flo(path: str | Path) -> np.ndarray:
+    """Read a ``.flo`` file. Returns H×W×2 float32 (u right, v down) px."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(path, "file is missing")
+    data = path.read_bytes()
+    if len(data) < 12:
+        raise DataError(path, f"file too short for a .flo header ({len(data)} bytes)")
+    magic = np.frombuffer(data[:4], "<f4")[0]
+    if magic != FLO_MAGIC:
+        raise DataError(path, f"bad .flo magic {magic!r} (expected 202021.25)")
+    w, h = (int(x) for x in np.frombuffer(data[4:12], "<i4"))
+    if w <= 0 or h <= 0 or w * h > 1 << 28:
+        raise DataError(path, f".flo header gives an impossible size {w}x{h}")
+    need = 12 + w * h * 8
+    if len(data) < need:
+        raise DataError(path, f".flo data truncated: {len(data)} bytes, need {need} for {w}x{h}")
+    return np.frombuffer(data[12:need], "<f4").reshape(h, w, 2).astype(np.float32)
+
+
+def write_flo(path: str | Path, flow: np.ndarray) -> None:
+    """Write H×W×2 float32 flow as ``.flo``."""
+    path = Path(path)
+    flow = np.asarray(flow, dtype="<f4")
+    if flow.ndim != 3 or flow.shape[2] != 2:
+        raise DataError(path, f".flo holds H×W×2, got shape {flow.shape}")
+    h, w = flow.shape[:2]
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(FLO_MAGIC.astype("<f4").tobytes())
+        f.write(np.array([w, h], "<i4").tobytes())
+        f.write(flow.tobytes())
+    os.replace(tmp, path)

@@ -1,0 +1,196 @@
+"""KITTI 2015 PNG codecs: images, disparity, flow and obj_map (devkit io_disp.h / io_flow.h).
+
+Always OpenCV with ``IMREAD_UNCHANGED``: Pillow opens 16-bit RGB PNGs as 8-bit ``RGB`` and silently
+truncates flow (specs/kitti.md §2.3). Images come back RGB (DESIGN.md), not OpenCV's BGR.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from manifests.errors import DataError
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+FLOW_OFFSET = 32768.0  # 2**15: zero flow
+FLOW_SCALE = 64.0  # 1/64 px
+DISP_SCALE = 256.0  # 1/256 px
+
+
+def _read_png(path: str | Path) -> np.ndarray:
+    """Read a PNG with every bit intact, or raise DataError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(path, "file is missing")
+    size = path.stat().st_size
+    if size == 0:
+        raise DataError(path, "file is empty (0 bytes)")
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if head != PNG_MAGIC:
+        raise DataError(path, "not a PNG file (bad signature)")
+    buf = np.fromfile(path, dtype=np.uint8)
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataError(path, "PNG could not be decoded (truncated or corrupt)")
+    if not _png_complete(buf):
+        # libpng tolerates a missing IEND in some builds; a truncated file must never pass as whole.
+        raise DataError(path, "PNG is truncated (no IEND chunk)")
+    return img
+
+
+def _png_complete(buf: np.ndarray) -> bool:
+    return bytes(buf[-8:-4]) == b"IEND"
+
+
+def _write_png(path: str | Path, arr: np.ndarray) -> None:
+    """Encode then write via a temporary name, so a crash never leaves a half-written PNG."""
+    path = Path(path)
+    ok, enc = cv2.imencode(".png", arr)
+    if not ok:
+        raise DataError(path, "OpenCV could not encode the array as PNG")
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(enc.tobytes())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def read_image(path: str | Path) -> np.ndarray:
+    """Read an 8-bit colour image. Returns H×W×3 uint8 RGB."""
+    img = _read_png(path)
+    if img.dtype != np.uint8:
+        raise DataError(path, f"expected an 8-bit image, found {img.dtype}")
+    if img.ndim == 2:
+        raise DataError(path, "expected a 3-channel colour image, found 1 channel (grayscale)")
+    if img.shape[2] == 4:
+        img = img[..., :3]
+    if img.shape[2] != 3:
+        raise DataError(path, f"expected 3 channels, found {img.shape[2]}")
+    return np.ascontiguousarray(img[..., ::-1])
+
+
+def write_image(path: str | Path, rgb: np.ndarray) -> None:
+    """Write H×W×3 uint8 RGB as PNG."""
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise DataError(path, f"image must be H×W×3 uint8, got {rgb.shape} {rgb.dtype}")
+    _write_png(path, np.ascontiguousarray(rgb[..., ::-1]))
+
+
+def decode_disp(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """uint16 PNG values → (disparity H×W float32 px, valid H×W bool); invalid pixels hold 0."""
+    return raw.astype(np.float32) / np.float32(DISP_SCALE), raw > 0
+
+
+def encode_disp(disp: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """Disparity px → uint16 as io_disp.h: ``max(d*256, 1)`` truncated, 0 where invalid.
+
+    A valid value is never written as 0 (it would read back as missing).
+    """
+    disp = np.asarray(disp, dtype=np.float64)
+    if valid is None:
+        valid = np.isfinite(disp) & (disp >= 0)
+    valid = valid & np.isfinite(disp)
+    enc = np.clip(np.where(valid, disp, 0.0) * DISP_SCALE, 1.0, 65535.0).astype(np.uint16)
+    enc[~valid] = 0
+    return enc
+
+
+def read_disp_png(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a KITTI disparity PNG. Returns (D H×W float32 px, valid H×W bool)."""
+    raw = _read_png(path)
+    if raw.ndim != 2:
+        raise DataError(path, f"disparity PNG must have 1 channel, found {raw.shape[2]}")
+    if raw.dtype != np.uint16:
+        raise DataError(path, f"disparity PNG must be 16-bit, found {raw.dtype} (8-bit)")
+    return decode_disp(raw)
+
+
+def write_disp_png(path: str | Path, disp: np.ndarray, valid: np.ndarray | None = None) -> None:
+    """Write H×W disparity (px) as a KITTI uint16 PNG; ``valid`` defaults to finite, ≥ 0."""
+    if np.ndim(disp) != 2:
+        raise DataError(path, f"disparity must be H×W, got shape {np.shape(disp)}")
+    _write_png(path, encode_disp(disp, valid))
+
+
+def decode_flow(raw_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV-order uint16 (B=valid, G=v, R=u) → (flow H×W×2 float32 (u, v) px, valid H×W bool).
+
+    u and v are decoded everywhere (the official GT stores 32768, i.e. 0, where invalid);
+    validity comes from the valid channel alone.
+    """
+    valid = raw_bgr[..., 0] > 0
+    u = (raw_bgr[..., 2].astype(np.float32) - np.float32(FLOW_OFFSET)) / np.float32(FLOW_SCALE)
+    v = (raw_bgr[..., 1].astype(np.float32) - np.float32(FLOW_OFFSET)) / np.float32(FLOW_SCALE)
+    return np.stack([u, v], axis=-1), valid
+
+
+def encode_flow(flow: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """(u, v) px → OpenCV-order uint16 as io_flow.h: ``clamp(f*64 + 2^15)`` truncated, B = valid.
+
+    Non-finite values are written as zero flow (32768) with B = 0, like the official GT.
+    """
+    flow = np.asarray(flow, dtype=np.float64)
+    finite = np.isfinite(flow).all(axis=-1)
+    if valid is None:
+        valid = finite
+    valid = valid & finite
+    f = np.where(finite[..., None], flow, 0.0)
+    enc = np.clip(f * FLOW_SCALE + FLOW_OFFSET, 0.0, 65535.0).astype(np.uint16)
+    return np.dstack([valid.astype(np.uint16), enc[..., 1], enc[..., 0]])
+
+
+def read_flow_png(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a KITTI flow PNG. Returns (F H×W×2 float32 (u right, v down) px, valid H×W bool)."""
+    raw = _read_png(path)
+    if raw.ndim != 3 or raw.shape[2] != 3:
+        ch = 1 if raw.ndim == 2 else raw.shape[2]
+        raise DataError(path, f"flow PNG must have 3 channels (u, v, valid), found {ch}")
+    if raw.dtype != np.uint16:
+        raise DataError(path, f"flow PNG must be 16-bit, found {raw.dtype} (8-bit)")
+    return decode_flow(raw)
+
+
+def write_flow_png(path: str | Path, flow: np.ndarray, valid: np.ndarray | None = None) -> None:
+    """Write H×W×2 flow (px) as a KITTI 16-bit 3-channel PNG."""
+    if np.ndim(flow) != 3 or np.shape(flow)[2] != 2:
+        raise DataError(path, f"flow must be H×W×2, got shape {np.shape(flow)}")
+    _write_png(path, encode_flow(flow, valid))
+
+
+def read_obj_map(path: str | Path) -> np.ndarray:
+    """Read an obj_map PNG. Returns H×W uint8 (0 background, > 0 foreground object id)."""
+    raw = _read_png(path)
+    if raw.ndim != 2:
+        raise DataError(path, f"obj_map must be 1-channel gray, found {raw.shape[2]} channels")
+    if raw.dtype != np.uint8:
+        raise DataError(path, f"obj_map must be 8-bit, found {raw.dtype}")
+    return raw
+
+
+def write_obj_map(path: str | Path, obj: np.ndarray) -> None:
+    """Write H×W uint8 object ids (0 = background) as an 8-bit gray PNG."""
+    if obj.ndim != 2:
+        raise DataError(path, f"obj_map must be H×W, got shape {obj.shape}")
+    _write_png(path, np.asarray(obj, dtype=np.uint8))
+
+
+def png_size(path: str | Path) -> tuple[int, int]:
+    """(width, height) from the IHDR chunk, without decoding. Raises DataError if not a PNG."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(24)
+    except OSError as e:
+        raise DataError(path, f"cannot read: {e.strerror}") from e
+    if len(head) == 0:
+        raise DataError(path, "file is empty (0 bytes)")
+    if head[:8] != PNG_MAGIC or head[12:16] != b"IHDR":
+        raise DataError(path, "not a PNG file (bad signature)")
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")

@@ -1,0 +1,1 @@
+"""students: DWARF, its layers, losses, devkit metrics, data and training. Imports manifests only."""

@@ -1,0 +1,79 @@
+"""The Teacher protocol: four RGB images in, one ``Labels`` per sample out (DESIGN.md conventions).
+
+Inputs are numpy uint8 N×H×W×3 RGB batches (L1, R1, L2, R2 of N samples of one size). Outputs are
+``manifests.Labels`` at input resolution in positive pixels: D1, F1 (L1 → L2), D2 (t+1 disparity of
+the same 3D point on the L1 grid), each with validity and, where the teacher has one, confidence.
+Model-internal conventions (netdef's x/255 − 0.4, negative disparities) never leave the adapter.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, is_dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from manifests.labels import Labels
+
+
+@dataclass(frozen=True)
+class TeacherInfo:
+    """What ``distill teachers list`` prints and the manifest's provenance records."""
+
+    name: str
+    version: str
+    components: tuple[str, ...]  # of "d1", "d2", "flow"
+    extras: tuple[str, ...]  # e.g. "valid", "confidence", "occlusion"
+    parameters: int  # 0 for weight-free teachers
+    weights_loaded: bool
+    weights_available: bool
+    weights_sha256: str | None  # sha256 of the weights file, None if weight-free or not loaded
+    device: str
+
+
+@runtime_checkable
+class Teacher(Protocol):
+    """A labeller of stereo pairs at t and t+1."""
+
+    name: str
+    version: str
+    components: tuple[str, ...]
+
+    def info(self) -> TeacherInfo:
+        """Name, version, components, parameter count, weights state."""
+        ...
+
+    def config_hash(self) -> str:
+        """sha256 (hex) of the teacher's knobs; goes into every manifest row it labels."""
+        ...
+
+    def to(self, device: str) -> Teacher:
+        """Place the teacher on ``cpu`` or ``cuda[:i]``; returns self."""
+        ...
+
+    def predict(self, l1: np.ndarray, r1: np.ndarray, l2: np.ndarray, r2: np.ndarray) -> list[Labels]:
+        """Label a batch. Shape: each input N×H×W×3 uint8 RGB; returns N Labels of H×W."""
+        ...
+
+
+def config_digest(config: Any) -> str:
+    """Stable sha256 of a (frozen dataclass) config: sorted-key JSON of its fields."""
+    data = asdict(config) if is_dataclass(config) else dict(config)
+    blob = json.dumps(data, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()
+
+
+def check_batch(l1: np.ndarray, r1: np.ndarray, l2: np.ndarray, r2: np.ndarray) -> tuple[int, int, int]:
+    """Validate four N×H×W×3 uint8 batches of one size; returns (N, H, W)."""
+    shapes = {a.shape for a in (l1, r1, l2, r2)}
+    if len(shapes) != 1:
+        raise ValueError(f"teacher inputs differ in shape: {sorted(shapes)}")
+    shape = shapes.pop()
+    if len(shape) != 4 or shape[3] != 3:
+        raise ValueError(f"teacher inputs must be N×H×W×3, got {shape}")
+    for a in (l1, r1, l2, r2):
+        if a.dtype != np.uint8:
+            raise ValueError(f"teacher inputs must be uint8 RGB, got {a.dtype}")
+    return shape[0], shape[1], shape[2]
