@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+from manifests.errors import ConfigError, DataError
+
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_FAILED_SAMPLES = 3
-
-from manifests.errors import ConfigError, DataError
 
 __all__ = ["EXIT_FAILED_SAMPLES", "EXIT_FAILURE", "EXIT_OK", "EXIT_USAGE", "ConfigError", "DataError"]
