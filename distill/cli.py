@@ -62,7 +62,8 @@ def main() -> None:
     from manifests.labels import LabelError
 
     try:
-        app(standalone_mode=False)
+        # standalone_mode=False makes click *return* a typer.Exit's code instead of exiting with it.
+        rc = app(standalone_mode=False)
     except SystemExit:
         raise
     except typer.Exit as e:
@@ -76,14 +77,14 @@ def main() -> None:
     except KeyboardInterrupt:
         err("interrupted")
         sys.exit(130)
-    except Exception as e:  # click's usage errors carry their own exit code
-        import click
-
-        if isinstance(e, click.exceptions.ClickException):
+    except Exception as e:
+        # click's usage errors (no such command, bad option) carry their own exit code (2). typer >= 0.20
+        # vendors click as typer._click, so match by behaviour, not by the `click` package's classes.
+        if callable(getattr(e, "show", None)) and isinstance(getattr(e, "exit_code", None), int):
             e.show()
             sys.exit(e.exit_code)
-        if isinstance(e, click.exceptions.Abort):
+        if type(e).__name__ == "Abort":
             err("aborted")
             sys.exit(EXIT_FAILURE)
         raise
-    sys.exit(0)
+    sys.exit(rc if isinstance(rc, int) else 0)

@@ -25,25 +25,14 @@ def _read_png(path: str | Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "file is missing")
-    size = path.stat().st_size
-    if size == 0:
-        raise DataError(path, "file is empty (0 bytes)")
-    with open(path, "rb") as f:
-        head = f.read(8)
-    if head != PNG_MAGIC:
-        raise DataError(path, "not a PNG file (bad signature)")
+    # Header and tail first: a zero-byte, non-PNG or truncated file gets its own message, and a file cut
+    # short is never taken for a whole one (some libpng builds decode a PNG that lacks IEND).
+    png_info(path)
     buf = np.fromfile(path, dtype=np.uint8)
     img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise DataError(path, "PNG could not be decoded (truncated or corrupt)")
-    if not _png_complete(buf):
-        # libpng tolerates a missing IEND in some builds; a truncated file must never pass as whole.
-        raise DataError(path, "PNG is truncated (no IEND chunk)")
+        raise DataError(path, "PNG could not be decoded (corrupt image data)")
     return img
-
-
-def _png_complete(buf: np.ndarray) -> bool:
-    return bytes(buf[-8:-4]) == b"IEND"
 
 
 def _write_png(path: str | Path, arr: np.ndarray) -> None:
@@ -194,3 +183,33 @@ def png_size(path: str | Path) -> tuple[int, int]:
     if head[:8] != PNG_MAGIC or head[12:16] != b"IHDR":
         raise DataError(path, "not a PNG file (bad signature)")
     return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"  # the 12-byte end chunk every complete PNG finishes with
+_COLOR_TYPES = {0: "gray", 2: "RGB", 3: "palette", 4: "gray+alpha", 6: "RGBA"}
+
+
+def png_info(path: str | Path) -> tuple[int, int, int, str]:
+    """(width, height, bit depth, colour type name) from IHDR, plus a check that the file ends in IEND.
+
+    Reads 26 bytes at the head and 12 at the tail: cheap enough to check every file of a 10,000-file
+    tree, and it catches zero-byte, non-PNG and truncated files (a cut file loses its IEND chunk).
+    Raises DataError naming the file and the problem.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(26)
+            size = f.seek(0, os.SEEK_END)
+            f.seek(max(size - 12, 0))
+            tail = f.read(12)
+    except OSError as e:
+        raise DataError(path, f"cannot read: {e.strerror}") from e
+    if size == 0:
+        raise DataError(path, "file is empty (0 bytes)")
+    if head[:8] != PNG_MAGIC or head[12:16] != b"IHDR":
+        raise DataError(path, "not a PNG file (bad signature)")
+    if len(head) < 26 or tail != PNG_IEND:
+        raise DataError(path, f"PNG is truncated ({size} bytes, no IEND chunk at the end)")
+    w, h = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    return w, h, head[24], _COLOR_TYPES.get(head[25], f"colour type {head[25]}")

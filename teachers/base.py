@@ -8,13 +8,17 @@ Model-internal conventions (netdef's x/255 − 0.4, negative disparities) never 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import re
+import sys
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from manifests.errors import ConfigError
 from manifests.labels import Labels
 
 
@@ -77,3 +81,23 @@ def check_batch(l1: np.ndarray, r1: np.ndarray, l2: np.ndarray, r2: np.ndarray) 
         if a.dtype != np.uint8:
             raise ValueError(f"teacher inputs must be uint8 RGB, got {a.dtype}")
     return shape[0], shape[1], shape[2]
+
+
+_DEVICE = re.compile(r"^(cpu|cuda(:\d+)?)$")
+
+
+def check_device(device: str) -> str:
+    """Validate a device string (``cpu``, ``cuda``, ``cuda:i``); ConfigError otherwise. Returns it unchanged."""
+    dev = str(device)
+    if not _DEVICE.match(dev):
+        raise ConfigError(f"unknown device {dev!r}; use cpu, cuda or cuda:<index>")
+    return dev
+
+
+def inference_mode() -> contextlib.AbstractContextManager:
+    """``torch.inference_mode()`` when torch is already loaded (a torch teacher), else a no-op.
+
+    Teachers wrap ``predict`` in it; weight-free teachers never import torch through it.
+    """
+    torch = sys.modules.get("torch")
+    return torch.inference_mode() if torch is not None else contextlib.nullcontext()

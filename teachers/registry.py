@@ -6,7 +6,7 @@ import importlib
 from typing import Any
 
 from manifests.errors import ConfigError
-from teachers.base import Teacher
+from teachers.base import Teacher, TeacherInfo
 
 TEACHERS: dict[str, str] = {
     "opencv": "teachers.opencv:OpenCVTeacher",
@@ -33,3 +33,20 @@ def get_teacher(name: str, **kwargs: Any) -> Teacher:
 def list_teachers() -> list[str]:
     """Registered names, sorted."""
     return sorted(TEACHERS)
+
+
+def describe_teacher(name: str) -> TeacherInfo | str:
+    """A teacher's ``TeacherInfo`` without loading weights, or ``"unavailable: <reason>"``.
+
+    Uses the class's ``describe()`` classmethod when it has one (cheap: no model built), else builds the
+    teacher with its defaults and asks ``info()``. Never raises for a teacher whose module is missing or
+    broken: that is reported in the string, so ``distill teachers list`` always prints every row.
+    """
+    try:
+        cls = teacher_class(name)
+        describe = getattr(cls, "describe", None)
+        return describe() if callable(describe) else cls().info()
+    except ConfigError:
+        raise
+    except Exception as e:  # a missing optional module, a missing dependency, a broken import
+        return f"unavailable: {type(e).__name__}: {e}"

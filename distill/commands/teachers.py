@@ -1,0 +1,83 @@
+"""``distill teachers list [--json]``: the registered teachers, their components, size and weights state.
+
+``teachers_app`` is the sub-group; other commands of the group (``import``) attach to it with
+``@teachers_app.command(...)``. Listing never imports torch for the opencv teacher and never fails
+because one teacher's module is missing: that row says ``unavailable: <reason>``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+
+import typer
+
+teachers_app = typer.Typer(help="List and import teachers.", no_args_is_help=True)
+
+
+def teacher_rows() -> list[dict]:
+    """One dict per registered teacher: TeacherInfo fields plus ``available`` and ``reason``."""
+    from teachers.registry import describe_teacher, list_teachers
+
+    rows = []
+    for name in list_teachers():
+        info = describe_teacher(name)
+        if isinstance(info, str):
+            rows.append({"name": name, "available": False, "reason": info})
+        else:
+            rows.append({**asdict(info), "available": True, "reason": None})
+    return rows
+
+
+def _weights(row: dict) -> str:
+    if not row["available"]:
+        return row["reason"]
+    if row["parameters"] == 0:
+        return "none needed"
+    if row["weights_loaded"]:
+        return "loaded"
+    return "available" if row["weights_available"] else "not loaded (random init)"
+
+
+@teachers_app.command("list")
+def list_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table.")) -> None:
+    """Print name, components, parameter count and whether weights are loaded/available."""
+    rows = teacher_rows()
+    if as_json:
+        typer.echo(json.dumps(rows, indent=2))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table("name", "components", "parameters", "weights", "version")
+    for r in rows:
+        comps = ",".join(r.get("components") or ()) or "-"
+        params = f"{r['parameters']:,}" if r["available"] else "-"
+        table.add_row(r["name"], comps, params, _weights(r), r.get("version") or "-")
+    Console(width=160).print(table)
+
+
+@teachers_app.command("import")
+def import_cmd(
+    name: str = typer.Argument(..., help="netdef-dispnet-css, netdef-flownet-css or netdef-occ-fill."),
+    checkpoint: str = typer.Argument(..., help="TF checkpoint prefix, e.g. .../checkpoints/snapshot-200000."),
+    out: str = typer.Option(..., "--out", help="Safetensors file to write (atomically)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the import report as JSON."),
+) -> None:
+    """Convert a released netdef TF1 checkpoint (.index + .data-*) into safetensors, without TensorFlow."""
+    from teachers.netdef.importer import import_checkpoint
+
+    report = import_checkpoint(name, checkpoint, out)
+    for key in report.extras:  # listed before they are ignored (global_step, Adam slots, other nets)
+        typer.echo(f"ignored extra variable: {key}", err=True)
+    row = {"teacher": report.teacher, "out": str(report.out), "tensors": report.tensors,
+           "parameters": report.parameters, "sha256": report.sha256, "ignored": list(report.extras)}
+    if as_json:
+        typer.echo(json.dumps(row, indent=2))
+    else:
+        typer.echo(f"{report.teacher}: {report.tensors} tensors, {report.parameters:,} parameters -> {report.out} "
+                   f"(sha256 {report.sha256[:16]}…, {len(report.extras)} extra variables ignored)")
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(teachers_app, name="teachers")

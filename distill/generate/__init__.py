@@ -1,0 +1,6 @@
+"""Proxy-label generation: plan, dask engine, shard tasks, resume (DESIGN.md data flow)."""
+
+from distill.generate.plan import GenerateConfig
+from distill.generate.run import GenerateResult, generate
+
+__all__ = ["GenerateConfig", "GenerateResult", "generate"]

@@ -1,0 +1,110 @@
+"""Where shard tasks run: in-process (--workers 0), a LocalCluster on 127.0.0.1, or --scheduler ADDR.
+
+One dask task per shard with a deterministic key (``distill-<shard name>``), dask retries for lost
+workers, a ``GPU`` resource per task with --device cuda, and a clear ConfigError (instead of waiting
+forever) when no worker can run the tasks. Results are handed to ``on_result`` as they complete.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+
+from distill.generate.plan import GenerateConfig, ShardTask
+from distill.generate.worker import TaskResult, run_shard
+from manifests.errors import ConfigError
+
+WAIT_WORKERS_S = 60
+
+
+def where(cfg: GenerateConfig) -> str:
+    """Words for the dry-run plan: where the tasks will run."""
+    if cfg.workers == 0 and not cfg.scheduler:
+        return f"in-process (no dask), device {cfg.device}"
+    if cfg.scheduler:
+        return f"dask scheduler {cfg.scheduler}, device {cfg.device}"
+    return f"dask LocalCluster on 127.0.0.1, {cfg.workers} worker process(es) × 1 thread, device {cfg.device}"
+
+
+def _cuda_count() -> int:
+    try:
+        import torch
+
+        return torch.cuda.device_count()
+    except ImportError:
+        return 0
+
+
+@contextmanager
+def _client(cfg: GenerateConfig) -> Iterator[object]:
+    from distributed import Client, LocalCluster
+
+    cuda = cfg.device.startswith("cuda")
+    if cfg.scheduler:
+        try:
+            client = Client(cfg.scheduler, timeout="15s")
+        except OSError as e:
+            raise ConfigError(f"cannot reach dask scheduler {cfg.scheduler}: {e}") from e
+        with client:
+            try:
+                client.wait_for_workers(1, timeout=WAIT_WORKERS_S)
+            except TimeoutError as e:
+                raise ConfigError(f"dask scheduler {cfg.scheduler} has no workers after {WAIT_WORKERS_S} s") from e
+            if cuda:
+                workers = client.scheduler_info(n_workers=-1)["workers"].values()
+                if not any(w.get("resources", {}).get("GPU", 0) >= 1 for w in workers):
+                    raise ConfigError(f"--device cuda: no worker of {cfg.scheduler} offers the GPU resource "
+                                      "(start GPU workers with `dask worker ADDR --resources GPU=1`)")
+            yield client
+        return
+    n = cfg.workers
+    if cuda:
+        gpus = _cuda_count()
+        if gpus == 0:
+            raise ConfigError("--device cuda: this machine has no CUDA device (use --device cpu, or --scheduler "
+                              "with GPU workers)")
+        n = min(n, gpus)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None, resources={"GPU": 1} if cuda else None)
+    with cluster, Client(cluster) as client:
+        yield client
+
+
+def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable[[TaskResult], None]) -> None:
+    """Run every task; each TaskResult (or a failure of the whole task) reaches ``on_result`` once."""
+    if cfg.workers == 0 and not cfg.scheduler:
+        for t in tasks:
+            on_result(_guarded(t))
+        return
+    from distributed import as_completed
+
+    resources = {"GPU": 1} if cfg.device.startswith("cuda") else None
+    with _client(cfg) as client:
+        futures = {client.submit(run_shard, t, key=f"distill-{t.name}", retries=cfg.retries, pure=False,
+                                 resources=resources): t for t in tasks}
+        for fut in as_completed(futures):
+            task = futures[fut]
+            if fut.status == "finished":
+                on_result(fut.result())
+            else:
+                on_result(failed_result(task, fut.exception()))
+            fut.release()
+
+
+def _guarded(task: ShardTask) -> TaskResult:
+    try:
+        return run_shard(task)
+    except Exception as e:  # noqa: BLE001  (a whole-task failure: every sample recorded as failed)
+        return failed_result(task, e)
+
+
+def failed_result(task: ShardTask, exc: BaseException | None) -> TaskResult:
+    """Every sample of ``task`` failed with ``exc`` (e.g. the shard could not be written, a worker died)."""
+    from distill.generate.worker import _base_row
+
+    rows = []
+    for s in task.samples:
+        r = _base_row(task, s)
+        r["error"] = f"task failed: {type(exc).__name__}: {exc}"
+        rows.append(r)
+    return TaskResult(task.name, rows, None)

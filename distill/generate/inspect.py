@@ -1,0 +1,114 @@
+"""``distill manifest show|stats|verify``: plain functions over a LABELS folder."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+
+from manifests.errors import DataError
+from manifests.manifest import Manifest, inside
+from manifests.shard import open_shard, read_labels, sha256_file, verify_shard
+from manifests.store import LabelStore
+
+SHOW_COLUMNS = ("sample_id", "source", "status", "shard", "shard_index", "valid_d1", "valid_d2", "valid_flow",
+                "error")
+
+
+def show(labels: Path, split: str | None = None, sequences: Sequence[int] | None = None, source: str | None = None,
+         status: str | None = None) -> list[dict]:
+    """Manifest rows (all columns) matching the filters."""
+    return LabelStore(labels).table(split=split, sequences=sequences, source=source, status=status).to_pylist()
+
+
+def _mean(xs: list) -> float | None:
+    xs = [x for x in xs if x is not None]
+    return sum(xs) / len(xs) if xs else None
+
+
+def stats(labels: Path) -> dict:
+    """Counts per split/source/status, bytes, valid fractions, value ranges, throughput."""
+    store = LabelStore(labels)
+    rows = store.table(status=None).to_pylist()
+    shards = store.shards().to_pylist()
+    ok = [r for r in rows if r["status"] == "ok"]
+    out: dict = {
+        "labels": str(labels), "samples": len(rows), "ok": len(ok), "failed": len(rows) - len(ok),
+        "by_split_source_status": [{"split": k[0], "source": k[1], "status": k[2], "samples": n}
+                                   for k, n in sorted(Counter((r["split"], r["source"], r["status"])
+                                                              for r in rows).items())],
+        "shards": len(shards), "bytes": sum(s["bytes"] for s in shards),
+        "bytes_per_sample": (sum(s["bytes"] for s in shards) / len(ok)) if ok else None,
+        "codecs": sorted({s["codec"] for s in shards}),
+    }
+    comps = {}
+    for c, lo, hi in (("d1", "d1_min", "d1_max"), ("d2", "d2_min", "d2_max"), ("u", "u_min", "u_max"),
+                      ("v", "v_min", "v_max")):
+        vals_lo = [r[lo] for r in ok if r[lo] is not None]
+        vals_hi = [r[hi] for r in ok if r[hi] is not None]
+        comp = "flow" if c in "uv" else c
+        comps[c] = {"valid_fraction_mean": _mean([r[f"valid_{comp}"] for r in ok]),
+                    "min": min(vals_lo) if vals_lo else None, "max": max(vals_hi) if vals_hi else None}
+    out["components"] = comps
+    t_teacher = _mean([r["seconds_teacher"] for r in ok])
+    t_total = _mean([r["seconds_total"] for r in ok])
+    out["throughput"] = {"seconds_teacher_per_sample": t_teacher, "seconds_total_per_sample": t_total,
+                         "samples_per_s_per_worker": (1 / t_total) if t_total else None}
+    return out
+
+
+def verify(labels: Path, read_back: bool = True) -> dict:
+    """Every shard present with its sha256 and intact chunks, every ok row readable, no orphans or duplicates."""
+    labels = Path(labels)
+    problems: list[str] = []
+    try:
+        samples, shards = Manifest(labels).read()
+    except DataError as e:
+        return {"labels": str(labels), "ok": False, "problems": [str(e)], "shards": 0, "samples": 0}
+    rows = samples.to_pylist()
+    ids = [r["sample_id"] for r in rows]
+    for sid, n in Counter(ids).items():
+        if n > 1:
+            problems.append(f"duplicate sample id {sid} ({n} rows)")
+    by_shard: dict[str, list[dict]] = {}
+    for r in rows:
+        if r["status"] == "ok":
+            if not r["shard"]:
+                problems.append(f"{r['sample_id']}: status ok but no shard")
+                continue
+            by_shard.setdefault(r["shard"], []).append(r)
+    shard_rows = {s["shard"]: s for s in shards.to_pylist()}
+    for rel, srows in sorted(by_shard.items()):
+        try:
+            path = inside(labels, rel)
+        except DataError as e:
+            problems.append(str(e))
+            continue
+        meta = shard_rows.get(rel)
+        if meta is None:
+            problems.append(f"{rel}: referenced by {len(srows)} rows but not in the shard table")
+        if not path.is_file():
+            problems.append(f"{path}: shard file is missing ({len(srows)} samples)")
+            continue
+        if meta is not None:
+            if path.stat().st_size != meta["bytes"]:
+                problems.append(f"{path}: size {path.stat().st_size} bytes, manifest says {meta['bytes']}")
+            if sha256_file(path) != meta["sha256"]:
+                problems.append(f"{path}: sha256 differs from the manifest (file changed or corrupt)")
+        stored_ids, chunk_problems = verify_shard(path)
+        problems += chunk_problems
+        if read_back and not chunk_problems:
+            with open_shard(path) as f:
+                for r in srows:
+                    try:
+                        read_labels(f, int(r["shard_index"]), r["sample_id"])
+                    except (DataError, OSError) as e:
+                        problems.append(f"{r['sample_id']}: does not read back: {e}")
+    used = {inside(labels, rel) for rel in by_shard if not rel.startswith("/")}
+    shard_dir = labels / "shards"
+    if shard_dir.is_dir():
+        for p in sorted(shard_dir.rglob("*.h5")):
+            if p.resolve() not in used:
+                problems.append(f"{p}: orphan shard (no manifest row refers to it)")
+    return {"labels": str(labels), "ok": not problems, "problems": problems, "shards": len(by_shard),
+            "samples": len(rows)}

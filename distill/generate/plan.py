@@ -1,0 +1,171 @@
+"""What a ``distill generate`` run will do: its config, the run key, and the shard tasks still to run.
+
+The manifest on disk (never the scheduler) says what is done: a sample is done when its row is ``ok``,
+has this run's key and the same input file identities (size, mtime) as now. Everything else is split
+into shard tasks of ``shard_size`` samples, each with a deterministic name (and dask key) built from
+the run key and the ids it holds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from manifests.codec import DEFAULT_FILTERS, Filters
+from manifests.errors import ConfigError
+
+GT_SOURCE = "gt"
+GT_VERSION = "kitti-png-1"
+# Bytes per pixel of a sample's labels in a shard, measured on opencv labels (docs/generation.md);
+# used only for the dry-run estimate before any shard of the run exists.
+EST_BYTES_PER_PIXEL = {"teacher": 4.6, "gt": 2.2, "images": 8.5}
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Every option of ``distill generate`` (paths as given; validated by :func:`check_config`)."""
+
+    root: Path
+    split: str
+    teacher: str
+    out: Path
+    sequences: tuple[int, ...] | None = None
+    workers: int = 1  # 0 = in-process, no dask
+    scheduler: str | None = None  # tcp://HOST:PORT of an existing dask cluster
+    device: str = "cpu"
+    batch_size: int = 1
+    shard_size: int = 20
+    overwrite: bool = False
+    store_images: bool = False
+    dry_run: bool = False
+    retries: int = 2
+    teacher_kwargs: Mapping[str, str] = field(default_factory=dict)  # e.g. weights=PATH
+    filters: Filters = DEFAULT_FILTERS
+
+
+def check_config(cfg: GenerateConfig) -> None:
+    """ConfigError for impossible option values or combinations."""
+    if cfg.batch_size < 1:
+        raise ConfigError(f"--batch-size must be ≥ 1, got {cfg.batch_size}")
+    if cfg.shard_size < 1:
+        raise ConfigError(f"--shard-size must be ≥ 1, got {cfg.shard_size}")
+    if cfg.workers < 0:
+        raise ConfigError(f"--workers must be ≥ 0, got {cfg.workers}")
+    if cfg.device != "cpu" and not cfg.device.startswith("cuda"):
+        raise ConfigError(f"--device must be cpu or cuda[:i], got {cfg.device!r}")
+    if cfg.teacher == GT_SOURCE and cfg.split not in ("training",):
+        raise ConfigError(f"--teacher gt imports KITTI ground truth, which only the training split has "
+                          f"(got --split {cfg.split}); synthetic multiview GT is scored by `manifest quality`")
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Who labels: recorded in every row; ``run_key`` identifies a labelling configuration."""
+
+    source: str
+    teacher: str
+    teacher_version: str
+    weights_sha256: str | None
+    config_hash: str
+    codec: str
+    store_images: bool
+    code_version: str
+
+    @property
+    def run_key(self) -> str:
+        blob = json.dumps([self.source, self.teacher_version, self.weights_sha256, self.config_hash, self.codec,
+                           self.store_images], sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class SampleTask:
+    """One sample as a worker needs it: plain strings only (pickles small, no discovery import)."""
+
+    sample_id: str
+    split: str
+    seq: int
+    t: int
+    l1: str
+    r1: str
+    l2: str
+    r2: str
+    gt: Mapping[str, str]
+    inputs: str  # JSON {image: [bytes, mtime_ns]}
+    width: int | None = None
+    height: int | None = None
+
+
+@dataclass(frozen=True)
+class ShardTask:
+    """One dask task: label these samples and write them as one shard at ``labels_dir / shard``."""
+
+    name: str
+    shard: str  # relative to LABELS
+    labels_dir: str
+    kitti_root: str
+    samples: tuple[SampleTask, ...]
+    provenance: Provenance
+    teacher_kwargs: Mapping[str, str]
+    device: str
+    batch_size: int
+    filters: Filters
+    store_images: bool
+
+
+def input_identity(paths: Mapping[str, Path]) -> str:
+    """JSON {name: [bytes, mtime_ns]} of the input files (missing files get [-1, -1])."""
+    out = {}
+    for k, p in paths.items():
+        try:
+            st = Path(p).stat()
+            out[k] = [st.st_size, st.st_mtime_ns]
+        except OSError:
+            out[k] = [-1, -1]
+    return json.dumps(out, sort_keys=True)
+
+
+def sample_task(s: object) -> SampleTask:
+    """A discovery Sample (distill.kitti) → SampleTask."""
+    paths = {k: Path(getattr(s, k)) for k in ("l1", "r1", "l2", "r2")}
+    size = getattr(s, "size", None)
+    return SampleTask(
+        sample_id=s.sample_id, split=s.split, seq=int(s.seq), t=int(s.t),  # type: ignore[attr-defined]
+        **{k: str(v) for k, v in paths.items()},
+        gt={k: str(v) for k, v in (getattr(s, "gt", None) or {}).items()},
+        inputs=input_identity(paths),
+        width=size[0] if size else None, height=size[1] if size else None,
+    )
+
+
+def shard_tasks(todo: Sequence[SampleTask], cfg: GenerateConfig, prov: Provenance) -> list[ShardTask]:
+    """Group samples (sorted by id) into shards of ``cfg.shard_size`` with deterministic names."""
+    todo = sorted(todo, key=lambda s: s.sample_id)
+    tasks = []
+    for i in range(0, len(todo), cfg.shard_size):
+        group = tuple(todo[i:i + cfg.shard_size])
+        digest = hashlib.sha256("\n".join([prov.run_key, *(s.sample_id for s in group)]).encode()).hexdigest()[:10]
+        first = group[0]
+        name = f"{prov.source}-{first.seq:06d}_{first.t:02d}-{digest}"
+        tasks.append(ShardTask(
+            name=name, shard=f"shards/{cfg.split}/{name}.h5", labels_dir=str(cfg.out), kitti_root=str(cfg.root),
+            samples=group, provenance=prov, teacher_kwargs=dict(cfg.teacher_kwargs), device=cfg.device,
+            batch_size=cfg.batch_size, filters=cfg.filters, store_images=cfg.store_images))
+    return tasks
+
+
+def estimate_bytes(tasks: Sequence[ShardTask], per_sample: float | None, gt: bool, store_images: bool) -> int:
+    """Bytes the tasks will write: from this run's committed shards when any, else from the measured rate."""
+    total = 0.0
+    for t in tasks:
+        for s in t.samples:
+            if per_sample is not None:
+                total += per_sample
+                continue
+            px = (s.width or 1242) * (s.height or 375)
+            total += px * (EST_BYTES_PER_PIXEL["gt" if gt else "teacher"]
+                           + (EST_BYTES_PER_PIXEL["images"] if store_images else 0.0))
+    return int(total)

@@ -1,0 +1,164 @@
+"""``distill generate`` as a plain function: plan, refuse or resume, run the tasks, commit, compact.
+
+Usage from Python::
+
+    from distill.generate import GenerateConfig, generate
+    result = generate(GenerateConfig(root=Path("kitti"), split="multiview", teacher="opencv", out=Path("labels")))
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from distill.generate.engine import execute, where
+from distill.generate.plan import (
+    GT_SOURCE,
+    GT_VERSION,
+    GenerateConfig,
+    Provenance,
+    check_config,
+    estimate_bytes,
+    sample_task,
+    shard_tasks,
+)
+from distill.generate.progress import progress
+from manifests.errors import ConfigError
+from manifests.lock import LabelsLock
+from manifests.manifest import Manifest, inside
+
+
+@dataclass
+class GenerateResult:
+    """What a run did (or, with dry_run, would do); ``plan`` is what --dry-run prints."""
+
+    plan: dict
+    done: int = 0
+    failed: int = 0
+    written: int = 0
+    seconds: float = 0.0
+    errors: list[str] = field(default_factory=list)
+
+    @property
+    def nothing_to_do(self) -> bool:
+        return self.plan["to_do"] == 0
+
+
+def provenance(cfg: GenerateConfig) -> Provenance:
+    """Provenance of this run; builds the teacher in the client once to read its info and config hash."""
+    from distill import __version__
+
+    if cfg.teacher == GT_SOURCE:
+        return Provenance(GT_SOURCE, GT_SOURCE, GT_VERSION, None, "", cfg.filters.name, cfg.store_images,
+                          __version__)
+    from distill.generate.worker import load_teacher
+
+    teacher = load_teacher(cfg.teacher, dict(cfg.teacher_kwargs), "cpu")
+    info = teacher.info()
+    return Provenance(info.name, cfg.teacher, info.version, info.weights_sha256, teacher.config_hash(),
+                      cfg.filters.name, cfg.store_images, __version__)
+
+
+def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
+    from distill.kitti import list_samples
+
+    samples = [sample_task(s) for s in list_samples(cfg.root, cfg.split, cfg.sequences)]
+    table, shards = Manifest(cfg.out).read()
+    rows = {r["sample_id"]: r for r in table.to_pylist()}
+    ids = {s.sample_id for s in samples}
+    foreign = sorted({(r["teacher"], r["teacher_version"], r["config_hash"], r["codec"]) for r in rows.values()
+                      if r["split"] == cfg.split and r["run_key"] != prov.run_key and r["status"] == "ok"})
+    done = [s for s in samples if (r := rows.get(s.sample_id)) and r["status"] == "ok"
+            and r["run_key"] == prov.run_key and r["inputs"] == s.inputs]
+    done_ids = {s.sample_id for s in done}
+    todo = [s for s in samples if s.sample_id not in done_ids]
+    mine = {r["shard"] for r in rows.values() if r["run_key"] == prov.run_key and r["shard"]}
+    sh = [r for r in shards.to_pylist() if r["shard"] in mine]
+    per_sample = sum(r["bytes"] for r in sh) / sum(r["samples"] for r in sh) if sh else None
+    return dict(samples=samples, rows=rows, ids=ids, foreign=foreign, done=done, todo=todo, per_sample=per_sample)
+
+
+def _plan(cfg: GenerateConfig, prov: Provenance, st: dict, tasks: list) -> dict:
+    failed_before = sum(1 for s in st["todo"] if (r := st["rows"].get(s.sample_id)) and r["status"] == "failed")
+    return {
+        "split": cfg.split, "root": str(cfg.root), "out": str(cfg.out), "samples": len(st["samples"]),
+        "done": len(st["done"]), "to_do": len(st["todo"]), "failed_before": failed_before, "shards": len(tasks),
+        "shard_size": cfg.shard_size, "batch_size": cfg.batch_size,
+        "estimated_bytes": estimate_bytes(tasks, st["per_sample"], prov.source == GT_SOURCE, cfg.store_images),
+        "teacher": prov.teacher, "teacher_version": prov.teacher_version, "weights_sha256": prov.weights_sha256,
+        "config_hash": prov.config_hash, "run_key": prov.run_key, "codec": prov.codec, "where": where(cfg),
+        "conflicting_configs": [list(x) for x in st["foreign"]], "overwrite": cfg.overwrite,
+    }
+
+
+def _drop_foreign(cfg: GenerateConfig, prov: Provenance) -> None:
+    """--overwrite: remove rows of this split labelled with another config, then their unreferenced shards."""
+    m = Manifest(cfg.out)
+    table, shards = m.read()
+    drop = [r["sample_id"] for r in table.to_pylist() if r["split"] == cfg.split and r["run_key"] != prov.run_key]
+    if not drop:
+        return
+    before = set(shards.column("shard").to_pylist())
+    m.compact(drop=drop)
+    after = set(m.read()[1].column("shard").to_pylist())
+    for rel in before - after:
+        inside(cfg.out, rel).unlink(missing_ok=True)
+
+
+def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
+    """Run (or with cfg.dry_run, plan) a generate. ConfigError on a conflicting config without --overwrite."""
+    check_config(cfg)
+    prov = provenance(cfg)
+    st = _state(cfg, prov)
+    tasks = shard_tasks(st["todo"], cfg, prov)
+    plan = _plan(cfg, prov, st, tasks)
+    if st["foreign"] and not cfg.overwrite:
+        raise ConfigError(f"{cfg.out} already holds {cfg.split} labels made with another configuration "
+                          f"(teacher, version, config hash, codec: {st['foreign'][0]}); this run is "
+                          f"{prov.teacher} {prov.teacher_version} {prov.config_hash[:12]}. Use another --out, "
+                          "or --overwrite to replace them")
+    result = GenerateResult(plan)
+    if cfg.dry_run or (not tasks and not st["foreign"]):
+        return result
+    Path(cfg.out).mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with LabelsLock(cfg.out):
+        if st["foreign"]:
+            _drop_foreign(cfg, prov)
+        st = _state(cfg, prov)  # re-read under the lock: only this process writes from here on
+        tasks = shard_tasks(st["todo"], cfg, prov)
+        manifest = Manifest(cfg.out)
+        with progress(sum(len(t.samples) for t in tasks), quiet) as advance:
+            def on_result(res) -> None:
+                for r in res.rows:
+                    prev = st["rows"].get(r["sample_id"])
+                    r["attempt"] = (prev["attempt"] or 0) + 1 if prev and prev["run_key"] == prov.run_key else 1
+                manifest.commit(res.rows, res.shard, name=res.name)
+                n_ok = sum(r["status"] == "ok" for r in res.rows)
+                result.done += n_ok
+                result.failed += len(res.rows) - n_ok
+                result.written += res.shard["bytes"] if res.shard else 0
+                result.errors += [f"{r['sample_id']}: {r['error']}" for r in res.rows if r["status"] != "ok"]
+                advance(len(res.rows))
+
+            execute(tasks, cfg, on_result)
+        manifest.compact()
+        _remove_orphans(cfg.out, manifest)
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def _remove_orphans(out: Path, manifest: Manifest) -> None:
+    """Delete shard files no row refers to (left by a crash between shard rename and commit) and temp files."""
+    used = {inside(out, r) for r in manifest.read()[1].column("shard").to_pylist()}
+    shard_dir = Path(out) / "shards"
+    if not shard_dir.is_dir():
+        return
+    for p in shard_dir.rglob("*"):
+        if p.is_file() and p.resolve() not in used and (p.suffix == ".h5" or ".tmp-" in p.name):
+            p.unlink(missing_ok=True)
+    for d in sorted((p for p in shard_dir.rglob("*") if p.is_dir()), reverse=True):
+        if not any(d.iterdir()):
+            shutil.rmtree(d, ignore_errors=True)

@@ -1,0 +1,164 @@
+"""One shard task, as run on a dask worker (or in-process with --workers 0).
+
+Reads each sample's four images, labels them in batches with the teacher (loaded once per worker
+process and cached), writes the shard atomically, and returns the manifest rows. A sample that fails
+(unreadable image, teacher error, labels breaking the contract) becomes a ``failed`` row with its error;
+the others still land in the shard. The client commits the rows only after the shard is in place.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import socket
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from distill.generate.plan import GT_SOURCE, SampleTask, ShardTask
+from manifests.codec import quant_for
+from manifests.gt import read_gt_labels
+from manifests.kitti_png import read_image
+from manifests.labels import Labels
+from manifests.manifest import inside
+from manifests.shard import IMAGE_KEYS, ShardEntry, write_shard
+
+_TEACHERS: dict[str, object] = {}  # per worker process: built once, reused by every task
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """Rows for every sample of the task and the shard row (None when no sample succeeded)."""
+
+    name: str
+    rows: list[dict]
+    shard: dict | None
+
+
+def load_teacher(name: str, kwargs: dict, device: str) -> object:
+    """The worker's teacher instance: a registry name, or ``module:Class`` for a custom Teacher."""
+    key = json.dumps([name, kwargs, device], sort_keys=True)
+    if key not in _TEACHERS:
+        if ":" in name:
+            module, _, cls = name.partition(":")
+            teacher = getattr(importlib.import_module(module), cls)(device=device, **kwargs)
+        else:
+            from teachers.registry import get_teacher
+
+            teacher = get_teacher(name, device=device, **kwargs)
+        _TEACHERS[key] = teacher
+    return _TEACHERS[key]
+
+
+def label_stats(labels: Labels) -> dict:
+    """Per-component valid fraction and value range over valid pixels (manifest columns)."""
+    out: dict = {"components": ",".join(labels.components())}
+    for c in labels.components():
+        v = labels.valid[c]
+        out[f"valid_{c}"] = float(v.mean())
+        vals = labels.get(c)[v]
+        if c == "flow":
+            for j, ax in enumerate("uv"):
+                out[f"{ax}_min"] = float(vals[:, j].min()) if vals.size else None
+                out[f"{ax}_max"] = float(vals[:, j].max()) if vals.size else None
+        else:
+            out[f"{c}_min"] = float(vals.min()) if vals.size else None
+            out[f"{c}_max"] = float(vals.max()) if vals.size else None
+    quant = {}
+    for name, arr in labels.arrays().items():
+        q = quant_for(name, arr)
+        quant[name] = [q.dtype, q.scale, q.offset]
+    out["quant"] = json.dumps(quant, sort_keys=True)
+    return out
+
+
+def _base_row(task: ShardTask, s: SampleTask) -> dict:
+    p = task.provenance
+    return {
+        "sample_id": s.sample_id, "split": s.split, "seq": s.seq, "t": s.t, "source": p.source,
+        "kitti_root": task.kitti_root, "l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2, "inputs": s.inputs,
+        "height": s.height, "width": s.width, "teacher": p.teacher, "teacher_version": p.teacher_version,
+        "weights_sha256": p.weights_sha256, "config_hash": p.config_hash, "run_key": p.run_key,
+        "code_version": p.code_version, "codec": p.codec, "device": task.device,
+        "worker": f"{socket.gethostname()}:{os.getpid()}", "status": "failed", "error": None,
+    }
+
+
+def _err(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}"
+
+
+def _label_batch(teacher, batch: list[tuple[SampleTask, dict]]) -> list[Labels | BaseException]:
+    """Teacher on one same-size batch; on a batch error, each sample alone (so one bad sample fails alone)."""
+    stacks = [np.stack([imgs[k] for _, imgs in batch]) for k in IMAGE_KEYS]
+    try:
+        out = teacher.predict(*stacks)
+        if len(out) != len(batch):
+            raise RuntimeError(f"teacher returned {len(out)} labels for {len(batch)} samples")
+        return list(out)
+    except Exception as e:  # noqa: BLE001  (recorded per sample below)
+        if len(batch) == 1:
+            return [e]
+    res: list[Labels | BaseException] = []
+    for item in batch:
+        res.extend(_label_batch(teacher, [item]))
+    return res
+
+
+def run_shard(task: ShardTask) -> TaskResult:
+    """Label and write one shard; never raises for a per-sample problem."""
+    t_start = time.perf_counter()
+    is_gt = task.provenance.source == GT_SOURCE
+    teacher = None if is_gt else load_teacher(task.provenance.teacher, dict(task.teacher_kwargs), task.device)
+    rows = {s.sample_id: _base_row(task, s) for s in task.samples}
+    results: dict[str, tuple[Labels, dict | None, float]] = {}
+    loaded: list[tuple[SampleTask, dict]] = []
+    for s in task.samples:
+        try:
+            imgs = {k: read_image(getattr(s, k)) for k in IMAGE_KEYS} if (task.store_images or not is_gt) else {}
+            if is_gt:
+                t0 = time.perf_counter()
+                results[s.sample_id] = (read_gt_labels(s.gt), imgs or None, time.perf_counter() - t0)
+            else:
+                shapes = {a.shape for a in imgs.values()}
+                if len(shapes) != 1:
+                    raise ValueError(f"the four images differ in size: {sorted(shapes)}")
+                loaded.append((s, imgs))
+        except Exception as e:  # noqa: BLE001
+            rows[s.sample_id]["error"] = _err(e)
+    # batches of one image size, in sample order
+    by_size: dict[tuple, list[tuple[SampleTask, dict]]] = {}
+    for item in loaded:
+        by_size.setdefault(item[1]["l1"].shape, []).append(item)
+    for items in by_size.values():
+        for i in range(0, len(items), task.batch_size):
+            batch = items[i:i + task.batch_size]
+            t0 = time.perf_counter()
+            out = _label_batch(teacher, batch)
+            dt = (time.perf_counter() - t0) / len(batch)
+            for (s, imgs), lab in zip(batch, out, strict=True):
+                try:
+                    if isinstance(lab, BaseException):
+                        raise lab
+                    lab.validate(task.provenance.teacher)
+                    results[s.sample_id] = (lab, imgs if task.store_images else None, dt)
+                except Exception as e:  # noqa: BLE001
+                    rows[s.sample_id]["error"] = _err(e)
+    ok = [s for s in task.samples if s.sample_id in results]
+    shard_row = None
+    if ok:
+        entries = [ShardEntry(s.sample_id, results[s.sample_id][0], results[s.sample_id][1]) for s in ok]
+        info = write_shard(inside(task.labels_dir, task.shard), entries, task.filters)
+        shard_row = {"shard": task.shard, "sha256": info.sha256, "bytes": info.bytes, "samples": info.samples,
+                     "codec": info.codec}
+        for k, s in enumerate(ok):
+            lab, _, dt = results[s.sample_id]
+            h, w = lab.shape
+            rows[s.sample_id].update(label_stats(lab), status="ok", shard=task.shard, shard_index=k,
+                                     seconds_teacher=dt, height=h, width=w, clipped=sum(info.clipped[k].values()))
+    total = (time.perf_counter() - t_start) / max(len(task.samples), 1)
+    for r in rows.values():
+        r["seconds_total"] = total
+    return TaskResult(task.name, list(rows.values()), shard_row)

@@ -1,0 +1,209 @@
+"""`distill train`: resolve a schedule into stages over manifests, validate on held-out sequences, train.
+
+    plan = make_plan(TrainRequest(schedule="px-then-gt", root=KITTI, labels=L, gt_labels=G, out=RUN))
+    print(describe(plan)); result = run(plan)
+
+Validation: sequences 160–199 when the tree holds them all (the ablation split), else the last fifth
+of the tree's training sequences (the output says which); the training selection is the rest, and
+a training selection that overlaps the validation sequences is refused (ConfigError).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+import tomllib
+
+from manifests.errors import ConfigError
+from students.data import StoreItem
+from students.schedules import change_points
+from students.stages import ScheduleConfig, Stage, build_schedule
+from students.trainer import STATE, LoopConfig
+
+ABLATION_VAL = tuple(range(160, 200))
+
+
+@dataclass(frozen=True)
+class TrainRequest:
+    schedule: str
+    out: Path
+    root: Path | None = None
+    labels: Path | None = None
+    gt_labels: Path | None = None
+    ft3d: Path | None = None
+    variant: str = "full"
+    preset: str = "ablation"
+    config: Path | None = None
+    init: Path | None = None
+    resume: bool = False
+    device: str = "cpu"
+    seed: int = 0
+    train_sequences: tuple[int, ...] | None = None
+    val_sequences: tuple[int, ...] | None = None
+    images: str = "kitti"  # "kitti" | "shard"
+    workers: int = 2
+
+
+@dataclass(frozen=True)
+class Plan:
+    request: TrainRequest
+    stages: tuple[Stage, ...]
+    items: tuple[tuple[StoreItem, ...], ...]  # per stage (empty for ft3d)
+    train_sequences: tuple[int, ...]
+    val_sequences: tuple[int, ...]
+    val_note: str
+    loop: LoopConfig = field(default_factory=LoopConfig)
+
+
+def _read_config(path: Path | None) -> tuple[ScheduleConfig, dict]:
+    """[train] keys of ScheduleConfig and [loop] keys of LoopConfig from a TOML file."""
+    if path is None:
+        return ScheduleConfig(), {}
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise ConfigError(f"{path}: cannot read TOML config ({e})") from e
+    sched, loop = data.get("train", {}), data.get("loop", {})
+    bad = (set(sched) - {f.name for f in fields(ScheduleConfig)}) | (set(loop) - {f.name for f in fields(LoopConfig)})
+    unknown = set(data) - {"train", "loop"}
+    if bad or unknown:
+        raise ConfigError(f"{path}: unknown config keys {sorted(bad | unknown)}")
+    for k in ("crop", "pad_to"):
+        if k in sched:
+            sched[k] = tuple(sched[k])
+    return ScheduleConfig(**sched), loop
+
+
+def split_sequences(tree_sequences: list[int], preset: str) -> tuple[tuple[int, ...], tuple[int, ...], str]:
+    """(train, val, note) for a tree holding ``tree_sequences`` in its training split."""
+    seqs = sorted(set(tree_sequences))
+    if preset == "paper":
+        return tuple(seqs), (), "no validation: the paper preset trains on every sequence (submission)"
+    if set(ABLATION_VAL) <= set(seqs):
+        val = ABLATION_VAL
+        note = "validation on sequences 160-199 (the ablation split)"
+    else:
+        k = max(1, len(seqs) // 5)
+        val = tuple(seqs[-k:])
+        note = f"validation on the last fifth of this tree's sequences: {_ranges(val)} ({len(val)} of {len(seqs)})"
+    return tuple(s for s in seqs if s not in val), val, note
+
+
+def _ranges(seqs) -> str:
+    seqs, out, i = sorted(seqs), [], 0
+    while i < len(seqs):
+        j = i
+        while j + 1 < len(seqs) and seqs[j + 1] == seqs[j] + 1:
+            j += 1
+        out.append(f"{seqs[i]}" if i == j else f"{seqs[i]}-{seqs[j]}")
+        i = j + 1
+    return ",".join(out) or "none"
+
+
+def _store(path: Path | None, what: str, schedule: str):
+    if path is None:
+        raise ConfigError(f"schedule {schedule} needs {what}")
+    from manifests.store import LabelStore
+
+    return LabelStore(path)
+
+
+def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainRequest) -> tuple[StoreItem, ...]:
+    sel = stage.selection
+    if sel.labels == "gt":
+        gt = stores["gt"]
+        items = [StoreItem("gt", s) for s in gt.ids(split=sel.split, sequences=train)]
+        where = req.gt_labels
+    else:
+        px = stores["proxy"]
+        rows = px.table(split=sel.split, sequences=train).select(["sample_id", "t"]).to_pylist()
+        items = [StoreItem("proxy", r["sample_id"]) for r in rows if r["t"] != sel.replace_pair_with_gt]
+        where = req.labels
+        if sel.replace_pair_with_gt is not None:
+            gt_rows = stores["gt"].table(split="training", sequences=train).select(["sample_id", "t"]).to_pylist()
+            items += [StoreItem("gt", r["sample_id"]) for r in gt_rows if r["t"] == sel.replace_pair_with_gt]
+    if not items:
+        raise ConfigError(f"{where}: no usable '{sel.split}' rows for sequences {_ranges(train)} (stage {stage.name})")
+    return tuple(items)
+
+
+def make_plan(req: TrainRequest) -> Plan:
+    """Stages, per-stage selections and the validation split; raises ConfigError on any inconsistency."""
+    sched_cfg, loop_kw = _read_config(req.config)
+    stages = build_schedule(req.schedule, req.preset, sched_cfg)
+    loop = replace(LoopConfig(seed=req.seed, workers=req.workers), **loop_kw)
+    if req.schedule == "ft3d":
+        if req.ft3d is None:
+            raise ConfigError("schedule ft3d needs --ft3d ROOT (a FlyingThings3D subset tree)")
+        return Plan(req, stages, ((),), (), (), "no KITTI validation during FlyingThings3D pre-training", loop)
+    if req.root is None:
+        raise ConfigError(f"schedule {req.schedule} needs --root KITTI (images and validation GT)")
+    from distill.kitti import list_samples
+
+    tree = [s.seq for s in list_samples(req.root, "training", usable_only=False)]
+    train, val, note = split_sequences(tree, req.preset)
+    if req.val_sequences is not None:
+        val, note = tuple(req.val_sequences), f"validation on sequences {_ranges(req.val_sequences)} (as asked)"
+    if req.train_sequences is not None:
+        train = tuple(req.train_sequences)
+    else:
+        train = tuple(s for s in train if s not in val)
+    overlap = sorted(set(train) & set(val))
+    if overlap:
+        raise ConfigError(f"training sequences overlap the validation sequences: {_ranges(overlap)}")
+    needs = {s.selection.labels for s in stages} | ({"gt"} if any(s.selection.replace_pair_with_gt is not None
+                                                                  for s in stages) else set())
+    stores = {}
+    if "proxy" in needs:
+        stores["proxy"] = _store(req.labels, "--labels LABELS (proxy labels)", req.schedule)
+    if "gt" in needs:
+        stores["gt"] = _store(req.gt_labels, "--gt-labels GTLABELS (distill generate --teacher gt)", req.schedule)
+    items = tuple(_select(st, stores, train, req) for st in stages)
+    return Plan(req, stages, items, train, val, note, loop)
+
+
+def describe(plan: Plan) -> dict:
+    """What --dry-run prints: stages, samples, steps, learning rates, the split."""
+    out = {"schedule": plan.request.schedule, "preset": plan.request.preset, "variant": plan.request.variant,
+           "train_sequences": _ranges(plan.train_sequences), "val_sequences": _ranges(plan.val_sequences),
+           "validation": plan.val_note, "stages": []}
+    for st, items in zip(plan.stages, plan.items, strict=True):
+        n_gt = sum(1 for i in items if i.store == "gt")
+        out["stages"].append({
+            "name": st.name, "labels": st.selection.labels, "split": st.selection.split,
+            "samples": len(items), "of_which_gt": n_gt, "steps": st.steps, "batch": st.batch,
+            "crop": list(st.augment.crop), "loss": st.loss,
+            "lr": [[s, lr] for s, lr in change_points(st.lr, st.steps)]})
+    return out
+
+
+def run_config(plan: Plan) -> dict:
+    """The JSON recorded in RUN/run.json; a resume with a different one is refused."""
+    req = plan.request
+    return {"request": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(req).items()
+                        if k not in ("resume", "workers", "device")},
+            "stages": [repr(s) for s in plan.stages], "items": [len(i) for i in plan.items],
+            "train_sequences": list(plan.train_sequences), "val_sequences": list(plan.val_sequences)}
+
+
+def check_run_dir(plan: Plan) -> None:
+    out = Path(plan.request.out)
+    have = (out / STATE).exists()
+    if have and not plan.request.resume:
+        raise ConfigError(f"{out}: holds a run already (state.pt); pass --resume or choose another --out")
+    cfg_file = out / "run.json"
+    if plan.request.resume and cfg_file.exists():
+        old = json.loads(cfg_file.read_text())
+        if old != json.loads(json.dumps(run_config(plan))):
+            raise ConfigError(f"{cfg_file}: the run was started with a different configuration; refusing to resume")
+
+
+def write_run_config(plan: Plan) -> None:
+    out = Path(plan.request.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / f".run.json.tmp{os.getpid()}"
+    tmp.write_text(json.dumps(run_config(plan), indent=1))
+    os.replace(tmp, out / "run.json")

@@ -1,0 +1,149 @@
+"""Execute a training Plan: model, datasets, DDP set-up, TensorBoard, validation and per-stage exports."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import torch
+
+from distill.train import Plan, check_run_dir, write_run_config
+from students.data import StoreSource, TrainDataset
+from students.trainer import Hooks, train
+from students.validate import ValSample, evaluate_model
+
+
+def _init_distributed(device: str) -> tuple[str, int]:
+    """Under torchrun (WORLD_SIZE > 1): join the process group; returns (device, rank)."""
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1:
+        return device, 0
+    import torch.distributed as dist
+
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    cuda = device.startswith("cuda") and torch.cuda.is_available()
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if cuda else "gloo")
+    if cuda:
+        torch.cuda.set_device(local)
+        device = f"cuda:{local}"
+    return device, dist.get_rank()
+
+
+def build_model(plan: Plan):
+    from students.dwarf import build_student
+
+    model = build_student(plan.request.variant)
+    if plan.request.init is not None:
+        from students.checkpoint import load_checkpoint
+
+        init, _ = load_checkpoint(plan.request.init, variant=plan.request.variant)
+        model.load_state_dict(init.state_dict())
+    return model
+
+
+def _datasets(plan: Plan):
+    req = plan.request
+    if req.schedule == "ft3d":
+        from students.ft3d import FT3DSource
+
+        src = FT3DSource(req.ft3d, "train")
+        return lambda si, stage: TrainDataset(src, stage.augment, req.seed, si)
+    from manifests.store import LabelStore
+
+    stores = {}
+    if req.labels is not None:
+        stores["proxy"] = LabelStore(req.labels)
+    if req.gt_labels is not None:
+        stores["gt"] = LabelStore(req.gt_labels)
+
+    def make(si, stage):
+        return TrainDataset(StoreSource(stores, plan.items[si], req.root, req.images), stage.augment, req.seed, si)
+
+    return make
+
+
+def val_samples(plan: Plan) -> list[ValSample]:
+    if not plan.val_sequences or plan.request.root is None:
+        return []
+    from distill.kitti import list_samples
+
+    return [ValSample(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
+            for s in list_samples(plan.request.root, "training", plan.val_sequences)]
+
+
+def _export(out: Path, model, stage_index: int, stage, plan: Plan) -> Path:
+    path = out / f"stage{stage_index}_{stage.name}.safetensors"
+    prov = {"schedule": plan.request.schedule, "preset": plan.request.preset, "stage": stage.name,
+            "steps": stage.steps, "variant": plan.request.variant, "seed": plan.request.seed}
+    from students.checkpoint import save_checkpoint
+
+    save_checkpoint(path, model, provenance=prov)
+    return path
+
+
+def _panels(writer, step: int, batch: dict, preds: list) -> None:
+    try:
+        from students.viz import disp_to_color, flow_to_color
+    except ImportError:  # visualisation is optional
+        return
+    from students.dwarf import from_model_units
+
+    out = from_model_units(preds[0][:1].float().cpu(), tuple(batch["l1"].shape[-2:]))
+    gt_flow = batch["flow"][0].permute(1, 2, 0).cpu().numpy()
+    pr_flow = out["flow"][0].permute(1, 2, 0).numpy()
+    fmax = float(max(abs(gt_flow).max(), 1.0))
+    writer.add_image("flow/gt", flow_to_color(gt_flow, max_flow=fmax), step, dataformats="HWC")
+    writer.add_image("flow/pred", flow_to_color(pr_flow, max_flow=fmax), step, dataformats="HWC")
+    d_gt, v = batch["d1"][0, 0].cpu().numpy(), batch["valid_d1"][0, 0].cpu().numpy()
+    dmax = float(max(d_gt.max(), 1.0))
+    writer.add_image("d1/gt", disp_to_color(d_gt, v, max_disp=dmax), step, dataformats="HWC")
+    writer.add_image("d1/pred", disp_to_color(out["d1"][0, 0].numpy(), None, max_disp=dmax), step, dataformats="HWC")
+
+
+def run(plan: Plan, log=None) -> dict:
+    """Train the plan; ``log(str)`` receives progress lines (stderr in the CLI). Returns the trainer's result."""
+    log = log or (lambda s: print(s, file=sys.stderr))
+    device, rank = _init_distributed(plan.request.device)
+    out = Path(plan.request.out)
+    if rank == 0:
+        check_run_dir(plan)
+        write_run_config(plan)
+    torch.manual_seed(plan.request.seed)
+    model = build_model(plan)
+    writer = None
+    if rank == 0:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tb"))
+    vals, cache = val_samples(plan), {}
+    offsets = [sum(s.steps for s in plan.stages[:i]) for i in range(len(plan.stages))]
+
+    def on_step(si, step, logs):
+        g = offsets[si] + step
+        for k, v in logs.items():
+            writer.add_scalar(f"train/{k}", v, g)
+        log(f"stage {si} {plan.stages[si].name} step {step}/{plan.stages[si].steps} "
+            f"loss {logs['loss']:.4g} lr {logs['lr']:.3g}")
+
+    def validate(model_, si, step):
+        if not vals:
+            return {}
+        rates = evaluate_model(model_, vals, device, cache)
+        for k, v in rates.items():
+            writer.add_scalar(f"val/{k}", v, offsets[si] + step)
+        log(f"validation ({len(vals)} pairs) stage {si} step {step}: "
+            + ", ".join(f"{k} {v:.2f}%" for k, v in rates.items()))
+        return rates
+
+    def stage_end(model_, si, stage):
+        path = _export(out, model_, si, stage, plan)
+        log(f"stage {si} {stage.name} done: weights {path}")
+
+    hooks = Hooks(on_step=on_step, validate=validate, on_stage_end=stage_end,
+                  on_batch=lambda si, g, b, p: _panels(writer, g, b, p))
+    log(plan.val_note)
+    result = train(model, plan.stages, _datasets(plan), out, plan.loop, hooks, plan.request.resume, device)
+    if writer is not None:
+        writer.close()
+    return result

@@ -1,0 +1,132 @@
+"""How label arrays are stored in a shard: quantisation per array kind and the HDF5 filter chain.
+
+Precision (measured in tests/manifests/test_codec.py): disparities are stored as uint16 ``round(d*256)``
+(error ≤ 1/512 px, range [0, 255.996] px) and flow as uint16 ``round(f*64) + 2^15`` (error ≤ 1/128 px,
+range [-512, 511.98] px): KITTI PNG precision, rounded instead of truncated. Values outside the range
+are clipped and counted in the manifest row. Masks are bool, confidences and [0, 1] probabilities
+uint8 ``round(p*255)``, ``obj_map`` uint8 as is. Anything else stays float32 (lossless).
+
+The filter chain (byte-shuffle + compressor + fletcher32) was chosen by measurement: docs/generation.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+DISP_SCALE = 256.0
+FLOW_SCALE = 64.0
+FLOW_OFFSET = 32768.0
+PROB_SCALE = 255.0
+
+
+@dataclass(frozen=True)
+class Quant:
+    """Stored = round(value*scale + offset) as ``dtype``; value = (stored - offset) / scale."""
+
+    dtype: str  # numpy dtype name of the stored array
+    scale: float = 1.0
+    offset: float = 0.0
+    lo: float = -np.inf  # representable value range (clip bounds, in label units)
+    hi: float = np.inf
+
+    @property
+    def lossless(self) -> bool:
+        return self.scale == 1.0 and self.offset == 0.0
+
+
+U16_DISP = Quant("uint16", DISP_SCALE, 0.0, 0.0, 65535.0 / DISP_SCALE)
+U16_FLOW = Quant("uint16", FLOW_SCALE, FLOW_OFFSET, -FLOW_OFFSET / FLOW_SCALE, (65535.0 - FLOW_OFFSET) / FLOW_SCALE)
+U8_PROB = Quant("uint8", PROB_SCALE, 0.0, 0.0, 1.0)
+BOOL = Quant("bool")
+UINT8 = Quant("uint8")
+F32 = Quant("float32")
+
+
+def quant_for(name: str, arr: np.ndarray) -> Quant:
+    """The storage rule for the flat array ``name`` of ``Labels.arrays()``."""
+    if name in ("d1", "d2"):
+        return U16_DISP
+    if name == "flow":
+        return U16_FLOW
+    if arr.dtype == np.bool_:
+        return BOOL
+    if arr.dtype == np.uint8:
+        return UINT8
+    if name.startswith("conf_") or name.startswith("extra_occlusion"):
+        return U8_PROB
+    return F32
+
+
+def quantize(arr: np.ndarray, q: Quant, valid: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """Encode ``arr`` with ``q``. Invalid / non-finite pixels store 0 value. Returns (stored, clipped count)."""
+    if q.lossless:
+        return np.ascontiguousarray(arr.astype(q.dtype, copy=False)), 0
+    # float32 in place (no float64 temporaries)
+    a = np.array(arr, dtype=np.float32, copy=True)
+    bad = ~np.isfinite(a)
+    if valid is not None:
+        bad |= ~(valid[..., None] if a.ndim == valid.ndim + 1 else valid)
+    np.copyto(a, np.float32(0.0), where=bad)
+    clipped = int(np.count_nonzero((a < q.lo) | (a > q.hi)))
+    a *= np.float32(q.scale)  # exact for the power-of-two scales; round before the (integer) offset is added
+    np.rint(a, out=a)
+    a += np.float32(q.offset)
+    info = np.iinfo(q.dtype)
+    np.clip(a, info.min, info.max, out=a)
+    return a.astype(q.dtype), clipped
+
+
+def dequantize(stored: np.ndarray, q: Quant) -> np.ndarray:
+    """Decode to the label dtype: float32 for scaled values, the stored dtype otherwise."""
+    if q.lossless:
+        return stored
+    out = stored.astype(np.float32)
+    if q.offset:
+        out -= np.float32(q.offset)
+    out *= np.float32(1.0 / q.scale)  # scales are powers of two (or 255): one in-place pass, no temporaries
+    return out
+
+
+def max_error(q: Quant) -> float:
+    """Worst-case quantisation error inside the range, in label units (0 for lossless)."""
+    return 0.0 if q.lossless else 0.5 / q.scale
+
+
+@dataclass(frozen=True)
+class Filters:
+    """HDF5 filter chain for every dataset of a shard: ``name`` goes into the manifest's codec column."""
+
+    compressor: str = "zstd"  # gzip | lzf | zstd | blosc2-zstd | blosc2-lz4 | none
+    level: int = 3
+    shuffle: bool = True
+
+    @property
+    def name(self) -> str:
+        parts = (["shuffle"] if self.shuffle and not self.compressor.startswith("blosc2") else [])
+        parts.append(self.compressor if self.compressor in ("none", "lzf") else f"{self.compressor}-{self.level}")
+        return "+".join([*parts, "fletcher32"])
+
+    def kwargs(self) -> dict:
+        """Keyword arguments for ``h5py.Group.create_dataset``."""
+        kw: dict = {"fletcher32": True}
+        if self.compressor == "gzip":
+            kw.update(compression="gzip", compression_opts=self.level, shuffle=self.shuffle)
+        elif self.compressor == "lzf":
+            kw.update(compression="lzf", shuffle=self.shuffle)
+        elif self.compressor == "zstd":
+            import hdf5plugin
+
+            kw.update(hdf5plugin.Zstd(clevel=self.level), shuffle=self.shuffle)
+        elif self.compressor.startswith("blosc2"):
+            import hdf5plugin
+
+            cname = self.compressor.split("-", 1)[1]
+            kw.update(hdf5plugin.Blosc2(cname=cname, clevel=self.level, filters=hdf5plugin.Blosc2.SHUFFLE))
+        elif self.compressor != "none":
+            raise ValueError(f"unknown compressor {self.compressor!r}")
+        return kw
+
+
+DEFAULT_FILTERS = Filters("zstd", 3)  # measured: docs/generation.md

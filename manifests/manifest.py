@@ -1,0 +1,189 @@
+"""The Parquet manifest of a LABELS folder: one row per sample, one row per shard.
+
+Layout under LABELS::
+
+    shards/<split>/<name>.h5                     immutable shard files (manifests.shard)
+    manifest/CURRENT                             {"schema_version", "generation"}: the commit point of compaction
+    manifest/samples-<gen>.parquet, shards-<gen>.parquet          the compacted tables
+    manifest/fragments/<name>.<uuid>.shards.parquet, .samples.parquet   commits since the last compaction
+
+A task's rows are committed after its shard is in place: first its shard-table fragment, then its
+sample fragment (the commit point: a shard fragment no sample row refers to is ignored). Every file is
+written to a temporary name and ``os.replace``d. Reading unions the compacted tables and the fragments
+and keeps, per sample id, the row committed last. Paths are relative to LABELS; a path that resolves
+outside LABELS is rejected.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import uuid
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from manifests.errors import DataError
+
+SCHEMA_VERSION = 1
+_META_KEY = b"distill_schema_version"
+
+SAMPLE_SCHEMA = pa.schema([
+    ("sample_id", pa.string()), ("split", pa.string()), ("seq", pa.int32()), ("t", pa.int32()),
+    ("source", pa.string()), ("kitti_root", pa.string()),
+    ("l1", pa.string()), ("r1", pa.string()), ("l2", pa.string()), ("r2", pa.string()),
+    ("inputs", pa.string()),  # JSON {image: [bytes, mtime_ns]}: the input file identities
+    ("height", pa.int32()), ("width", pa.int32()),
+    ("shard", pa.string()), ("shard_index", pa.int32()),
+    ("status", pa.string()), ("error", pa.string()), ("attempt", pa.int32()),
+    ("teacher", pa.string()), ("teacher_version", pa.string()), ("weights_sha256", pa.string()),
+    ("config_hash", pa.string()), ("run_key", pa.string()), ("code_version", pa.string()),
+    ("codec", pa.string()), ("quant", pa.string()),  # JSON {array: [dtype, scale, offset]}
+    ("components", pa.string()),
+    ("valid_d1", pa.float32()), ("valid_d2", pa.float32()), ("valid_flow", pa.float32()),
+    ("d1_min", pa.float32()), ("d1_max", pa.float32()), ("d2_min", pa.float32()), ("d2_max", pa.float32()),
+    ("u_min", pa.float32()), ("u_max", pa.float32()), ("v_min", pa.float32()), ("v_max", pa.float32()),
+    ("clipped", pa.int64()),
+    ("seconds_teacher", pa.float32()), ("seconds_total", pa.float32()),
+    ("device", pa.string()), ("worker", pa.string()), ("committed_at", pa.float64()),
+])
+SHARD_SCHEMA = pa.schema([
+    ("shard", pa.string()), ("sha256", pa.string()), ("bytes", pa.int64()), ("samples", pa.int32()),
+    ("codec", pa.string()), ("committed_at", pa.float64()),
+])
+
+
+def inside(labels_dir: str | Path, rel: str) -> Path:
+    """Absolute path of manifest path ``rel``; DataError if it is absolute or resolves outside LABELS."""
+    root = Path(labels_dir).resolve()
+    p = (root / rel).resolve()
+    if Path(rel).is_absolute() or (p != root and root not in p.parents):
+        raise DataError(Path(labels_dir) / "manifest", f"path {rel!r} resolves outside the labels folder")
+    return p
+
+
+def _write_table(table: pa.Table, path: Path) -> None:
+    meta = dict(table.schema.metadata or {})
+    meta[_META_KEY] = str(SCHEMA_VERSION).encode()
+    table = table.replace_schema_metadata(meta)
+    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        with open(tmp, "wb") as fh:
+            pq.write_table(table, fh, compression="zstd")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _read_table(path: Path, schema: pa.Schema) -> pa.Table:
+    try:
+        t = pq.read_table(path)
+    except (OSError, pa.ArrowInvalid) as e:
+        raise DataError(path, f"not a readable Parquet file ({e})") from e
+    version = (t.schema.metadata or {}).get(_META_KEY)
+    if version is None or int(version) != SCHEMA_VERSION:
+        raise DataError(path, f"manifest schema version {version and version.decode()} is not {SCHEMA_VERSION}; "
+                              "this version of distill cannot read it (regenerate or use the matching distill)")
+    missing = [n for n in schema.names if n not in t.schema.names]
+    if missing:
+        raise DataError(path, f"manifest lacks columns {missing}")
+    return t.select(schema.names).cast(schema)
+
+
+def _latest(tables: Iterable[pa.Table], key: str, schema: pa.Schema) -> pa.Table:
+    """Union of tables keeping, per ``key``, the row with the greatest committed_at (later file wins ties)."""
+    best: dict[str, dict] = {}
+    for t in tables:
+        for row in t.to_pylist():
+            old = best.get(row[key])
+            if old is None or row["committed_at"] >= old["committed_at"]:
+                best[row[key]] = row
+    rows = sorted(best.values(), key=lambda r: r[key])
+    return pa.Table.from_pylist(rows, schema=schema)
+
+
+class Manifest:
+    """Reader and single writer of LABELS/manifest (the writer must hold manifests.lock.LabelsLock)."""
+
+    def __init__(self, labels_dir: str | Path) -> None:
+        self.root = Path(labels_dir)
+        self.dir = self.root / "manifest"
+        self.frag_dir = self.dir / "fragments"
+
+    def exists(self) -> bool:
+        return (self.dir / "CURRENT").is_file() or any(self.frag_dir.glob("*.samples.parquet"))
+
+    def _current(self) -> int | None:
+        cur = self.dir / "CURRENT"
+        if not cur.is_file():
+            return None
+        try:
+            info = json.loads(cur.read_text())
+            gen = int(info["generation"])
+            version = int(info["schema_version"])
+        except (ValueError, KeyError, TypeError) as e:
+            raise DataError(cur, f"unreadable manifest pointer ({e})") from e
+        if version != SCHEMA_VERSION:
+            raise DataError(cur, f"manifest schema version {version} is not {SCHEMA_VERSION}; "
+                                 "this version of distill cannot read it")
+        return gen
+
+    def read(self) -> tuple[pa.Table, pa.Table]:
+        """(samples, shards): the committed state, one row per sample id, shards referenced by some row."""
+        gen = self._current()
+        samples, shards = [], []
+        if gen is not None:
+            samples.append(_read_table(self.dir / f"samples-{gen}.parquet", SAMPLE_SCHEMA))
+            shards.append(_read_table(self.dir / f"shards-{gen}.parquet", SHARD_SCHEMA))
+        for frag in sorted(self.frag_dir.glob("*.samples.parquet"), key=lambda p: p.stat().st_mtime_ns):
+            samples.append(_read_table(frag, SAMPLE_SCHEMA))
+        for frag in sorted(self.frag_dir.glob("*.shards.parquet"), key=lambda p: p.stat().st_mtime_ns):
+            shards.append(_read_table(frag, SHARD_SCHEMA))
+        s = _latest(samples, "sample_id", SAMPLE_SCHEMA)
+        used = {x for x in s.column("shard").to_pylist() if x}
+        sh = _latest(shards, "shard", SHARD_SCHEMA)
+        sh = sh.filter(pa.array([x in used for x in sh.column("shard").to_pylist()], type=pa.bool_()))
+        for rel in used:
+            inside(self.root, rel)
+        return s, sh
+
+    def commit(self, rows: list[Mapping], shard: Mapping | None = None, name: str = "task") -> None:
+        """Commit one task's sample rows (and its shard row, whose file must already be in place)."""
+        self.frag_dir.mkdir(parents=True, exist_ok=True)
+        now = time.time()
+        tag = f"{name}.{uuid.uuid4().hex[:8]}"
+        if shard is not None:
+            inside(self.root, shard["shard"])
+            _write_table(pa.Table.from_pylist([{**shard, "committed_at": now}], schema=SHARD_SCHEMA),
+                         self.frag_dir / f"{tag}.shards.parquet")
+        table = pa.Table.from_pylist([{**r, "committed_at": now} for r in rows], schema=SAMPLE_SCHEMA)
+        _write_table(table, self.frag_dir / f"{tag}.samples.parquet")
+
+    def compact(self, drop: Iterable[str] = ()) -> None:
+        """Fold fragments into a new generation (atomic via CURRENT); ``drop`` removes sample ids."""
+        samples, shards = self.read()
+        drop = set(drop)
+        if drop:
+            samples = samples.filter(pa.array([x not in drop for x in samples.column("sample_id").to_pylist()]))
+            used = {x for x in samples.column("shard").to_pylist() if x}
+            shards = shards.filter(pa.array([x in used for x in shards.column("shard").to_pylist()], type=pa.bool_()))
+        old = self._current()
+        gen = (old or 0) + 1
+        frags = list(self.frag_dir.glob("*.parquet"))
+        self.dir.mkdir(parents=True, exist_ok=True)
+        _write_table(samples, self.dir / f"samples-{gen}.parquet")
+        _write_table(shards, self.dir / f"shards-{gen}.parquet")
+        tmp = self.dir / f".CURRENT.tmp-{uuid.uuid4().hex[:8]}"
+        tmp.write_text(json.dumps({"schema_version": SCHEMA_VERSION, "generation": gen}))
+        os.replace(tmp, self.dir / "CURRENT")
+        for p in frags:
+            p.unlink(missing_ok=True)
+        if old is not None:
+            for stem in ("samples", "shards"):
+                (self.dir / f"{stem}-{old}.parquet").unlink(missing_ok=True)

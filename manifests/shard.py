@@ -1,0 +1,189 @@
+"""One HDF5 shard file: N samples, one group per sample, one chunk per sample component.
+
+Layout::
+
+    /                     attrs format="distill-shard", shard_version, samples=N
+    /s/<k>                attrs sample_id          (k = 0..N-1, the row's ``shard_index``)
+    /s/<k>/<array>        one dataset, one chunk (the whole H×W[×C] array), shuffle+compressor+fletcher32,
+                          attrs scale, offset (stored = round(value*scale + offset); see manifests.codec)
+    /s/<k>/img_<l1|r1|l2|r2>  H×W×3 uint8 RGB inputs (only with generate --store-images)
+
+Written to ``<name>.tmp-<uuid>``, flushed, fsynced, then ``os.replace``d into place: a shard at its
+final name is always complete, and it is never opened for writing again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import uuid
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from manifests.codec import DEFAULT_FILTERS, Filters, Quant, dequantize, quant_for, quantize
+from manifests.errors import DataError
+from manifests.labels import Labels
+
+SHARD_FORMAT = "distill-shard"
+SHARD_VERSION = 1
+IMAGE_KEYS = ("l1", "r1", "l2", "r2")
+RDCC_NBYTES = 16 * 2**20  # > one flow chunk (375×1242×2 uint16 = 1.9 MB) and any float32 extra
+
+
+@dataclass(frozen=True)
+class ShardEntry:
+    """One sample to write: its id, labels and (optionally) the four input images."""
+
+    sample_id: str
+    labels: Labels
+    images: Mapping[str, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class ShardInfo:
+    """What the manifest's shard table records about a written shard."""
+
+    path: Path
+    sha256: str
+    bytes: int
+    samples: int
+    codec: str
+    clipped: tuple[dict[str, int], ...]  # per sample: array name -> pixels clipped by quantisation
+
+
+def sha256_file(path: str | Path, block: int = 4 * 2**20) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(block):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filters = DEFAULT_FILTERS) -> ShardInfo:
+    """Write ``entries`` to a new shard at ``path`` atomically; returns its ShardInfo."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.tmp-{uuid.uuid4().hex[:12]}")
+    kw = filters.kwargs()
+    clipped: list[dict[str, int]] = []
+    try:
+        with h5py.File(tmp, "w", libver=("earliest", "v110")) as f:
+            f.attrs.update(format=SHARD_FORMAT, shard_version=SHARD_VERSION, samples=len(entries))
+            root = f.create_group("s")
+            for k, entry in enumerate(entries):
+                g = root.create_group(str(k))
+                g.attrs["sample_id"] = entry.sample_id
+                clipped.append(_write_labels(g, entry.labels, kw))
+                for key, img in (entry.images or {}).items():
+                    g.create_dataset(f"img_{key}", data=np.ascontiguousarray(img, dtype=np.uint8),
+                                     chunks=img.shape, **kw)
+            f.flush()
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        _fsync_dir(path.parent)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return ShardInfo(path, sha256_file(path), path.stat().st_size, len(entries), filters.name, tuple(clipped))
+
+
+def _write_labels(g: h5py.Group, labels: Labels, kw: dict) -> dict[str, int]:
+    arrays = labels.arrays()
+    clipped: dict[str, int] = {}
+    for name, arr in arrays.items():
+        q = quant_for(name, arr)
+        valid = arrays.get(f"valid_{name}")
+        stored, n = quantize(arr, q, valid)
+        if n:
+            clipped[name] = n
+        ds = g.create_dataset(name, data=stored, chunks=stored.shape, **kw)
+        ds.attrs.update(scale=q.scale, offset=q.offset, label_dtype=str(arr.dtype) if q.lossless else "float32")
+    return clipped
+
+
+def open_shard(path: str | Path) -> h5py.File:
+    """Open a shard read-only with a chunk cache large enough for one chunk; DataError if not a shard."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(path, "shard file is missing")
+    import hdf5plugin  # noqa: F401  (registers Blosc2/Zstd filters for reading)
+
+    try:
+        f = h5py.File(path, "r", rdcc_nbytes=RDCC_NBYTES, locking=False)
+    except OSError as e:
+        raise DataError(path, f"not a readable HDF5 file ({e})") from e
+    if f.attrs.get("format") != SHARD_FORMAT:
+        f.close()
+        raise DataError(path, "not a distill shard (format attribute missing)")
+    return f
+
+
+def _group(f: h5py.File, index: int, sample_id: str | None) -> h5py.Group:
+    key = f"s/{index}"
+    if key not in f:
+        raise DataError(f.filename, f"shard has no sample {index}")
+    g = f[key]
+    if sample_id is not None and g.attrs.get("sample_id") != sample_id:
+        raise DataError(f.filename, f"sample {index} is {g.attrs.get('sample_id')!r}, manifest says {sample_id!r}")
+    return g
+
+
+def read_labels(f: h5py.File, index: int, sample_id: str | None = None) -> Labels:
+    """Decode sample ``index`` of an open shard back to Labels (float32 px, bool masks)."""
+    g = _group(f, index, sample_id)
+    out: dict[str, np.ndarray] = {}
+    try:
+        for name, ds in g.items():
+            if name.startswith("img_"):
+                continue
+            q = Quant(str(ds.dtype), float(ds.attrs["scale"]), float(ds.attrs["offset"]))
+            out[name] = dequantize(ds[()], q)
+    except OSError as e:  # fletcher32 mismatch or a damaged chunk
+        raise DataError(f.filename, f"sample {index} ({g.attrs.get('sample_id')}) is corrupt: {e}") from e
+    return Labels.from_arrays(out)
+
+
+def read_images(f: h5py.File, index: int, sample_id: str | None = None) -> dict[str, np.ndarray]:
+    """The stored l1/r1/l2/r2 images of sample ``index``; KeyError if the shard holds none."""
+    g = _group(f, index, sample_id)
+    if "img_l1" not in g:
+        raise KeyError(f"{f.filename}: shard holds no images (generate without --store-images)")
+    return {k: g[f"img_{k}"][()] for k in IMAGE_KEYS}
+
+
+def verify_shard(path: str | Path) -> tuple[list[str], list[str]]:
+    """Read every chunk of a shard (fletcher32 checked by HDF5). Returns (sample ids, problems)."""
+    problems: list[str] = []
+    ids: list[str] = []
+    try:
+        f = open_shard(path)
+    except DataError as e:
+        return ids, [str(e)]
+    with f:
+        n = int(f.attrs.get("samples", -1))
+        for k in range(n):
+            try:
+                g = _group(f, k, None)
+                ids.append(str(g.attrs.get("sample_id")))
+                for ds in g.values():
+                    ds[()]
+            except (OSError, DataError) as e:
+                problems.append(f"{path}: sample {k}: {e}")
+    return ids, problems

@@ -1,0 +1,117 @@
+"""LabelStore: random access to a LABELS folder's samples by id, safe under a torch DataLoader.
+
+The store pickles as its folder path and manifest table only. HDF5 files are opened lazily, once per
+process: the cache is keyed on ``os.getpid()``, so a forked or spawned DataLoader worker never reuses a
+handle opened by its parent (specs/ecosystem.md §3.3).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from manifests.errors import DataError
+from manifests.labels import Labels
+from manifests.manifest import Manifest, inside
+from manifests.shard import open_shard, read_images, read_labels
+
+
+class LabelStore:
+    """Read labels of a LABELS folder written by ``distill generate``.
+
+    Args:
+        labels_dir: the LABELS folder (holds ``manifest/`` and ``shards/``).
+    """
+
+    def __init__(self, labels_dir: str | Path) -> None:
+        self.root = Path(labels_dir)
+        if not (self.root / "manifest").is_dir():
+            raise DataError(self.root, "not a labels folder (no manifest/; run distill generate first)")
+        self._samples, self._shards = Manifest(self.root).read()
+        ids = self._samples.column("sample_id").to_pylist()
+        self._index = {sid: i for i, sid in enumerate(ids)}
+        self._files: dict[str, object] = {}
+        self._pid = os.getpid()
+
+    # -- pickling: the path and tables travel, the open files do not
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_files"] = {}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._pid = os.getpid()
+
+    def __len__(self) -> int:
+        return self._samples.num_rows
+
+    def table(self, split: str | None = None, sequences: Sequence[int] | None = None, source: str | None = None,
+              status: str | None = "ok") -> pa.Table:
+        """Manifest rows, filtered by split, sequence numbers, source ("gt" or a teacher) and status."""
+        t = self._samples
+        mask = pa.array(np.ones(t.num_rows, dtype=bool))
+        if split is not None:
+            mask = pc.and_(mask, pc.equal(t["split"], split))
+        if sequences is not None:
+            mask = pc.and_(mask, pc.is_in(t["seq"], value_set=pa.array(list(sequences), type=pa.int32())))
+        if source is not None:
+            mask = pc.and_(mask, pc.equal(t["source"], source))
+        if status is not None:
+            mask = pc.and_(mask, pc.equal(t["status"], status))
+        return t.filter(mask)
+
+    def shards(self) -> pa.Table:
+        """The shard table: shard, sha256, bytes, samples, codec."""
+        return self._shards
+
+    def ids(self, **filters: object) -> list[str]:
+        """Sample ids of :meth:`table` with the same filters."""
+        return self.table(**filters).column("sample_id").to_pylist()  # type: ignore[arg-type]
+
+    def row(self, sample_id: str) -> dict:
+        """The manifest row of ``sample_id`` as a dict; KeyError if unknown."""
+        if sample_id not in self._index:
+            raise KeyError(f"{sample_id} is not in {self.root}")
+        return self._samples.slice(self._index[sample_id], 1).to_pylist()[0]
+
+    def _file(self, rel: str):
+        if self._pid != os.getpid():  # forked after opening: never reuse the parent's handles
+            self._files, self._pid = {}, os.getpid()
+        f = self._files.get(rel)
+        if f is None:
+            f = self._files[rel] = open_shard(inside(self.root, rel))
+        return f
+
+    def _locate(self, sample_id: str) -> tuple[object, int]:
+        row = self.row(sample_id)
+        if row["status"] != "ok" or not row["shard"]:
+            raise KeyError(f"{sample_id} has no labels (status {row['status']}: {row['error']})")
+        return self._file(row["shard"]), int(row["shard_index"])
+
+    def read(self, sample_id: str) -> Labels:
+        """The sample's Labels (float32 px at KITTI precision, bool masks, extras)."""
+        f, k = self._locate(sample_id)
+        return read_labels(f, k, sample_id)  # type: ignore[arg-type]
+
+    def read_images(self, sample_id: str) -> dict[str, np.ndarray]:
+        """l1/r1/l2/r2 H×W×3 uint8 RGB if stored (generate --store-images), else KeyError."""
+        f, k = self._locate(sample_id)
+        return read_images(f, k, sample_id)  # type: ignore[arg-type]
+
+    def close(self) -> None:
+        for f in self._files.values():
+            f.close()  # type: ignore[attr-defined]
+        self._files = {}
+
+    def __del__(self) -> None:
+        try:
+            if self._pid == os.getpid():
+                self.close()
+        except Exception:  # noqa: BLE001  (interpreter shutdown)
+            pass

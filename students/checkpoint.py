@@ -1,0 +1,127 @@
+"""Student checkpoints: weights + full config + provenance (+ optimizer / trainer state), never arbitrary pickles.
+
+One file written with ``torch.save`` of plain containers (dict / list / tuple / str / int / float / bool / None /
+tensors) and read back with ``torch.load(weights_only=True)``: nothing is unpickled but tensors and primitives.
+Writes go to a temporary name and ``os.replace``, so a crash never leaves a half-written checkpoint.
+
+Layout of the saved dict::
+
+    format: "distill-dwarf-checkpoint", version: 1
+    variant: str, config: DwarfConfig.to_dict()
+    provenance: dict   (labels, schedule, stage, step, ... — whatever the trainer records; plain values)
+    model: state_dict  optimizer: state_dict | None   trainer_state: dict | None
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from manifests.errors import ConfigError, DataError
+
+FORMAT = "distill-dwarf-checkpoint"
+VERSION = 1
+_PLAIN = (str, int, float, bool, type(None), torch.Tensor, torch.Size)
+
+
+def _check_plain(obj: Any, where: str) -> None:
+    """Refuse at save time what weights_only loading would refuse later (e.g. numpy arrays, custom objects)."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if not isinstance(k, str | int | float | bool | tuple):
+                raise ConfigError(f"{where}: key {k!r} of type {type(k).__name__} cannot be stored in a checkpoint")
+            _check_plain(v, f"{where}[{k!r}]")
+    elif isinstance(obj, list | tuple):
+        for i, v in enumerate(obj):
+            _check_plain(v, f"{where}[{i}]")
+    elif not isinstance(obj, _PLAIN):
+        raise ConfigError(
+            f"{where}: {type(obj).__name__} cannot be stored in a checkpoint (use tensors and plain python values)"
+        )
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: torch.nn.Module,
+    *,
+    provenance: dict,
+    optimizer: torch.optim.Optimizer | None = None,
+    trainer_state: dict | None = None,
+) -> Path:
+    """Write ``model`` (a DWARF) with its config, provenance and optional optimizer / trainer state to ``path``."""
+    path = Path(path)
+    config = getattr(model, "config", None)
+    if config is None or not hasattr(config, "to_dict"):
+        raise ConfigError(f"{path}: model has no DWARF config; build it with students.dwarf.build_student")
+    blob = {
+        "format": FORMAT,
+        "version": VERSION,
+        "variant": config.name,
+        "config": config.to_dict(),
+        "provenance": dict(provenance),
+        "model": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+        "optimizer": optimizer.state_dict() if optimizer is not None else None,
+        "trainer_state": trainer_state,
+    }
+    for key in ("config", "provenance", "optimizer", "trainer_state"):
+        _check_plain(blob[key], key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        torch.save(blob, tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """The raw checkpoint dict (weights_only=True). DataError for a missing / corrupt / foreign file."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(path, "checkpoint file is missing")
+    try:
+        blob = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:  # torch raises several types for truncated / foreign files
+        raise DataError(path, f"not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:200]})") from e
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise DataError(path, f"not a distill DWARF checkpoint (expected format {FORMAT!r})")
+    if blob.get("version") != VERSION:
+        raise DataError(path, f"checkpoint version {blob.get('version')!r} is not supported (expected {VERSION})")
+    return blob
+
+
+def load_checkpoint(
+    path: str | Path, variant: str | None = None, map_location: str | torch.device = "cpu"
+) -> tuple[torch.nn.Module, dict]:
+    """Rebuild the stored DWARF and load its weights.
+
+    Args:
+        variant: if given, the variant the caller expects; a different stored variant is a ConfigError naming the
+            file and both variants.
+    Returns:
+        (model in eval mode on map_location, meta) where meta holds variant, config, provenance, optimizer
+        (state_dict or None) and trainer_state (exactly as saved, or None).
+    """
+    from students.dwarf.model import DWARF
+    from students.dwarf.variants import DwarfConfig
+
+    path = Path(path)
+    blob = read_checkpoint(path, map_location)
+    stored = blob["variant"]
+    if variant is not None and variant != stored:
+        raise ConfigError(f"{path}: checkpoint holds DWARF variant {stored!r}, but variant {variant!r} was requested")
+    model = DWARF(DwarfConfig.from_dict(blob["config"]))
+    try:
+        model.load_state_dict(blob["model"], strict=True)
+    except RuntimeError as e:
+        raise ConfigError(f"{path}: weights do not fit DWARF variant {stored!r}: {str(e).splitlines()[0]}") from e
+    model.to(map_location).eval()
+    meta = {k: blob[k] for k in ("variant", "config", "provenance", "optimizer", "trainer_state")}
+    return model, meta

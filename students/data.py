@@ -1,0 +1,162 @@
+"""Training data: sources of (images, Labels), a deterministic step sampler and the augmented Dataset.
+
+A sample is a pure function of (seed, stage salt, epoch, position q): the sampler maps the global
+step to positions q = step·B·world + rank·B + j, the epoch to a seeded permutation, and the
+augmentation draws from ``default_rng([seed, salt, epoch, q])``. Resuming at step s therefore
+replays exactly the batches an uninterrupted run would have seen, with any number of workers,
+and ranks of a DistributedDataParallel run see disjoint slices of the same global batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Sampler
+
+from manifests.errors import DataError
+from manifests.kitti_png import read_disp_png, read_flow_png, read_image
+from manifests.labels import Labels
+from students.augment import IMAGES, augment, stack, unstack
+from students.stages import Augment
+
+
+@dataclass(frozen=True)
+class StoreItem:
+    """One manifest row to train on: which store (role name) and which sample id."""
+
+    store: str
+    sample_id: str
+
+
+class StoreSource:
+    """Rows of one or more LabelStores (picklable: the stores open their HDF5 lazily per process).
+
+    images: "kitti" reads the row's l1/r1/l2/r2 PNG paths (relative ones under ``root`` or the row's
+    kitti_root); "shard" reads the images stored with ``generate --store-images``.
+    """
+
+    def __init__(self, stores: Mapping[str, object], items: Sequence[StoreItem], root: Path | None = None,
+                 images: str = "kitti") -> None:
+        if images not in ("kitti", "shard"):
+            raise ValueError(f"images must be 'kitti' or 'shard', got {images!r}")
+        self.stores, self.items, self.root, self.images = dict(stores), list(items), root, images
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def name(self, i: int) -> str:
+        return self.items[i].sample_id
+
+    def load(self, i: int) -> tuple[dict[str, np.ndarray], Labels]:
+        item = self.items[i]
+        store = self.stores[item.store]
+        labels = store.read(item.sample_id)
+        if self.images == "shard":
+            return store.read_images(item.sample_id), labels
+        row = store.row(item.sample_id)
+        base = Path(self.root) if self.root is not None else Path(row.get("kitti_root") or ".")
+        imgs = {}
+        for k in IMAGES:
+            p = Path(row[k])
+            imgs[k] = read_image(p if p.is_absolute() else base / p)
+        return imgs, labels
+
+
+class KittiGTSource:
+    """GT pairs read straight from a KITTI-layout tree: each entry holds the 4 image paths and the GT
+    folder → file mapping of ``distill.kitti.Sample`` (d1 = disp_occ_0, d2 = disp_occ_1, flow = flow_occ)."""
+
+    def __init__(self, entries: Sequence[tuple[str, Mapping[str, Path], Mapping[str, Path]]]) -> None:
+        self.entries = list(entries)  # (sample_id, {l1..r2: path}, {gt folder: path})
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def name(self, i: int) -> str:
+        return self.entries[i][0]
+
+    def load(self, i: int) -> tuple[dict[str, np.ndarray], Labels]:
+        sid, paths, gt = self.entries[i]
+        for need in ("disp_occ_0", "disp_occ_1", "flow_occ"):
+            if need not in gt:
+                raise DataError(paths["l1"], f"sample {sid} has no {need} GT")
+        d1, v1 = read_disp_png(gt["disp_occ_0"])
+        d2, v2 = read_disp_png(gt["disp_occ_1"])
+        fl, vf = read_flow_png(gt["flow_occ"])
+        imgs = {k: read_image(paths[k]) for k in IMAGES}
+        return imgs, Labels(d1=d1, d2=d2, flow=fl, valid={"d1": v1, "d2": v2, "flow": vf})
+
+
+def _component(labels: Labels, name: str, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(values, valid) of a component; an absent one is all-invalid so the loss ignores it."""
+    value = getattr(labels, name)
+    if value is None:
+        return np.zeros(shape + ((2,) if name == "flow" else ()), np.float32), np.zeros(shape, bool)
+    return value, labels.valid[name]
+
+
+class TrainDataset(Dataset):
+    """Augmented samples; index with the (index, epoch, q) keys of :class:`StepSampler`.
+
+    Returns a dict of float32 tensors: l1, r1, l2, r2 3×H×W in [0, 1]; d1, d2 1×H×W and flow
+    2×H×W in positive px; valid_d1, valid_d2, valid_flow 1×H×W bool; H×W = the stage's crop.
+    """
+
+    def __init__(self, source, augment_cfg: Augment, seed: int = 0, salt: int = 0, train: bool = True) -> None:
+        self.source, self.cfg, self.seed, self.salt, self.train = source, augment_cfg, int(seed), int(salt), train
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def __getitem__(self, key) -> dict[str, torch.Tensor]:
+        index, epoch, q = key if isinstance(key, tuple) else (int(key), 0, int(key))
+        imgs, labels = self.source.load(index)
+        shape = imgs["l1"].shape[:2]
+        d1, m1 = _component(labels, "d1", shape)
+        d2, m2 = _component(labels, "d2", shape)
+        fl, mf = _component(labels, "flow", shape)
+        x = stack(imgs, d1, d2, fl, m1, m2, mf)
+        rng = np.random.default_rng([self.seed, self.salt, int(epoch), int(q)])
+        x = augment(x, self.cfg, rng)
+        parts = unstack(x)
+        return {k: torch.from_numpy(np.ascontiguousarray(v.transpose(2, 0, 1) if v.ndim == 3 else v[None]))
+                for k, v in parts.items()}
+
+
+def permutation(n: int, seed: int, salt: int, epoch: int) -> np.ndarray:
+    """The epoch's sample order (the official pipeline shuffles the whole list every epoch)."""
+    return np.random.default_rng([seed, salt, epoch, 0x5EED]).permutation(n)
+
+
+class StepSampler(Sampler):
+    """Batches of (index, epoch, q) keys for steps [start_step, steps) on one rank.
+
+    Global batch = batch × world; rank r takes positions r·batch … (r+1)·batch − 1 of each global
+    batch (a DistributedSampler over one infinite, epoch-permuted stream).
+    """
+
+    def __init__(self, n: int, batch: int, steps: int, seed: int = 0, salt: int = 0, start_step: int = 0,
+                 rank: int = 0, world: int = 1) -> None:
+        if n <= 0:
+            raise ValueError("no samples to train on")
+        self.n, self.batch, self.steps, self.seed, self.salt = n, batch, steps, seed, salt
+        self.start_step, self.rank, self.world = start_step, rank, world
+
+    def __len__(self) -> int:
+        return max(self.steps - self.start_step, 0)
+
+    def keys(self, step: int) -> list[tuple[int, int, int]]:
+        out = []
+        for j in range(self.batch):
+            q = step * self.batch * self.world + self.rank * self.batch + j
+            epoch = q // self.n
+            out.append((int(permutation(self.n, self.seed, self.salt, epoch)[q % self.n]), epoch, q))
+        return out
+
+    def __iter__(self) -> Iterator[list[tuple[int, int, int]]]:
+        for step in range(self.start_step, self.steps):
+            yield self.keys(step)

@@ -1,0 +1,69 @@
+"""The per-level scene-flow estimator (specs/dwarf.md §1.6): a shared backbone and three heads (D1, D12, flow).
+
+With dense connections every feature conv outputs ``cat([its input, conv(input)])`` (input first); the prediction
+convs are linear. ζ of a head is the tensor its prediction conv reads.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from students.dwarf.encoder import conv
+
+HEADS = (("d1", 1), ("d12", 1), ("flow", 2))  # output order [D1, D12, u, v]
+
+
+class DenseStack(nn.Module):
+    """Convs of the given widths; dense: out = cat(in, conv(in)) after each. ``out_channels`` gives the width."""
+
+    def __init__(self, cin: int, widths: tuple[int, ...], dense: bool) -> None:
+        super().__init__()
+        self.dense = dense
+        layers = []
+        for cout in widths:
+            layers.append(conv(cin, cout))
+            cin = cin + cout if dense else cout
+        self.layers = nn.ModuleList(layers)
+        self.out_channels = cin
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for layer in self.layers:
+            x = torch.cat((x, layer(x)), 1) if self.dense else layer(x)
+        return x
+
+
+class Estimator(nn.Module):
+    """forward(x: B×cin×h×w) -> (sf B×4×h×w [D1, D12, u, v] in /20 units, zetas dict name -> B×ζ×h×w,
+    up: None or (sf_up B×4×2h×2w, feat_up B×4×2h×2w [ζD1↑, ζD12↑, ζF↑(2)])).
+
+    ``upsample``: the learned 4×4 stride-2 transposed convs of levels 6..3 (values are not rescaled).
+    """
+
+    def __init__(self, cin: int, backbone: tuple[int, ...], head: tuple[int, ...], dense: bool, upsample: bool):
+        super().__init__()
+        self.backbone = DenseStack(cin, backbone, dense)
+        self.heads = nn.ModuleDict()
+        self.preds = nn.ModuleDict()
+        self.up_sf = nn.ModuleDict() if upsample else None
+        self.up_feat = nn.ModuleDict() if upsample else None
+        for name, n in HEADS:
+            self.heads[name] = DenseStack(self.backbone.out_channels, head, dense)
+            zc = self.heads[name].out_channels
+            self.preds[name] = conv(zc, n, act=False)
+            if upsample:
+                self.up_sf[name] = nn.ConvTranspose2d(n, n, 4, 2, 1)
+                self.up_feat[name] = nn.ConvTranspose2d(zc, n, 4, 2, 1)
+        self.zeta_channels = self.heads["d1"].out_channels
+
+    def forward(self, x: torch.Tensor):
+        x = self.backbone(x)
+        zetas = {name: self.heads[name](x) for name, _ in HEADS}
+        outs = {name: self.preds[name](zetas[name]) for name, _ in HEADS}
+        sf = torch.cat([outs[name] for name, _ in HEADS], 1)
+        up = None
+        if self.up_sf is not None:
+            sf_up = torch.cat([self.up_sf[name](outs[name]) for name, _ in HEADS], 1)
+            feat_up = torch.cat([self.up_feat[name](zetas[name]) for name, _ in HEADS], 1)
+            up = (sf_up, feat_up)
+        return sf, zetas, up

@@ -1,0 +1,26 @@
+"""The level-2 refinement ("context") nets (specs/dwarf.md §1.7): dilated convs on one head's ζ -> a residual."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from students.dwarf.encoder import conv
+
+
+class ContextNet(nn.Module):
+    """forward(zeta: B×cin×h×w) -> residual B×cout×h×w (linear last conv)."""
+
+    def __init__(self, cin: int, cout: int, widths: tuple[int, ...], dilations: tuple[int, ...]) -> None:
+        super().__init__()
+        if len(widths) != len(dilations):
+            raise ValueError(f"refine widths {widths} and dilations {dilations} differ in length")
+        layers = []
+        for w, d in zip(widths, dilations, strict=True):
+            layers.append(conv(cin, w, dilation=d))
+            cin = w
+        layers.append(conv(cin, cout, act=False))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, zeta: torch.Tensor) -> torch.Tensor:
+        return self.net(zeta)

@@ -1,0 +1,152 @@
+"""Training schedules as data: a schedule is a tuple of stages; a stage is a selection over manifests.
+
+specs/dwarf.md §3.2 / §4.2 and DESIGN.md Splits:
+    gt          GT of the training split (pair 10→11) of the training sequences        (kitti_160)
+    px          proxies of every multiview pair 00→01 … 19→20 of those sequences        (kitti_multiview_partial)
+    px+gt       the px list with each 10→11 pair replaced by its GT                     (kitti_mixed)
+    px-then-gt  px for the first stage, then gt
+    ft3d        FlyingThings3D pre-training (its own Dataset, the 1.2M-step schedule)
+Presets: ``ablation`` (Table 2: 50k; Px→Gt = 40k + 10k), ``paper`` (submission: 50k + 5k), ``smoke``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from manifests.errors import ConfigError
+from students.schedules import LRSchedule, halvings, lr_at, scaled, shifted
+
+SCHEDULES = ("gt", "px", "px+gt", "px-then-gt", "ft3d")
+PRESETS = ("ablation", "paper", "smoke")
+KITTI_LR0 = 3e-5
+KITTI_HALVINGS = (25_000, 35_000, 45_000)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Which manifest rows a stage trains on.
+
+    labels: "proxy" (the --labels dir) or "gt" (the --gt-labels dir); "ft3d" for a FlyingThings3D tree.
+    split: manifest split ("multiview" for proxies, "training" for GT).
+    replace_pair_with_gt: the px+gt mix: rows with this t are taken from the GT store instead.
+    """
+
+    labels: str
+    split: str
+    replace_pair_with_gt: int | None = None
+
+
+@dataclass(frozen=True)
+class Augment:
+    """specs/dwarf.md §3.3; sizes are (W, H)."""
+
+    pad_to: tuple[int, int] = (1280, 384)
+    crop: tuple[int, int] = (896, 320)
+    color_p: float = 0.5
+    zoom_p: float = 0.5
+    gamma: tuple[float, float] = (0.8, 1.2)
+    brightness: tuple[float, float] = (0.5, 2.0)
+    channel: tuple[float, float] = (0.8, 1.2)
+    zoom: tuple[float, float] = (1.0, 1.8)
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    selection: Selection
+    steps: int
+    batch: int
+    lr: LRSchedule
+    loss: str = "kitti"  # "kitti" (level 2 at full res, α2 = 0.001) or "ft3d" (pyramid)
+    augment: Augment = field(default_factory=Augment)
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    """Knobs a --config TOML may set (section [train]); None = the preset's value."""
+
+    steps: int | None = None  # total steps of the first stage (or of a one-stage schedule)
+    gt_steps: int | None = None  # steps of the GT stage of px-then-gt
+    batch: int | None = None
+    crop: tuple[int, int] | None = None
+    pad_to: tuple[int, int] | None = None
+    lr0: float | None = None
+    # the GT stage's learning rate (ambiguous in the paper): "continue" the global piecewise schedule,
+    # "restart" it (the code's retrain: true), or a float multiplying the first stage's final value.
+    stage2_lr: str | float | None = None
+
+
+PX = Selection("proxy", "multiview")
+GT = Selection("gt", "training")
+MIX = Selection("proxy", "multiview", replace_pair_with_gt=10)
+
+_PRESET = {
+    #          one-stage steps, (px-then-gt first, second), batch, crop, pad_to, stage2_lr
+    "ablation": (50_000, (40_000, 10_000), 4, (896, 320), (1280, 384), "continue"),
+    "paper": (50_000, (50_000, 5_000), 4, (896, 320), (1280, 384), 0.25),
+    "smoke": (6, (4, 2), 2, (256, 64), (256, 64), "continue"),
+}
+
+
+def _kitti_lr(total: int, lr0: float, preset: str) -> LRSchedule:
+    """The official 25k/35k/45k halvings, scaled to ``total`` steps for shorter runs."""
+    if preset == "paper":  # submission: halved at 25k and 35k of the 50k proxy stage
+        return halvings(lr0, tuple(round(b * total / 50_000) for b in KITTI_HALVINGS[:2]))
+    return halvings(lr0, tuple(round(b * total / 50_000) for b in KITTI_HALVINGS))
+
+
+def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = ScheduleConfig()) -> tuple[Stage, ...]:
+    """The stages of schedule ``name`` under ``preset`` (see module docstring), overridden by ``cfg``."""
+    if name not in SCHEDULES:
+        raise ConfigError(f"unknown schedule {name!r}; choose one of {', '.join(SCHEDULES)}")
+    if name == "ft3d":
+        return (ft3d_stage(preset, cfg),)
+    if preset not in _PRESET:
+        raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    one, two, batch, crop, pad_to, stage2 = _PRESET[preset]
+    batch, crop, pad_to = cfg.batch or batch, tuple(cfg.crop or crop), tuple(cfg.pad_to or pad_to)
+    stage2 = cfg.stage2_lr if cfg.stage2_lr is not None else stage2
+    lr0 = cfg.lr0 or KITTI_LR0
+    if crop[0] % 64 or crop[1] % 64:
+        raise ConfigError(f"crop {crop} must be multiples of 64 (DWARF's 6-level pyramid)")
+    aug = Augment(pad_to=pad_to, crop=crop)
+    if name != "px-then-gt":
+        sel = {"gt": GT, "px": PX, "px+gt": MIX}[name]
+        steps = cfg.steps or one
+        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug),)
+    steps, gt_steps = cfg.steps or two[0], cfg.gt_steps or two[1]
+    # ablation: one 50k budget split 40k + 10k (Table 2), so the halvings sit at 25k/35k/45k of the whole;
+    # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
+    base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset)
+    first = Stage("px", PX, steps, batch, base, augment=aug)
+    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug)
+    return (first, second)
+
+
+def second_stage_lr(first: LRSchedule, first_steps: int, mode: str | float, lr0: float) -> LRSchedule:
+    """The GT stage's schedule: "continue" the global one, "restart" it, or a factor of the last value."""
+    if mode == "continue":
+        return shifted(first, first_steps)
+    if mode == "restart":
+        return first
+    try:
+        factor = float(mode)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"stage2_lr must be 'continue', 'restart' or a number, got {mode!r}") from e
+    return scaled(LRSchedule((), (lr_at(first, first_steps - 1),)), factor)
+
+
+def ft3d_stage(preset: str = "paper", cfg: ScheduleConfig = ScheduleConfig()) -> Stage:
+    """FlyingThings3D pre-training: lr 1e-4 halved at 400k/600k/800k/1M, 1.2M steps, batch 4, crop 768×384."""
+    full = 1_200_000
+    steps = cfg.steps or (8 if preset == "smoke" else full)
+    lr0 = cfg.lr0 or 1e-4
+    bounds = tuple(round(b * steps / full) for b in (400_000, 600_000, 800_000, 1_000_000))
+    crop = tuple(cfg.crop or ((256, 128) if preset == "smoke" else (768, 384)))
+    aug = Augment(pad_to=crop, crop=crop, color_p=1.0)
+    return Stage("ft3d", Selection("ft3d", "train"), steps, cfg.batch or (2 if preset == "smoke" else 4),
+                 halvings(lr0, bounds), loss="ft3d", augment=aug)
+
+
+def with_steps(stage: Stage, steps: int) -> Stage:
+    return replace(stage, steps=steps)

@@ -1,0 +1,156 @@
+"""One explicit training loop over a schedule's stages, with exact resume and optional DDP.
+
+Full state (model, Adam, stage, step, RNG states) goes to ``RUN/state.pt`` (tmp → os.replace)
+every ``ckpt_every`` steps, at the end of every stage and when ``stop_at`` is reached. Because the
+data order and the augmentation are functions of (seed, stage, step) (students.data), a resumed
+run replays exactly the batches of an uninterrupted one: same weights, bit for bit, on CPU.
+Each stage starts a fresh Adam (the official second stage is a new run restoring the weights).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader
+
+from students.data import StepSampler, TrainDataset
+from students.losses import LossConfig, masks4, targets, total_loss
+from students.schedules import lr_at
+from students.stages import Stage
+
+STATE = "state.pt"
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    seed: int = 0
+    workers: int = 2
+    ckpt_every: int = 500
+    val_every: int = 0  # 0: validate only at the end of each stage
+    log_every: int = 10
+    stop_at: int | None = None  # global step (over all stages) at which to checkpoint and return (tests, kill drills)
+
+
+@dataclass
+class Hooks:
+    """Callbacks the caller (distill.train) provides; all optional, all run on rank 0 only."""
+
+    on_step: Callable[[int, int, dict], None] | None = None  # (stage index, step, logs)
+    validate: Callable[[torch.nn.Module, int, int], dict] | None = None  # (model, stage index, step) -> metrics
+    on_stage_end: Callable[[torch.nn.Module, int, Stage], None] | None = None  # weights-only export
+    on_batch: Callable[[int, int, dict, list], None] | None = None  # (stage, step, batch, preds): image panels
+
+
+def rank_world() -> tuple[int, int]:
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def save_state(path: Path, model, optimizer, stage: int, step: int, extra: dict | None = None) -> None:
+    state = {
+        "model": model.state_dict(), "stage": stage, "step": step,
+        "optimizer": optimizer.state_dict() if optimizer is not None else None,
+        "torch_rng": torch.get_rng_state(),
+        "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
+        "extra": extra or {},
+    }
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def load_state(path: Path) -> dict:
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def _to(batch: dict, device) -> dict:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def _loader(ds: TrainDataset, stage: Stage, seed: int, salt: int, start: int, workers: int) -> DataLoader:
+    rank, world = rank_world()
+    sampler = StepSampler(len(ds), stage.batch, stage.steps, seed, salt, start, rank, world)
+    return DataLoader(ds, batch_sampler=sampler, num_workers=workers, persistent_workers=False,
+                      pin_memory=torch.cuda.is_available(), prefetch_factor=4 if workers else None)
+
+
+def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[[int, Stage], TrainDataset],
+          run_dir: Path, cfg: LoopConfig = LoopConfig(), hooks: Hooks = Hooks(), resume: bool = False,
+          device: str = "cpu") -> dict:
+    """Train every stage in order. Returns {"stage": i, "step": s, "finished": bool, "val": last metrics}."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    rank, world = rank_world()
+    model.to(device)
+    state = load_state(run_dir / STATE) if resume and (run_dir / STATE).exists() else None
+    start_stage = state["stage"] if state else 0
+    if state:
+        model.load_state_dict(state["model"])
+    net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
+    offset = sum(s.steps for s in stages[:start_stage])
+    last_val: dict = {}
+    for si in range(start_stage, len(stages)):
+        stage = stages[si]
+        loss_cfg = LossConfig(form=stage.loss)
+        optim = torch.optim.Adam(model.parameters(), lr=lr_at(stage.lr, 0), betas=(0.9, 0.999), eps=1e-8)
+        step = 0
+        if state and state["stage"] == si:
+            if state["optimizer"] is not None:
+                optim.load_state_dict(state["optimizer"])
+            torch.set_rng_state(state["torch_rng"])
+            step = state["step"]
+            state = None
+        ds = datasets(si, stage)
+        model.train()
+        for batch in _loader(ds, stage, cfg.seed, si, step, cfg.workers):
+            if cfg.stop_at is not None and offset + step >= cfg.stop_at:
+                break
+            lr = lr_at(stage.lr, step)
+            for g in optim.param_groups:
+                g["lr"] = lr
+            b = _to(batch, device)
+            preds = net(b["l1"], b["r1"], b["l2"], b["r2"])
+            target = targets(b["d1"], b["d2"], b["flow"])
+            mask = masks4(b["valid_d1"], b["valid_d2"], b["valid_flow"])
+            loss, logs = total_loss(model, preds, target, mask, loss_cfg)
+            optim.zero_grad(set_to_none=True)
+            loss.backward()
+            optim.step()
+            step += 1
+            logs.update(loss=float(loss), lr=lr)
+            if rank == 0:
+                if hooks.on_step and (step % cfg.log_every == 0 or step == stage.steps):
+                    hooks.on_step(si, step, logs)
+                if hooks.on_batch and step % max(cfg.log_every * 10, 1) == 0:
+                    hooks.on_batch(si, offset + step, b, [p.detach() for p in preds])
+                if cfg.ckpt_every and step % cfg.ckpt_every == 0 and step < stage.steps:
+                    save_state(run_dir / STATE, model, optim, si, step)
+                if hooks.validate and cfg.val_every and step % cfg.val_every == 0 and step < stage.steps:
+                    last_val = hooks.validate(model, si, step)
+                    model.train()
+        if step < stage.steps:  # stopped early (stop_at): checkpoint where we are and return
+            if rank == 0:
+                save_state(run_dir / STATE, model, optim, si, step)
+            _barrier()
+            return {"stage": si, "step": step, "finished": False, "val": last_val}
+        if rank == 0:
+            if hooks.validate:
+                last_val = hooks.validate(model, si, step)
+            if hooks.on_stage_end:
+                hooks.on_stage_end(model, si, stage)
+            # the next stage starts at step 0 with fresh Adam; record that this one is done
+            save_state(run_dir / STATE, model, None, si + 1, 0, {"done": [s.name for s in stages[: si + 1]]})
+        _barrier()
+        offset += stage.steps
+    return {"stage": len(stages), "step": 0, "finished": True, "val": last_val}
+
+
+def _barrier() -> None:
+    if dist.is_available() and dist.is_initialized():
+        dist.barrier()

@@ -1,0 +1,100 @@
+"""distill predict: a tiny KITTI tree -> submission PNGs that the codecs read back at the right size."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from manifests.kitti_png import read_disp_png, read_flow_png, write_disp_png, write_flow_png, write_image
+from students.checkpoint import save_checkpoint
+from students.dwarf import build_student
+
+W, H = 90, 40
+
+
+def _tree(root: Path, split_dir: str, frames, seqs=(0, 1), gt: bool = False) -> Path:
+    rng = np.random.default_rng(0)
+    d = root / split_dir
+    for s in seqs:
+        for f in frames:
+            for cam in ("image_2", "image_3"):
+                (d / cam).mkdir(parents=True, exist_ok=True)
+                write_image(d / cam / f"{s:06d}_{f:02d}.png", rng.integers(0, 256, (H, W, 3), dtype=np.uint8))
+        if gt:
+            for g in ("disp_occ_0", "disp_noc_0", "disp_occ_1", "disp_noc_1"):
+                (d / g).mkdir(parents=True, exist_ok=True)
+                write_disp_png(d / g / f"{s:06d}_10.png", np.full((H, W), 5.0, np.float32))
+            for g in ("flow_occ", "flow_noc"):
+                (d / g).mkdir(parents=True, exist_ok=True)
+                write_flow_png(d / g / f"{s:06d}_10.png", np.full((H, W, 2), 1.0, np.float32))
+    return root
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory) -> Path:
+    torch.manual_seed(0)
+    p = tmp_path_factory.mktemp("ck") / "tiny.pt"
+    return save_checkpoint(p, build_student("tiny"), provenance={"schedule": "test"})
+
+
+def test_predict_training_writes_readable_pngs(tmp_path, ckpt, cli):
+    root = _tree(tmp_path / "kitti", "data_scene_flow/training", (10, 11), gt=True)
+    out = tmp_path / "pred"
+    r = cli("predict", "--checkpoint", ckpt, "--root", root, "--split", "training", "--out", out, "--json")
+    assert r.code == 0, r.stderr
+    assert '"written": 2' in r.stdout
+    for s in (0, 1):
+        d0, v0 = read_disp_png(out / "disp_0" / f"{s:06d}_10.png")
+        d1, _ = read_disp_png(out / "disp_1" / f"{s:06d}_10.png")
+        fl, vf = read_flow_png(out / "flow" / f"{s:06d}_10.png")
+        assert d0.shape == (H, W) and d1.shape == (H, W) and fl.shape == (H, W, 2)
+        assert vf.all() and (d0[v0] > 0).all() and np.isfinite(fl).all()
+    # the values written are those of the model (within the PNG quantisation)
+    from distill.predict import _load_images
+    from distill.kitti import list_samples
+    from students.checkpoint import load_checkpoint
+
+    model, _ = load_checkpoint(ckpt)
+    s = list_samples(root, "training")[0]
+    x = [torch.from_numpy(im).permute(2, 0, 1)[None].float() / 255 for im in _load_images(s)]
+    ref = model.predict(*x)["flow"][0].permute(1, 2, 0).numpy()
+    fl, _ = read_flow_png(out / "flow" / "000000_10.png")
+    assert np.abs(fl - ref).max() <= 1 / 64 + 1e-4
+
+
+def test_predict_multiview_names_and_sequences(tmp_path, ckpt, cli):
+    root = _tree(tmp_path / "kitti", "data_scene_flow_multiview/testing", range(21), seqs=(0, 3))
+    out = tmp_path / "pred"
+    r = cli("predict", "--checkpoint", ckpt, "--root", root, "--split", "multiview-testing", "--sequences", "3",
+            "--out", out, "--precision", "bf16")
+    assert r.code == 0, r.stderr
+    names = sorted(p.name for p in (out / "flow").iterdir())
+    assert names == [f"000003_{t:02d}.png" for t in range(20)]
+    assert sorted(p.name for p in (out / "disp_1").iterdir()) == names
+
+
+def test_predict_errors(tmp_path, ckpt, cli):
+    root = _tree(tmp_path / "kitti", "data_scene_flow/testing", (10, 11), seqs=(0,))
+    r = cli("predict", "--checkpoint", tmp_path / "missing.pt", "--root", root, "--split", "testing", "--out", tmp_path)
+    assert r.code == 1 and "missing.pt" in r.stderr
+    r = cli("predict", "--checkpoint", ckpt, "--root", root, "--split", "testing", "--out", tmp_path / "o",
+            "--variant", "full")
+    assert r.code == 2 and "tiny" in r.stderr and "full" in r.stderr
+    r = cli("predict", "--checkpoint", ckpt, "--root", tmp_path / "nowhere", "--split", "testing", "--out", tmp_path)
+    assert r.code == 1 and "nowhere" in r.stderr
+    r = cli("predict", "--checkpoint", ckpt, "--root", root, "--split", "testing", "--out", tmp_path / "o",
+            "--precision", "fp8")
+    assert r.code == 2 and "precision" in r.stderr
+
+
+def test_student_info_cli(cli):
+    import json
+
+    r = cli("student", "info", "--variant", "baseline", "--size", "64x128", "--json")
+    assert r.code == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["params"] == 5_055_296 and d["flops_total"] > d["flops_counted"] > 0
+    assert cli("student", "info", "--size", "60x128").code == 2

@@ -1,0 +1,65 @@
+"""Correlation layers against a float64 loop reference, plus gradcheck, for every implementation."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from students.dwarf.corr import IMPLS, corr1d, corr2d, corr3d, correlation
+
+
+def _reference(a, b, rx, ry):
+    """Literal definition: out[(dy+ry)(2rx+1)+dx+rx, y, x] = mean_c a[c,y,x] b[c,y+dy,x+dx], 0 outside."""
+    n, c, h, w = a.shape
+    out = torch.zeros(n, (2 * rx + 1) * (2 * ry + 1), h, w, dtype=torch.float64)
+    for k, (dy, dx) in enumerate((dy, dx) for dy in range(-ry, ry + 1) for dx in range(-rx, rx + 1)):
+        for y in range(h):
+            for x in range(w):
+                if 0 <= y + dy < h and 0 <= x + dx < w:
+                    out[:, k, y, x] = (a[:, :, y, x] * b[:, :, y + dy, x + dx]).mean(1)
+    return out
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("rx,ry", [(4, 0), (4, 4), (2, 1)])
+def test_values_match_reference(impl, rx, ry):
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(2, 3, 5, 7, generator=g, dtype=torch.float64)
+    b = torch.randn(2, 3, 5, 7, generator=g, dtype=torch.float64)
+    torch.testing.assert_close(correlation(a, b, rx, ry, impl), _reference(a, b, rx, ry), rtol=1e-12, atol=1e-12)
+
+
+def test_channel_layout_dy_outer():
+    # b = a shifted right by 2 px and down by 1: the peak is at dy=+1, dx=+2 -> index (1+4)*9 + (2+4) = 51.
+    a = torch.randn(1, 8, 12, 12, dtype=torch.float64)
+    b = torch.zeros_like(a)
+    b[:, :, 1:, 2:] = a[:, :, :-1, :-2]
+    out = corr2d(a, b)
+    assert out[0, :, 5, 5].argmax().item() == 51
+    assert corr1d(a, torch.roll(a, -3, -1))[0, :, 4, 4].argmax().item() == 4 - 3
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_gradcheck(impl):
+    g = torch.Generator().manual_seed(1)
+    a = torch.randn(1, 2, 4, 5, generator=g, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(1, 2, 4, 5, generator=g, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda x, y: correlation(x, y, 2, 1, impl), (a, b))
+
+
+@pytest.mark.parametrize("rz", [0, 1, 2])
+def test_corr3d_depth_shift(rz):
+    g = torch.Generator().manual_seed(2)
+    c1 = torch.randn(1, 9, 6, 6, generator=g, dtype=torch.float64, requires_grad=True)
+    c2 = torch.randn(1, 9, 6, 6, generator=g, dtype=torch.float64, requires_grad=True)
+    out = corr3d(c1, c2, radius=2, rz=rz)
+    assert out.shape == (1, 25 * (2 * rz + 1), 6, 6)
+    for i, h in enumerate(range(-rz, rz + 1)):
+        shifted = torch.zeros_like(c2)
+        for d in range(9):  # channel d of c1 meets channel d+h of c2, zero fill, mean over all 9
+            if 0 <= d + h < 9:
+                shifted[:, d] = c2[:, d + h]
+        torch.testing.assert_close(out[:, 25 * i : 25 * (i + 1)], _reference(c1, shifted, 2, 2))
+    assert torch.autograd.gradcheck(lambda x, y: corr3d(x, y, radius=1, rz=rz), (c1[:, :, :3, :4], c2[:, :, :3, :4]))
+    with pytest.raises(ValueError):
+        corr3d(c1, c2, rz=-1)

@@ -1,0 +1,113 @@
+"""DWARF: exact parameter counts, output pyramid, gradients, unit conversions, predict padding."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from manifests.errors import ConfigError
+from students.dwarf import VARIANTS, build_student, from_model_units, resize_bilinear_tf1, to_model_units
+from students.dwarf.info import student_info
+
+torch.set_num_threads(1)
+
+PARAMS = {"full": 19_618_196, "dense-3dcorr": 15_869_008, "dense": 13_500_892, "baseline": 5_055_296}
+
+
+@pytest.mark.parametrize("variant", sorted(PARAMS))
+def test_exact_parameter_counts(variant):
+    assert sum(p.numel() for p in build_student(variant).parameters()) == PARAMS[variant]
+
+
+def test_per_level_counts_of_full_match_spec():
+    d = student_info("full", (64, 64))
+    parts = d["params_by_part"]
+    assert parts["encoder"] == 1_665_804 and parts["level6"] == 2_436_668 and parts["level5"] == 3_233_628
+    assert parts["level2"] + parts["refine"] == 6_377_400 and parts["refine"] == 3_749_188
+    assert d["flops_correlation"] > 0 and d["flops_total"] == d["flops_counted"] + d["flops_correlation"]
+
+
+def test_rz1_width():
+    # specs/dwarf.md §1.5: r_z = 1 gives a 243-channel 3D volume and 24.91 M parameters.
+    m = build_student("full", rz=1)
+    assert m.corr_channels == 9 + 9 + 243 + 81
+    assert round(sum(p.numel() for p in m.parameters()) / 1e6, 2) == 24.91
+
+
+@pytest.mark.parametrize("variant", ["tiny", "baseline"])
+def test_forward_pyramid_and_gradients(variant):
+    torch.manual_seed(0)
+    m = build_student(variant)
+    imgs = [torch.rand(1, 3, 64, 128) for _ in range(4)]
+    outs = m(*imgs)
+    assert [tuple(o.shape) for o in outs] == [(1, 4, 64 >> k, 128 >> k) for k in (2, 3, 4, 5, 6)]
+    assert all(torch.isfinite(o).all() for o in outs)
+    sum(o.square().mean() for o in outs).backward()
+    missing = [n for n, p in m.named_parameters() if p.grad is None or not torch.isfinite(p.grad).all()]
+    assert missing == []
+    assert sum(p.grad.abs().sum() for p in m.parameters()) > 0
+
+
+def test_forward_rejects_bad_size():
+    with pytest.raises(ValueError, match="divisible by 64"):
+        build_student("tiny")(*[torch.rand(1, 3, 60, 128)] * 4)
+
+
+def test_unknown_variant_and_field():
+    with pytest.raises(ConfigError, match="unknown DWARF variant"):
+        build_student("huge")
+    with pytest.raises(ConfigError, match="unknown DWARF config fields"):
+        build_student("tiny", widht=3)
+    assert set(VARIANTS) == {"full", "dense-3dcorr", "dense", "baseline", "tiny"}
+
+
+def test_model_units_round_trip():
+    g = torch.Generator().manual_seed(3)
+    d1, d2 = torch.rand(2, 1, 8, 16, generator=g) * 50, torch.rand(2, 1, 8, 16, generator=g) * 50
+    flow = torch.randn(2, 2, 8, 16, generator=g) * 30
+    t = to_model_units(d1, d2, flow)
+    assert t.shape == (2, 4, 8, 16)
+    assert (t[:, :2] <= 0).all()  # DWARF predicts negative disparities
+    torch.testing.assert_close(t[:, 2:], flow / 20)
+    back = from_model_units(t)
+    torch.testing.assert_close(back["d1"], d1)
+    torch.testing.assert_close(back["d2"], d2)
+    torch.testing.assert_close(back["flow"], flow)
+    up = from_model_units(t, (32, 64))
+    assert up["flow"].shape == (2, 2, 32, 64)
+    # values are not rescaled by the resize (they are full-resolution px already); legacy mapping: dst 4i <- src i
+    torch.testing.assert_close(up["d1"][..., ::4, ::4], d1)
+
+
+def test_resize_bilinear_tf1_legacy_mapping():
+    x = torch.arange(4.0).view(1, 1, 1, 4)
+    out = resize_bilinear_tf1(x, (1, 8))
+    # src = dst * 0.5: 0, .5, 1, 1.5, 2, 2.5, 3, 3 (clamped at the last pixel)
+    torch.testing.assert_close(out.flatten(), torch.tensor([0, 0.5, 1, 1.5, 2, 2.5, 3, 3.0]))
+
+
+def test_predict_pads_and_crops():
+    torch.manual_seed(0)
+    m = build_student("tiny").eval()
+    imgs = [torch.rand(1, 3, 50, 100) for _ in range(4)]
+    out = m.predict(*imgs)
+    assert out["d1"].shape == (1, 1, 50, 100) and out["d2"].shape == (1, 1, 50, 100)
+    assert out["flow"].shape == (1, 2, 50, 100)
+    assert (out["d1"] >= 0).all() and torch.isfinite(out["flow"]).all()
+    # equals the manual path: reflect pad 7/7 rows, 14/14 cols, forward, x20, negate, crop
+    pad = [torch.nn.functional.pad(x, (14, 14, 7, 7), mode="reflect") for x in imgs]
+    with torch.no_grad():
+        ref = from_model_units(m(*pad)[0], (64, 128))
+    torch.testing.assert_close(out["flow"], ref["flow"][..., 7:57, 14:114])
+    torch.testing.assert_close(out["d1"], ref["d1"][..., 7:57, 14:114].clamp_min(0))
+
+
+def test_warp_quirks():
+    from students.dwarf.warp import warp_backward, warp_horizontal
+
+    f = torch.arange(20.0).view(1, 1, 4, 5)
+    w = warp_horizontal(f, torch.full((1, 1, 4, 5), -1.0))  # sample x - 1
+    assert (w[0, 0, :3, 1:4] == f[0, 0, :3, 0:3]).all()
+    assert (w[0, 0, :, 0] == 0).all() and (w[0, 0, 3] == 0).all()  # out of range and last row -> 0
+    b = warp_backward(f, torch.full((1, 2, 4, 5), 10.0))  # far outside -> border replicate
+    assert (b == f[0, 0, 3, 4]).all()

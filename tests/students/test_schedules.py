@@ -1,0 +1,55 @@
+import pytest
+
+from manifests.errors import ConfigError
+from students.schedules import LRSchedule, halvings, lr_at, shifted
+from students.stages import ScheduleConfig, build_schedule
+
+
+def test_piecewise_constant_as_tf():
+    s = halvings(3e-5, (25_000, 35_000, 45_000))
+    assert lr_at(s, 0) == 3e-5
+    assert lr_at(s, 25_000) == 3e-5  # TF: global_step > boundary
+    assert lr_at(s, 25_001) == 1.5e-5
+    assert lr_at(s, 49_999) == 3e-5 / 8
+
+
+def test_shifted_continues_the_global_schedule():
+    s = halvings(1.0, (3, 7, 9))
+    for k in range(12):
+        t = shifted(s, k)
+        assert [lr_at(t, i) for i in range(20)] == [lr_at(s, i + k) for i in range(20)]
+
+
+def test_bad_schedule_refused():
+    with pytest.raises(ConfigError):
+        LRSchedule((5,), (1.0,))
+    with pytest.raises(ConfigError):
+        build_schedule("px", "ablation", ScheduleConfig(crop=(900, 320)))
+    with pytest.raises(ConfigError):
+        build_schedule("nope")
+
+
+def test_ablation_px_then_gt_is_40k_plus_10k_of_one_schedule():
+    px, gt = build_schedule("px-then-gt", "ablation")
+    assert (px.steps, gt.steps, px.batch, px.augment.crop) == (40_000, 10_000, 4, (896, 320))
+    assert (px.selection.labels, px.selection.split, gt.selection.labels) == ("proxy", "multiview", "gt")
+    assert lr_at(px.lr, 30_000) == 1.5e-5
+    assert lr_at(gt.lr, 0) == 3e-5 / 4  # global step 40k
+    assert lr_at(gt.lr, 5_001) == 3e-5 / 8  # global step 45,001
+
+
+def test_paper_and_options_for_the_second_stage_lr():
+    px, gt = build_schedule("px-then-gt", "paper")
+    assert (px.steps, gt.steps) == (50_000, 5_000)
+    assert lr_at(px.lr, 49_999) == 3e-5 / 4
+    assert lr_at(gt.lr, 0) == pytest.approx(3e-5 / 16)  # ×0.25 of the last value (documented default)
+    _, gt2 = build_schedule("px-then-gt", "paper", ScheduleConfig(stage2_lr="restart"))
+    assert lr_at(gt2.lr, 0) == 3e-5
+
+
+def test_one_stage_schedules_and_ft3d():
+    (mix,) = build_schedule("px+gt")
+    assert mix.selection.replace_pair_with_gt == 10 and mix.steps == 50_000
+    (ft,) = build_schedule("ft3d", "paper")
+    assert ft.steps == 1_200_000 and ft.augment.crop == (768, 384) and ft.loss == "ft3d"
+    assert lr_at(ft.lr, 400_001) == 5e-5 and lr_at(ft.lr, 1_000_001) == 1e-4 / 16

@@ -1,0 +1,92 @@
+import numpy as np
+import pytest
+import torch
+
+from students.data import StepSampler, TrainDataset
+from students.stages import ScheduleConfig, build_schedule
+from students.trainer import LoopConfig, train
+from tests.students._fake import WarpedTexture
+
+STAGES = build_schedule("px-then-gt", "smoke", ScheduleConfig(steps=3, gt_steps=2, batch=2, crop=(128, 64),
+                                                              pad_to=(128, 64)))
+
+
+def _ds(si, stage):
+    return TrainDataset(WarpedTexture(5, seed=si), stage.augment, seed=3, salt=si)
+
+
+def _model():
+    from students.dwarf import build_student
+
+    torch.manual_seed(0)
+    return build_student("tiny")
+
+
+def test_sampler_is_a_function_of_step_and_shards_ranks():
+    full = StepSampler(7, 4, 5, seed=1)
+    assert [k for k in full] == [full.keys(s) for s in range(5)]
+    assert list(StepSampler(7, 4, 5, seed=1, start_step=3)) == [full.keys(3), full.keys(4)]
+    r0, r1 = StepSampler(7, 2, 5, seed=1, rank=0, world=2), StepSampler(7, 2, 5, seed=1, rank=1, world=2)
+    for s in range(5):
+        assert r0.keys(s) + r1.keys(s) == full.keys(s)
+    firsts = [k[0] for s in range(7) for k in StepSampler(7, 1, 7, seed=1).keys(s)]
+    assert sorted(firsts) == list(range(7))  # one epoch visits every sample once
+
+
+def test_dataset_item_is_deterministic_per_key():
+    ds = _ds(0, STAGES[0])
+    a, b = ds[(1, 0, 5)], ds[(1, 0, 5)]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert a["l1"].shape == (3, 64, 128) and a["d1"].shape == (1, 64, 128) and a["valid_flow"].dtype == torch.bool
+
+
+def test_resume_after_a_stop_gives_identical_weights(tmp_path):
+    cfg = LoopConfig(seed=3, workers=0, ckpt_every=0)
+    m1 = _model()
+    r = train(m1, STAGES, _ds, tmp_path / "a", cfg)
+    assert r["finished"]
+    for stop in (2, 4):  # inside stage 0, then inside stage 1
+        m2 = _model()
+        run = tmp_path / f"b{stop}"
+        assert not train(m2, STAGES, _ds, run, LoopConfig(seed=3, workers=0, ckpt_every=0, stop_at=stop))["finished"]
+        m3 = _model()  # a fresh process: new model, state from disk
+        assert train(m3, STAGES, _ds, run, cfg, resume=True)["finished"]
+        for (k, p), q in zip(m1.state_dict().items(), m3.state_dict().values(), strict=True):
+            assert torch.equal(p, q), k
+    assert not torch.equal(m1.state_dict()["encoder.convs.0.0.weight"] if "encoder.convs.0.0.weight" in
+                           m1.state_dict() else next(iter(m1.state_dict().values())),
+                           next(iter(_model().state_dict().values())))
+
+
+@pytest.mark.slow
+def test_sanity_tiny_model_learns(tmp_path):
+    """The tiny DWARF on warped textures: validation EPE of D1 and flow falls by a clear margin."""
+    from tests.conftest import FULL
+
+    torch.set_num_threads(2)
+    steps = 300 if FULL else 60
+    stages = build_schedule("gt", "smoke", ScheduleConfig(steps=steps, batch=4, crop=(128, 64), pad_to=(128, 64),
+                                                           lr0=1e-3))
+    src = WarpedTexture(16, seed=0)
+    val = WarpedTexture(4, seed=99)
+
+    def epe(model):
+        model.eval()
+        errs = []
+        with torch.no_grad():
+            for i in range(len(val)):
+                imgs, lab = val.load(i)
+                t = [torch.from_numpy(imgs[k]).permute(2, 0, 1)[None].float() / 255 for k in ("l1", "r1", "l2", "r2")]
+                out = model.predict(*t)
+                c = (slice(8, -8), slice(16, -16))  # away from the reflect-padded borders of the warps
+                errs.append([float(np.abs(out["d1"][0, 0].numpy() - lab.d1)[c].mean()),
+                             float(np.linalg.norm(out["flow"][0].permute(1, 2, 0).numpy() - lab.flow, axis=-1)[c].mean())])
+        return np.mean(errs, axis=0)
+
+    model = _model()
+    before = epe(model)
+    train(model, stages, lambda si, st: TrainDataset(src, st.augment, 0, si), tmp_path, LoopConfig(workers=0,
+                                                                                                   ckpt_every=0))
+    after = epe(model)
+    print("EPE before", before, "after", after)
+    assert after[0] < 0.5 * before[0] and after[1] < 0.7 * before[1]
