@@ -89,7 +89,7 @@ def _grey(rng, lo, hi, tint=0.04):
 def make_scene(rng: np.random.Generator, frames: int) -> Scene:
     """Draw a street scene for ``frames`` frames from ``rng`` (deterministic for a seeded generator)."""
     ego = EgoMotion(
-        speed=rng.uniform(0.6, 1.3),
+        speed=rng.uniform(0.4, 1.0),  # m/frame at 10 Hz: 14–36 km/h, KITTI-like city driving
         yaw_rate=rng.uniform(-0.006, 0.006),
         pitch_amp=rng.uniform(0.0, 0.004),
         pitch_phase=rng.uniform(0, 2 * np.pi),
@@ -135,16 +135,17 @@ def make_scene(rng: np.random.Generator, frames: int) -> Scene:
                skip=((1, 1), (1, -1), (2, 1)))
     # Poles at the kerbs: thin occluders.
     for _ in range(int(rng.integers(3, 8))):
-        x = (left_edge - 0.6) if rng.random() < 0.5 else (right_edge + 0.6)
+        # at the building side of the sidewalk: passing a pole at 2 m would flow by > 200 px per frame
+        x = (left_edge - walk_l + 0.4) if rng.random() < 0.5 else (right_edge + walk_r - 0.4)
         hgt = rng.uniform(3.0, 6.0)
         sc.add_box(0, (x, ROAD_Y - hgt / 2, rng.uniform(8.0, z_end - 5.0)), (0.12, hgt / 2, 0.12),
                    _grey(rng, 0.3, 0.5), dict(kind="noise", texel=0.02, amp=0.15, seed=int(rng.integers(2**31))),
                    skip=((1, 1), (1, -1)))
-    _add_movers(sc, rng, lane, right_edge, travel, frames)
+    _add_movers(sc, rng, lane, right_edge, walk_r, travel, frames)
     return sc
 
 
-def _add_movers(sc: Scene, rng, lane: float, right_edge: float, travel: float, frames: int) -> None:
+def _add_movers(sc: Scene, rng, lane: float, right_edge: float, walk: float, travel: float, frames: int) -> None:
     """4–7 moving boxes: a platoon ahead, oncoming cars (they pass and leave the frame), a crossing car,
     a pedestrian on the sidewalk. Speeds in m/frame (KITTI: 10 Hz)."""
     v_ego = sc.ego.speed
@@ -173,7 +174,7 @@ def _add_movers(sc: Scene, rng, lane: float, right_edge: float, travel: float, f
             vel, yaw = (s * speed, 0.0, 0.0), s * np.pi / 2
         else:  # pedestrian walking along the right sidewalk
             half = (0.3, 0.87, 0.25)
-            p0 = (right_edge + rng.uniform(0.8, 1.6), 0.0, rng.uniform(8.0, 25.0) + travel * 0.3)
+            p0 = (right_edge + walk * rng.uniform(0.6, 0.9), 0.0, rng.uniform(8.0, 25.0) + travel * 0.5)
             vel, yaw = (0.0, 0.0, rng.choice([-1.0, 1.0]) * rng.uniform(0.1, 0.15)), 0.0
         p0 = (p0[0], ROAD_Y - half[1], p0[2])
         sc.motions.append(Motion(p0, vel, yaw, drift))
