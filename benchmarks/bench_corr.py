@@ -52,11 +52,11 @@ def _peak_mem(fn, a, b) -> int:
     with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
         _fwd_bwd(fn, a, b)
     cur = peak = 0
-    for ev in sorted(prof.events(), key=lambda e: e.time_range.start):
-        cur += ev.cpu_memory_usage if ev.cpu_memory_usage else 0
+    mem = [e for e in prof.events() if e.name == "[memory]"]  # one event per allocation (+) / free (−)
+    for ev in sorted(mem, key=lambda e: e.time_range.start):
+        cur += ev.cpu_memory_usage
         peak = max(peak, cur)
-    # allocations are reported on the op that made them, with nested ops repeating them: use self usage
-    return int(sum(max(e.self_cpu_memory_usage, 0) for e in prof.key_averages()))
+    return int(peak)
 
 
 def main() -> None:
@@ -67,13 +67,12 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    impls = {name: (lambda a, b, r=None, n=name: correlation(a, b, *r, n)) for name in IMPLS}
     results = {}
     for case, (c, h, w, rx, ry) in CASES.items():
         a = torch.randn(1, c, h, w, requires_grad=True)
         b = torch.randn(1, c, h, w, requires_grad=True)
         row = {}
-        fns = {n: (lambda x, y, n=n: correlation(x, y, rx, ry, n)) for n in impls}
+        fns = {n: (lambda x, y, n=n: correlation(x, y, rx, ry, n)) for n in IMPLS}
         if args.compile:
             t0 = time.perf_counter()
             try:

@@ -13,9 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 import cv2
+import numpy as np
 
 from distill.synth.renderer import SKY, View, lut
 from distill.synth.rig import Rig

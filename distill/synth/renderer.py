@@ -28,8 +28,8 @@ SKY = 255  # face index of "no surface": faces are uint8 so that per-face tables
 @dataclass
 class View:
     """One rendered view. image H×W×3 uint8 RGB; w H×W float32 inverse depth 1/Z in 1/m (0 = sky);
-    face H×W uint8 face index (SKY = 255; a scene has < 255 faces); plane (Nf, 3) float64: w = plane·(X, Y, 1) for every face's
-    plane in this camera (back faces included, used for the visibility tests)."""
+    face H×W uint8 face index (SKY = 255; a scene has < 255 faces); plane (Nf, 3) float64:
+    w = plane·(X, Y, 1) for every face's plane in this camera (back faces included: visibility tests)."""
 
     image: np.ndarray
     w: np.ndarray

@@ -17,7 +17,7 @@ from manifests import kitti_png
 from tests.conftest import KITTI_A
 
 cv2.setNumThreads(1)
-TREE_CFG = SynthConfig(sequences=2, width=320, height=96, frames=12, seed=5)
+TREE_CFG = SynthConfig(sequences=2, width=320, height=96, frames=21, seed=5)  # discovery wants 21 frames
 
 
 def _pair(cfg: SynthConfig, seq: int = 0, t: int = 10):
@@ -73,22 +73,21 @@ def test_occ_minus_noc_is_out_of_image_or_occluded(clean):
     h, w = g.d1.shape
     xs, ys = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     u, v = g.flow[..., 0], g.flow[..., 1]
-    with np.errstate(divide="ignore"):
-        z1 = 1.0 / l1.w
-        z2 = s.rig.fx * s.rig.baseline / np.maximum(g.d2, 1e-6)
-    cases = (("D1", r1, xs - g.d1, ys, z1, g.noc_d1, g.occ),
-             ("F1", l2, xs + u, ys + v, z2, g.noc_flow, g.occ),
-             ("D2", r2, xs + u - g.d2, ys + v, z2, g.noc_d2, g.noc_flow))
+    cases = (("D1", r1, xs - g.d1, ys, g.noc_d1, g.occ),
+             ("F1", l2, xs + u, ys + v, g.noc_flow, g.occ),
+             ("D2", r2, xs + u - g.d2, ys + v, g.noc_d2, g.noc_flow))
     assert not (g.occ & (l1.face == 255)).any()  # sky has no GT
-    for name, view, xt, yt, z, noc, base in cases:
+    for name, view, xt, yt, noc, base in cases:
         assert not (noc & ~g.occ).any(), name
         outside = (xt < 0) | (xt > w - 1) | (yt < 0) | (yt > h - 1)
         xi = np.clip(np.rint(xt), 0, w - 1).astype(int)
         yi = np.clip(np.rint(yt), 0, h - 1).astype(int)
         other = view.face[yi, xi] != l1.face
-        with np.errstate(divide="ignore"):
-            z_there = 1.0 / view.w[yi, xi]
-        in_front = other & (z_there < 0.99 * z)  # independently of gt.py: something clearly closer is there
+        # the point's own plane at that pixel (renderer's plane table) vs what the camera sees there
+        big_x, big_y = s.rig.rays()
+        pl = np.vstack([view.plane, np.zeros((1, 3))])[np.minimum(l1.face, len(view.plane))]
+        w_own = pl[..., 0] * big_x[xi] + pl[..., 1] * big_y[yi] + pl[..., 2]
+        in_front = other & (view.w[yi, xi] > 1.01 * w_own)  # something clearly closer is there
         lost = base & ~noc
         assert lost.sum() > 0, name
         assert not (noc & outside).any() and not (noc & in_front).any(), name
@@ -113,7 +112,7 @@ def test_tree_files_round_trip(tree):
         for cam in ("image_2", "image_3"):
             assert (train / cam / f"000001_{t}.png").read_bytes() == (mv / cam / f"000001_{t}.png").read_bytes()
     assert sorted(p.name for p in (side / "flow_occ").iterdir()) == [f"{i:06d}_{t:02d}.png" for i in (0, 1)
-                                                                      for t in range(11)]
+                                                                      for t in range(20)]
     for folder, t, keep in ((train, 10, lidar_mask(frames[10].gt, TREE_CFG)), (side, 4, None)):
         for name, (_, arr, valid) in gt_maps(frames[t].gt, keep).items():
             path = folder / name / f"000001_{t:02d}.png"
@@ -138,7 +137,7 @@ def test_discovery_lists_the_tree_without_problems(tree):
     assert not d.problems
     assert [(s.seq, s.t) for s in d.splits["training"]] == [(0, 10), (1, 10)]
     mv = d.splits["multiview"]
-    assert len(mv) == 2 * 11 and all(not s.problems and s.size == (320, 96) for s in mv)
+    assert len(mv) == 2 * 20 and all(not s.problems and s.size == (320, 96) for s in mv)
     assert all(set(s.gt) == set(GT_FOLDERS) for s in mv + d.splits["training"])
 
 
