@@ -72,11 +72,11 @@ def main() -> None:
         a = torch.randn(1, c, h, w, requires_grad=True)
         b = torch.randn(1, c, h, w, requires_grad=True)
         row = {}
-        fns = {n: (lambda x, y, n=n: correlation(x, y, rx, ry, n)) for n in IMPLS}
+        fns = {n: (lambda x, y, n=n, r=(rx, ry): correlation(x, y, *r, n)) for n in IMPLS}
         if args.compile:
             t0 = time.perf_counter()
             try:
-                comp = torch.compile(lambda x, y: correlation(x, y, rx, ry, "naive"))
+                comp = torch.compile(lambda x, y, r=(rx, ry): correlation(x, y, *r, "naive"))
                 _fwd_bwd(comp, a, b)
                 fns["naive+compile"] = comp
                 row["naive+compile_compile_s"] = round(time.perf_counter() - t0, 1)

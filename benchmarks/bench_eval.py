@@ -69,9 +69,9 @@ def main() -> None:
         t0 = time.perf_counter()
         gt, pred = build(Path(tmp), args.images)
         t_build = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = evaluate_dirs(gt, pred, workers=args.workers)
-        seconds = time.perf_counter() - t0
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     d, v = read_disp_png(SAMPLES / "training/disp_occ_0/000002_10.png")
     t0 = time.perf_counter()
     for _ in range(20):
@@ -83,6 +83,8 @@ def main() -> None:
         "size": [int(d.shape[1]), int(d.shape[0])],
         "seconds": round(seconds, 2),
         "ms_per_image": round(seconds / args.images * 1000, 1),
+        "cpu_seconds": round(cpu, 2),  # all threads; a load-independent figure on a shared machine
+        "load_avg_1min": round(os.getloadavg()[0], 2),
         "target_seconds": 60,
         "within_target": seconds <= 60 * args.images / 200,
         "workers": args.workers or min(4, os.cpu_count() or 1),

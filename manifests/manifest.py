@@ -27,6 +27,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from manifests.errors import DataError
+from manifests.faults import fault_point
 
 SCHEMA_VERSION = 1
 _META_KEY = b"distill_schema_version"
@@ -75,6 +76,7 @@ def _write_table(table: pa.Table, path: Path) -> None:
             pq.write_table(table, fh, compression="zstd")
             fh.flush()
             os.fsync(fh.fileno())
+        fault_point("parquet-write")
         os.replace(tmp, path)
     finally:
         if tmp.exists():
@@ -162,6 +164,7 @@ class Manifest:
             inside(self.root, shard["shard"])
             _write_table(pa.Table.from_pylist([{**shard, "committed_at": now}], schema=SHARD_SCHEMA),
                          self.frag_dir / f"{tag}.shards.parquet")
+        fault_point("commit")
         table = pa.Table.from_pylist([{**r, "committed_at": now} for r in rows], schema=SAMPLE_SCHEMA)
         _write_table(table, self.frag_dir / f"{tag}.samples.parquet")
 
@@ -179,9 +182,11 @@ class Manifest:
         self.dir.mkdir(parents=True, exist_ok=True)
         _write_table(samples, self.dir / f"samples-{gen}.parquet")
         _write_table(shards, self.dir / f"shards-{gen}.parquet")
+        fault_point("compact")
         tmp = self.dir / f".CURRENT.tmp-{uuid.uuid4().hex[:8]}"
         tmp.write_text(json.dumps({"schema_version": SCHEMA_VERSION, "generation": gen}))
         os.replace(tmp, self.dir / "CURRENT")
+        fault_point("compact-current")
         for p in frags:
             p.unlink(missing_ok=True)
         if old is not None:

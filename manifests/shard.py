@@ -26,6 +26,7 @@ import numpy as np
 
 from manifests.codec import DEFAULT_FILTERS, Filters, Quant, dequantize, quant_for, quantize
 from manifests.errors import DataError
+from manifests.faults import fault_point
 from manifests.labels import Labels
 
 SHARD_FORMAT = "distill-shard"
@@ -93,11 +94,13 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
                 for key, img in (entry.images or {}).items():
                     g.create_dataset(f"img_{key}", data=np.ascontiguousarray(img, dtype=np.uint8),
                                      chunks=img.shape, **kw)
+                fault_point("shard-write")
             f.flush()
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
         _fsync_dir(path.parent)
+        fault_point("shard-renamed")
     finally:
         if tmp.exists():
             tmp.unlink()

@@ -62,3 +62,7 @@ def sceneflow_samples() -> Path:
     if not SCENEFLOW.is_dir():
         pytest.skip(f"FlyingThings3D samples not found at {SCENEFLOW}")
     return SCENEFLOW
+
+
+# The reliability suite's figures (kills survived, inputs tried, flips detected), printed at the end of the run.
+pytest_plugins = ["tests.reliability.figures"]

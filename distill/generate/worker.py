@@ -19,6 +19,7 @@ import numpy as np
 
 from distill.generate.plan import GT_SOURCE, SampleTask, ShardTask
 from manifests.codec import quant_for
+from manifests.faults import fault_point
 from manifests.gt import read_gt_labels
 from manifests.kitti_png import read_image
 from manifests.labels import Labels
@@ -137,6 +138,7 @@ def run_shard(task: ShardTask) -> TaskResult:
             batch = items[i:i + task.batch_size]
             t0 = time.perf_counter()
             out = _label_batch(teacher, batch)
+            fault_point("teacher")
             dt = (time.perf_counter() - t0) / len(batch)
             for (s, imgs), lab in zip(batch, out, strict=True):
                 try:

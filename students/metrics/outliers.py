@@ -91,16 +91,16 @@ class EpeSum:
 
 
 def _disp_pred(pair: Pair) -> tuple[np.ndarray, np.ndarray]:
-    values = as_numpy(pair[0]).astype(np.float32)
-    valid = as_numpy(pair[1]).astype(bool) if pair[1] is not None else np.ones(values.shape, bool)
+    values = as_numpy(pair[0]).astype(np.float32, copy=False)
+    valid = as_numpy(pair[1]).astype(bool, copy=False) if pair[1] is not None else np.ones(values.shape, bool)
     # The devkit's isValid is d >= 0 (invalid is stored as −1); NaN never counts as an estimate.
     valid = valid & np.isfinite(values) & (values >= 0)
     return values, valid
 
 
 def _flow_pred(pair: Pair) -> tuple[np.ndarray, np.ndarray]:
-    values = as_numpy(pair[0]).astype(np.float32)
-    valid = as_numpy(pair[1]).astype(bool) if pair[1] is not None else np.ones(values.shape[:2], bool)
+    values = as_numpy(pair[0]).astype(np.float32, copy=False)
+    valid = as_numpy(pair[1]).astype(bool, copy=False) if pair[1] is not None else np.ones(values.shape[:2], bool)
     return values, valid & np.isfinite(values).all(axis=-1)
 
 
@@ -117,7 +117,7 @@ def evaluate_sample_detailed(
     Only pixels valid in some GT map can count, so everything after the interpolation's row scans runs
     on those pixels alone (about a fifth of a KITTI image), gathered once by flat index.
     """
-    gt_np = {k: (as_numpy(v[0]), as_numpy(v[1]).astype(bool)) for k, v in gt.items()}
+    gt_np = {k: (as_numpy(v[0]), as_numpy(v[1]).astype(bool, copy=False)) for k, v in gt.items()}
     if not gt_np:
         raise ValueError("no GT maps given")
     shape = next(iter(gt_np.values()))[1].shape

@@ -1,0 +1,151 @@
+"""DWARF forward latency, FLOPs and achieved FLOP/s vs this machine's matmul throughput; bf16 error vs fp32.
+
+    .venv/bin/python benchmarks/bench_student.py [--variants full,baseline] [--size 384x1280] [--reps 3]
+        [--threads N] [--no-channels-last] [--compare-layouts] [--device cuda [--compile] [--cuda-graphs]]
+
+Per variant: batch 1, torch.inference_mode, fp32 and bf16 autocast (fp16 too on CUDA), min/median latency,
+FLOPs (students.dwarf.info: FlopCounterMode convs + analytic correlations), achieved FLOP/s and its ratio to a
+large torch.matmul measured here in the same dtype, and the relative error ||bf16 − fp32|| / ||fp32|| of the
+refined level-2 output. Prints one JSON object with benchmarks._machine.machine().
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks._machine import machine  # noqa: E402
+from students.dwarf import build_student  # noqa: E402
+from students.dwarf.info import student_info  # noqa: E402
+
+DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def matmul_flops(dtype: torch.dtype, device: str, n: int = 4096, reps: int = 5) -> float:
+    """FLOP/s of an n×n @ n×n matmul (best of reps)."""
+    a = torch.randn(n, n, device=device).to(dtype)
+    b = torch.randn(n, n, device=device).to(dtype)
+    torch.matmul(a, b)
+    _sync(device)
+    best = float("inf")
+    for _ in range(reps):
+        t = time.perf_counter()
+        torch.matmul(a, b)
+        _sync(device)
+        best = min(best, time.perf_counter() - t)
+    return 2 * n**3 / best
+
+
+def _runner(model, imgs, precision: str, device: str, compile_: bool, graphs: bool):
+    """A zero-argument callable returning the level-2 output (fp32)."""
+    kind = "cuda" if device.startswith("cuda") else "cpu"
+
+    def fwd(*x):
+        if precision == "fp32":
+            return model(*x)[0]
+        with torch.autocast(kind, dtype=DTYPES[precision]):
+            return model(*x)[0]
+
+    fn = torch.compile(fwd, mode="max-autotune-no-cudagraphs") if compile_ else fwd
+    if graphs and kind == "cuda":
+        s = torch.cuda.Stream()
+        s.wait_stream(torch.cuda.current_stream())
+        with torch.cuda.stream(s):
+            for _ in range(3):
+                fn(*imgs)
+        torch.cuda.current_stream().wait_stream(s)
+        g = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(g):
+            static_out = fn(*imgs)
+
+        def replay():
+            g.replay()
+            return static_out
+
+        return replay
+    return lambda: fn(*imgs)
+
+
+def bench_variant(variant, size, precisions, reps, device, channels_last, compile_, graphs, mm) -> dict:
+    torch.manual_seed(0)
+    model = build_student(variant).eval().to(device)
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+    model = model.to(memory_format=fmt)
+    g = torch.Generator().manual_seed(1)
+    imgs = [torch.rand(1, 3, *size, generator=g).to(device).contiguous(memory_format=fmt) for _ in range(4)]
+    info = student_info(variant, size)
+    flops = info["flops_total"]
+    row = {"params": info["params"], "flops": flops, "flops_counted": info["flops_counted"]}
+    ref = None
+    with torch.inference_mode():
+        for prec in precisions:
+            t0 = time.perf_counter()
+            run = _runner(model, imgs, prec, device, compile_, graphs)
+            out = run().float().clone()  # warm-up (and compile / capture)
+            _sync(device)
+            setup = time.perf_counter() - t0
+            ts = []
+            for _ in range(reps):
+                t = time.perf_counter()
+                run()
+                _sync(device)
+                ts.append(time.perf_counter() - t)
+            best, med = min(ts), sorted(ts)[len(ts) // 2]
+            r = {"latency_s_min": round(best, 5), "latency_s_median": round(med, 5), "warmup_s": round(setup, 2),
+                 "achieved_flops": round(flops / best), "fraction_of_matmul": round(flops / best / mm[prec], 3)}
+            if ref is None:
+                ref = out
+            else:
+                r["rel_err_vs_fp32"] = float((out - ref).norm() / ref.norm())
+                r["speedup_vs_fp32"] = round(row["fp32"]["latency_s_min"] / best, 2)
+            row[prec] = r
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--variants", default="full,dense-3dcorr,dense,baseline,tiny")
+    ap.add_argument("--size", default="384x1280")
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0 = leave torch's default)")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--no-channels-last", action="store_true")
+    ap.add_argument("--compare-layouts", action="store_true", help="also run the first variant in NCHW")
+    ap.add_argument("--compile", action="store_true", help="torch.compile the forward")
+    ap.add_argument("--cuda-graphs", action="store_true", help="capture the forward in a CUDA graph")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    h, w = (int(v) for v in args.size.split("x"))
+    precisions = ["fp32", "bf16"] + (["fp16"] if args.device.startswith("cuda") else [])
+    mm = {p: matmul_flops(DTYPES[p], args.device) for p in precisions}
+    variants = args.variants.split(",")
+    res = {}
+    for v in variants:
+        res[v] = bench_variant(v, (h, w), precisions, args.reps, args.device, not args.no_channels_last,
+                               args.compile, args.cuda_graphs, mm)
+        print(f"{v}: {json.dumps(res[v])}", file=sys.stderr, flush=True)
+    layouts = None
+    if args.compare_layouts:
+        layouts = {"variant": variants[0], "channels_last": not args.no_channels_last,
+                   "other_layout": bench_variant(variants[0], (h, w), precisions, args.reps, args.device,
+                                                 args.no_channels_last, args.compile, args.cuda_graphs, mm)}
+    print(json.dumps({"benchmark": "student", "size": [h, w], "batch": 1, "device": args.device,
+                      "channels_last": not args.no_channels_last, "compile": args.compile,
+                      "cuda_graphs": args.cuda_graphs, "matmul_flops": {k: round(v) for k, v in mm.items()},
+                      "results": res, "layout_comparison": layouts, "machine": machine()}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,33 @@
+"""DetTeacher (tests/distill/_teacher.py) with an optional per-batch delay, so that kill drills have a window.
+
+The delay comes from DISTILL_TEST_TEACHER_DELAY (seconds) rather than a teacher option, so that it does not
+enter the config hash: a slowed run and a fast resume label with the same configuration.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from tests.distill._teacher import DetTeacher
+
+
+class SlowDetTeacher(DetTeacher):
+    def predict(self, l1, r1, l2, r2):
+        time.sleep(float(os.environ.get("DISTILL_TEST_TEACHER_DELAY", "0")))
+        return super().predict(l1, r1, l2, r2)
+
+
+class NaNTeacher(DetTeacher):
+    """Puts NaN (samples of sequence-even images) or inf into d1 on valid pixels: must be refused per sample."""
+
+    name = "nan"
+
+    def predict(self, l1, r1, l2, r2):
+        out = super().predict(l1, r1, l2, r2)
+        for i, lab in enumerate(out):
+            bad = np.nan if int(l1[i, 1, 1, 0]) % 2 else np.inf
+            lab.d1[lab.valid["d1"]] = bad
+        return out
