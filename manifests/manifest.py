@@ -189,6 +189,9 @@ class Manifest:
         fault_point("compact-current")
         for p in frags:
             p.unlink(missing_ok=True)
-        if old is not None:
-            for stem in ("samples", "shards"):
-                (self.dir / f"{stem}-{old}.parquet").unlink(missing_ok=True)
+        # also what a crash left: older generations and temporary files (the caller holds the lock)
+        for p in [*self.dir.glob("samples-*.parquet"), *self.dir.glob("shards-*.parquet")]:
+            if p.name not in (f"samples-{gen}.parquet", f"shards-{gen}.parquet"):
+                p.unlink(missing_ok=True)
+        for p in [*self.dir.glob(".*.tmp-*"), *self.frag_dir.glob(".*.tmp-*")]:
+            p.unlink(missing_ok=True)
