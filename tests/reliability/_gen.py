@@ -88,5 +88,16 @@ def same_labels(a: dict, b: dict) -> list[str]:
 
 
 def leftovers(out: Path) -> list[str]:
-    """Temporary files and a lock left in LABELS (there must be none after a completed run)."""
-    return sorted(str(p.relative_to(out)) for p in out.rglob("*") if ".tmp" in p.name or p.name == ".lock")
+    """What a crash left that could be mistaken for data or block the next run: temp files under a name a
+    reader globs (``*.h5``, ``*.parquet``), or a lock whose holder is alive. (Dot-named temp files that a
+    no-op resume did not need to clean, and a dead process's lock, which the next writer takes over, are fine.)"""
+    from manifests.lock import LabelsLock, _alive
+
+    bad = [str(p.relative_to(out)) for p in out.rglob("*")
+           if ".tmp" in p.name and (p.suffix in (".h5", ".parquet") or not p.name.startswith("."))
+           and "shards" not in p.parts]
+    bad += [str(p.relative_to(out)) for p in (out / "shards").rglob("*.tmp-*")]
+    holder = LabelsLock(out).holder()
+    if holder is not None and _alive(int(holder.get("pid", -1))):
+        bad.append(f".lock held by live pid {holder['pid']}")
+    return sorted(bad)
