@@ -1,8 +1,10 @@
 """Shard codec choice on real teacher output (the ecosystem.md §3.5 bench re-run on opencv labels).
 
 Labels: the opencv teacher on the real KITTI pairs of shared/kitti_samples/A (1242×375), repeated to
-``--n`` samples. For each filter chain: bytes per sample, write and random-read samples/s through
-manifests.shard (u16 KITTI quantisation, bool masks, u8 confidences). Prints JSON with machine().
+``--n`` samples. For each layout + filter chain, through manifests.shard: bytes per sample (all arrays, and
+only d1/d2/flow with their masks, which is what KITTI PNGs hold), ms to write a sample, median ms to read one
+sample at random (everything; only the three maps and masks). The shard_version 1 layout (no predictor,
+bool masks) is measured in the same run so the ratios are fair. Prints JSON with machine().
 
     .venv/bin/python benchmarks/bench_codecs.py [--n 12]
 """
@@ -25,8 +27,13 @@ from manifests.kitti_png import read_image  # noqa: E402
 from manifests.shard import ShardEntry, open_shard, read_labels, write_shard  # noqa: E402
 from teachers.opencv import OpenCVTeacher  # noqa: E402
 
-CHAINS = [Filters("none", 0, False), Filters("gzip", 1), Filters("gzip", 4), Filters("lzf", 0), Filters("zstd", 3),
-          Filters("blosc2-zstd", 3), Filters("blosc2-lz4", 5)]
+V1 = {"predictor": "none", "pack_masks": False}  # the shard_version 1 layout: plain uint16 maps, one bool per mask
+CHAINS = [Filters("none", 0, False, **V1), Filters("gzip", 4, **V1), Filters("zstd", 3, **V1),
+          Filters("blosc2-lz4", 5, **V1),
+          Filters("zstd", 3, predictor="none"), Filters("none", 0, False), Filters("zstd", 3), Filters("zstd", 9),
+          Filters("zstd", 19), Filters("zstd", 3, predictor="grad-zigzag"), Filters("zstd", 9, predictor="grad-zigzag"),
+          Filters("blosc2-lz4", 5), Filters("blosc2-zstd", 3), Filters("lzf", 0)]
+LIKE_PNG = ("d1", "d2", "flow")  # what KITTI PNGs hold: the three maps and their validity
 
 
 def teacher_labels(root: Path) -> list:
@@ -40,9 +47,51 @@ def teacher_labels(root: Path) -> list:
     return out
 
 
+def _read_times(files: list, index: np.ndarray, kw: dict) -> list[float]:
+    """Seconds to read sample index[j] of files[j] with read_labels(**kw), for every j."""
+    out = []
+    for f, i in zip(files, index, strict=True):
+        t0 = time.perf_counter()
+        read_labels(f, int(i), **kw)
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _map_bytes(f, n: int) -> int:
+    """Stored bytes per sample of d1/d2/flow and their masks (the part KITTI PNGs also hold)."""
+    total = 0
+    for k in range(n):
+        for name, ds in f[f"s/{k}"].items():
+            if name.removeprefix("valid_") in LIKE_PNG:
+                total += ds.id.get_storage_size()
+    return total // n
+
+
+def png_bytes(labels: list) -> tuple[int, int]:
+    """Mean bytes per sample as PNGs (OpenCV's default zlib level): (d1, d2, flow as KITTI PNGs; that plus each
+    confidence as an 8-bit gray PNG of the same uint8 quantisation the shard uses)."""
+    from manifests.codec import U8_PROB, quantize
+    from manifests.kitti_png import write_disp_png, write_flow_png, write_obj_map
+
+    maps, total = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for lab in labels:
+            paths = [Path(tmp) / f"{c}.png" for c in LIKE_PNG]
+            write_disp_png(paths[0], lab.d1, lab.valid["d1"])
+            write_disp_png(paths[1], lab.d2, lab.valid["d2"])
+            write_flow_png(paths[2], lab.flow, lab.valid["flow"])
+            maps.append(sum(p.stat().st_size for p in paths))
+            for c, conf in lab.confidence.items():
+                paths.append(Path(tmp) / f"conf_{c}.png")
+                write_obj_map(paths[-1], quantize(conf, U8_PROB)[0])  # an 8-bit gray PNG writer
+            total.append(sum(p.stat().st_size for p in paths))
+    return int(np.mean(maps)), int(np.mean(total))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=12)
+    ap.add_argument("--reads", type=int, default=25, help="read rounds over all chains")
     ap.add_argument("--root", default=str(Path(__file__).resolve().parents[2] / "shared/kitti_samples/A"))
     args = ap.parse_args()
     base = teacher_labels(Path(args.root))
@@ -50,21 +99,32 @@ def main() -> None:
     rng = np.random.default_rng(0)
     results = []
     with tempfile.TemporaryDirectory() as tmp:
+        files = []
         for chain in CHAINS:
             path = Path(tmp) / f"{chain.name}.h5"
             t0 = time.perf_counter()
             info = write_shard(path, [ShardEntry(f"s{i}", lab) for i, lab in enumerate(labels)], chain)
             tw = time.perf_counter() - t0
-            order = rng.permutation(args.n)
-            t0 = time.perf_counter()
-            with open_shard(path) as f:
-                for i in order:
-                    read_labels(f, int(i))
-            tr = time.perf_counter() - t0
+            files.append(open_shard(path))
             results.append(dict(codec=chain.name, bytes_per_sample=info.bytes // args.n,
-                                write_samples_s=round(args.n / tw, 1), read_samples_s=round(args.n / tr, 1)))
+                                map_bytes_per_sample=_map_bytes(files[-1], args.n),
+                                write_ms=round(1000 * tw / args.n, 1)))
             print(json.dumps(results[-1]), file=sys.stderr, flush=True)
-    print(json.dumps({"bench": "codecs", "samples": args.n, "size": list(labels[0].shape), "results": results,
+        # Reads interleaved over the chains (round-robin, one random sample each): the machine is shared, so
+        # load changes over time; interleaving spreads it evenly and makes the read ratios fair.
+        for name, kw in (("read_ms_all", {}), ("read_ms_maps", {"components": LIKE_PNG, "confidence": False})):
+            times = [_read_times(files, rng.integers(0, args.n, len(files)), kw) for _ in range(args.reads)]
+            for j, r in enumerate(results):
+                r[name] = round(1000 * float(np.median([t[j] for t in times])), 2)
+        for f in files:
+            f.close()
+    png_maps, png_all = png_bytes(base)
+    for r in results:
+        r["maps_over_png"] = round(r["map_bytes_per_sample"] / png_maps, 3)
+        r["all_over_png_with_conf"] = round(r["bytes_per_sample"] / png_all, 3)
+    print(json.dumps({"bench": "codecs", "samples": args.n, "size": list(labels[0].shape),
+                      "png_maps_bytes_per_sample": png_maps, "png_all_bytes_per_sample": png_all,
+                      "results": results,
                       "machine": machine()}, indent=1))
 
 

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_corr.py [--threads 2] [--reps 5] [--compile]
 
 Shapes are DWARF's level-2 and level-3 volumes at 1280×384, batch 1 (2D: 81 shifts; 1D: 9; 3D: 9-channel input).
-Peak memory: torch.profiler's allocator events (CPU), peak bytes allocated above the start of the call.
+Peak memory: growth of the peak RSS of a fresh process over one forward+backward (subprocess per impl).
 Prints one JSON object (with benchmarks._machine.machine()).
 """
 
@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -46,17 +49,33 @@ def _time(fn, a, b, reps):
     return min(ts), sorted(ts)[len(ts) // 2]
 
 
-def _peak_mem(fn, a, b) -> int:
-    from torch.profiler import ProfilerActivity, profile
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
-    with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
-        _fwd_bwd(fn, a, b)
-    cur = peak = 0
-    mem = [e for e in prof.events() if e.name == "[memory]"]  # one event per allocation (+) / free (−)
-    for ev in sorted(mem, key=lambda e: e.time_range.start):
-        cur += ev.cpu_memory_usage
-        peak = max(peak, cur)
-    return int(peak)
+
+def _child_peak(case: str, impl: str) -> None:
+    """In a fresh process: peak RSS growth (bytes) of one forward+backward, printed on stdout."""
+    c, h, w, rx, ry = CASES[case]
+    torch.set_num_threads(1)
+    a = torch.randn(1, c, h, w, requires_grad=True)
+    b = torch.randn(1, c, h, w, requires_grad=True)
+    small = (torch.randn(1, c, 8, 8, requires_grad=True), torch.randn(1, c, 8, 8, requires_grad=True))
+    _fwd_bwd(lambda x, y: correlation(x, y, rx, ry, impl), *small)  # runtime start-up is not the layer's memory
+    base = _rss_bytes()
+    _fwd_bwd(lambda x, y: correlation(x, y, rx, ry, impl), a, b)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(max(peak - base, 0))
+
+
+def _peak_mem(case: str, impl: str) -> int | None:
+    """Peak RSS growth of one forward+backward, measured in a subprocess (the CPU allocator keeps no peak stat;
+    torch.profiler's memory events took > 10 GB of host memory on these loops)."""
+    r = subprocess.run([sys.executable, __file__, "--child", case, impl], capture_output=True, text=True, timeout=300)
+    try:
+        return int(r.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return None
 
 
 def main() -> None:
@@ -64,7 +83,11 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--compile", action="store_true", help="also try torch.compile of the naive loop")
+    ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.child:
+        _child_peak(*args.child)
+        return
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     results = {}
@@ -90,7 +113,7 @@ def main() -> None:
             row[name] = {
                 "fwd_bwd_s_min": round(best, 5),
                 "fwd_bwd_s_median": round(median, 5),
-                "alloc_bytes": _peak_mem(fn, a, b),
+                "peak_rss_growth_bytes": _peak_mem(case, name) if name in IMPLS else None,
                 "max_abs_err_vs_naive": float((out - ref).abs().max()),
                 "max_abs_grad_err_vs_naive": float((a.grad - ga_ref).abs().max()),
             }

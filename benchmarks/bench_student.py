@@ -32,7 +32,7 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def matmul_flops(dtype: torch.dtype, device: str, n: int = 4096, reps: int = 5) -> float:
+def matmul_flops(dtype: torch.dtype, device: str, n: int = 2048, reps: int = 5) -> float:
     """FLOP/s of an n×n @ n×n matmul (best of reps)."""
     a = torch.randn(n, n, device=device).to(dtype)
     b = torch.randn(n, n, device=device).to(dtype)

@@ -58,7 +58,8 @@ def _datasets(plan: Plan):
         stores["gt"] = LabelStore(req.gt_labels)
 
     def make(si, stage):
-        return TrainDataset(StoreSource(stores, plan.items[si], req.root, req.images), stage.augment, req.seed, si)
+        src = StoreSource(stores, plan.items[si], req.root, req.images, valid_with=stage.selection.valid_with)
+        return TrainDataset(src, stage.augment, req.seed, si)
 
     return make
 

@@ -6,7 +6,13 @@ range [-512, 511.98] px): KITTI PNG precision, rounded instead of truncated. Val
 are clipped and counted in the manifest row. Masks are bool, confidences and [0, 1] probabilities
 uint8 ``round(p*255)``, ``obj_map`` uint8 as is. Anything else stays float32 (lossless).
 
-The filter chain (byte-shuffle + compressor + fletcher32) was chosen by measurement: docs/generation.md.
+Before compression the uint16 maps go through a pixel predictor (``predict``/``unpredict``): the
+residual against the pixel above (PNG's Up filter; ``grad-zigzag`` = left + up - upleft is measured too) in
+wrap-around uint16 arithmetic (exact), zigzag-mapped so that small negative residuals have a zero high byte
+for the byte-shuffle. PNG wins on size by predicting rows the same way; this is the vectorised version.
+
+The filter chain (predictor + byte-shuffle + compressor + fletcher32) was chosen by measurement:
+docs/generation.md.
 """
 
 from __future__ import annotations
@@ -94,6 +100,59 @@ def max_error(q: Quant) -> float:
     return 0.0 if q.lossless else 0.5 / q.scale
 
 
+PREDICTORS = ("none", "up-zigzag", "grad-zigzag")
+
+
+def _zigzag(r: np.ndarray) -> np.ndarray:
+    s = r.view(np.int16)
+    return ((s << 1) ^ (s >> 15)).view(np.uint16)  # int16 shifts wrap; >> 15 is 0 or -1
+
+
+def _unzigzag_(z: np.ndarray) -> np.ndarray:
+    """In place: z -> (z >> 1) ^ -(z & 1) (0 - 1 wraps to 0xFFFF)."""
+    t = z & 1
+    np.negative(t, out=t)
+    z >>= 1
+    z ^= t
+    return z
+
+
+def _integrate_rows_(z: np.ndarray) -> np.ndarray:
+    """In place prefix sum down axis -2: one vectorised add per row (5x faster than np.cumsum on that axis)."""
+    for i in range(1, z.shape[-2]):
+        np.add(z[..., i, :], z[..., i - 1, :], out=z[..., i, :])
+    return z
+
+
+def predict(a: np.ndarray, mode: str) -> np.ndarray:
+    """uint16 (…, H, W) map -> uint16 residuals of ``mode`` (a new array; exact inverse: :func:`unpredict`).
+
+    ``up-zigzag``: a - up (PNG's Up filter); ``grad-zigzag``: a - left - up + upleft. Both in wrap-around uint16
+    arithmetic, then zigzag-mapped (0, -1, 1, -2, … -> 0, 1, 2, 3, …) so the byte-shuffle sees zero high bytes.
+    """
+    if mode == "none":
+        return a
+    if mode not in PREDICTORS:
+        raise ValueError(f"unknown predictor {mode!r}")
+    r = a.astype(np.uint16, copy=True)
+    if mode == "grad-zigzag":
+        r[..., 1:] -= a[..., :-1]  # horizontal difference (wraps mod 2^16)
+    r[..., 1:, :] -= r[..., :-1, :].copy()  # vertical difference
+    return _zigzag(r)
+
+
+def unpredict(r: np.ndarray, mode: str) -> np.ndarray:
+    """Inverse of :func:`predict` (uint16 in, uint16 out). Overwrites ``r`` (the reader owns its buffer)."""
+    if mode == "none":
+        return r
+    if mode not in PREDICTORS:
+        raise ValueError(f"unknown predictor {mode!r}")
+    a = _integrate_rows_(_unzigzag_(r))
+    if mode == "grad-zigzag":  # the horizontal prefix sum is the slow part (np.cumsum along the row)
+        np.cumsum(a, axis=-1, dtype=np.uint16, out=a)
+    return a
+
+
 @dataclass(frozen=True)
 class Filters:
     """HDF5 filter chain for every dataset of a shard: ``name`` goes into the manifest's codec column."""
@@ -101,10 +160,14 @@ class Filters:
     compressor: str = "zstd"  # gzip | lzf | zstd | blosc2-zstd | blosc2-lz4 | none
     level: int = 3
     shuffle: bool = True
+    predictor: str = "up-zigzag"  # on the uint16 d1/d2/flow maps (PREDICTORS)
+    pack_masks: bool = True  # bool masks as np.packbits; disparity validity folded into value 0 when exact
 
     @property
     def name(self) -> str:
-        parts = (["shuffle"] if self.shuffle and not self.compressor.startswith("blosc2") else [])
+        parts = [self.predictor] if self.predictor != "none" else []
+        parts += ["packbits"] if self.pack_masks else []
+        parts += ["shuffle"] if self.shuffle and not self.compressor.startswith("blosc2") else []
         parts.append(self.compressor if self.compressor in ("none", "lzf") else f"{self.compressor}-{self.level}")
         return "+".join([*parts, "fletcher32"])
 

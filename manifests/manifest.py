@@ -29,7 +29,7 @@ import pyarrow.parquet as pq
 from manifests.errors import DataError
 from manifests.faults import fault_point
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: shard_version 2 (predictor residuals, folded/packed masks)
 _META_KEY = b"distill_schema_version"
 
 SAMPLE_SCHEMA = pa.schema([

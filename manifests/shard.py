@@ -1,20 +1,23 @@
-"""One HDF5 shard file: N samples, one group per sample, one chunk per sample component.
+"""One HDF5 shard file: N samples, one group per sample, one chunk per stored array.
 
-Layout::
+Layout (shard_version 2)::
 
     /                     attrs format="distill-shard", shard_version, samples=N
-    /s/<k>                attrs sample_id          (k = 0..N-1, the row's ``shard_index``)
-    /s/<k>/<array>        one dataset, one chunk (the whole H×W[×C] array), shuffle+compressor+fletcher32,
-                          attrs scale, offset (stored = round(value*scale + offset); see manifests.codec)
+    /s/<k>                attrs sample_id, arrays (JSON {name: meta}; see manifests.layout)
+                          (k = 0..N-1, the row's ``shard_index``)
+    /s/<k>/<array>        one dataset, one chunk: predictor residuals of the quantised maps, packed masks,
+                          uint8 confidences (manifests.layout), filters shuffle+compressor+fletcher32
     /s/<k>/img_<l1|r1|l2|r2>  H×W×3 uint8 RGB inputs (only with generate --store-images)
 
 Written to ``<name>.tmp-<uuid>``, flushed, fsynced, then ``os.replace``d into place: a shard at its
-final name is always complete, and it is never opened for writing again.
+final name is always complete, and it is never opened for writing again. Shards of another
+shard_version are refused with a message (regenerate).
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import uuid
 from collections.abc import Mapping, Sequence
@@ -24,13 +27,14 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from manifests.codec import DEFAULT_FILTERS, Filters, Quant, dequantize, quant_for, quantize
+from manifests.codec import DEFAULT_FILTERS, Filters
 from manifests.errors import DataError
 from manifests.faults import fault_point
 from manifests.labels import Labels
+from manifests.layout import decode_arrays, encode_labels, wanted
 
 SHARD_FORMAT = "distill-shard"
-SHARD_VERSION = 1
+SHARD_VERSION = 2  # 2: predictor residuals, folded/packed masks, per-sample JSON meta
 IMAGE_KEYS = ("l1", "r1", "l2", "r2")
 RDCC_NBYTES = 16 * 2**20  # > one flow chunk (375×1242×2 uint16 = 1.9 MB) and any float32 extra
 
@@ -90,7 +94,7 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
             for k, entry in enumerate(entries):
                 g = root.create_group(str(k))
                 g.attrs["sample_id"] = entry.sample_id
-                clipped.append(_write_labels(g, entry.labels, kw))
+                clipped.append(_write_labels(g, entry.labels, filters, kw))
                 for key, img in (entry.images or {}).items():
                     g.create_dataset(f"img_{key}", data=np.ascontiguousarray(img, dtype=np.uint8),
                                      chunks=img.shape, **kw)
@@ -101,23 +105,21 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
         os.replace(tmp, path)
         _fsync_dir(path.parent)
         fault_point("shard-renamed")
+    except OSError as e:  # e.g. ENOSPC: the temp file is removed below, nothing lands at ``path``
+        raise DataError(path, f"could not write the shard ({e})") from e
     finally:
         if tmp.exists():
             tmp.unlink()
     return ShardInfo(path, sha256_file(path), path.stat().st_size, len(entries), filters.name, tuple(clipped))
 
 
-def _write_labels(g: h5py.Group, labels: Labels, kw: dict) -> dict[str, int]:
-    arrays = labels.arrays()
-    clipped: dict[str, int] = {}
-    for name, arr in arrays.items():
-        q = quant_for(name, arr)
-        valid = arrays.get(f"valid_{name}")
-        stored, n = quantize(arr, q, valid)
-        if n:
-            clipped[name] = n
-        ds = g.create_dataset(name, data=stored, chunks=stored.shape, **kw)
-        ds.attrs.update(scale=q.scale, offset=q.offset, label_dtype=str(arr.dtype) if q.lossless else "float32")
+def _write_labels(g: h5py.Group, labels: Labels, filters: Filters, kw: dict) -> dict[str, int]:
+    stored, clipped = encode_labels(labels, filters)
+    for a in stored:
+        ds = g.create_dataset(a.name, data=a.data, chunks=a.data.shape, **kw)
+        ds.attrs.update(scale=a.meta["q"][1], offset=a.meta["q"][2])  # for h5 inspectors; readers use "arrays"
+    g.attrs["arrays"] = json.dumps({a.name: {**a.meta, "shape": list(a.data.shape), "stored": str(a.data.dtype)}
+                                    for a in stored})
     return clipped
 
 
@@ -135,6 +137,11 @@ def open_shard(path: str | Path) -> h5py.File:
     if f.attrs.get("format") != SHARD_FORMAT:
         f.close()
         raise DataError(path, "not a distill shard (format attribute missing)")
+    version = int(f.attrs.get("shard_version", -1))
+    if version != SHARD_VERSION:
+        f.close()
+        raise DataError(path, f"shard format version {version} is not {SHARD_VERSION}; this version of distill "
+                              "cannot read it (regenerate the labels)")
     return f
 
 
@@ -148,19 +155,33 @@ def _group(f: h5py.File, index: int, sample_id: str | None) -> h5py.Group:
     return g
 
 
-def read_labels(f: h5py.File, index: int, sample_id: str | None = None) -> Labels:
-    """Decode sample ``index`` of an open shard back to Labels (float32 px, bool masks)."""
+def read_labels(f: h5py.File, index: int, sample_id: str | None = None, components: Sequence[str] | None = None,
+                confidence: bool = True, extras: bool = True) -> Labels:
+    """Decode sample ``index`` of an open shard back to Labels (float32 px, bool masks).
+
+    ``components`` (subset of d1, d2, flow; None = all stored) limits what is read and decoded, with their
+    masks and, if ``confidence``, their confidences; ``extras`` adds the extras. Nothing else is touched.
+    """
     g = _group(f, index, sample_id)
-    out: dict[str, np.ndarray] = {}
+    where = f"sample {index} ({g.attrs.get('sample_id')})"
     try:
-        for name, ds in g.items():
-            if name.startswith("img_"):
-                continue
-            q = Quant(str(ds.dtype), float(ds.attrs["scale"]), float(ds.attrs["offset"]))
-            out[name] = dequantize(ds[()], q)
+        metas = json.loads(g.attrs["arrays"])
+    except (KeyError, ValueError) as e:
+        raise DataError(f.filename, f"{where} has no readable array table ({e})") from e
+    names = wanted(metas, components, confidence, extras)  # KeyError for an unknown component name
+    try:
+        return decode_arrays(metas, names, lambda name: _read_dataset(g[name], metas[name]))
     except OSError as e:  # fletcher32 mismatch or a damaged chunk
-        raise DataError(f.filename, f"sample {index} ({g.attrs.get('sample_id')}) is corrupt: {e}") from e
-    return Labels.from_arrays(out)
+        raise DataError(f.filename, f"{where} is corrupt: {e}") from e
+    except (KeyError, ValueError, TypeError) as e:
+        raise DataError(f.filename, f"{where} does not match its array table: {e}") from e
+
+
+def _read_dataset(ds: h5py.Dataset, meta: dict) -> np.ndarray:
+    """The whole dataset into a fresh array (read_direct: no h5py selection bookkeeping)."""
+    out = np.empty(tuple(meta["shape"]), dtype=meta["stored"])
+    ds.read_direct(out)
+    return out
 
 
 def read_images(f: h5py.File, index: int, sample_id: str | None = None) -> dict[str, np.ndarray]:

@@ -94,10 +94,15 @@ class LabelStore:
             raise KeyError(f"{sample_id} has no labels (status {row['status']}: {row['error']})")
         return self._file(row["shard"]), int(row["shard_index"])
 
-    def read(self, sample_id: str) -> Labels:
-        """The sample's Labels (float32 px at KITTI precision, bool masks, extras)."""
+    def read(self, sample_id: str, components: Sequence[str] | None = None, confidence: bool = True,
+             extras: bool = True) -> Labels:
+        """The sample's Labels (float32 px at KITTI precision, bool masks, extras).
+
+        ``components`` (subset of d1, d2, flow; None = all) reads only those values and masks (and their
+        confidences unless ``confidence=False``); ``extras=False`` skips the extras. Unread arrays cost nothing.
+        """
         f, k = self._locate(sample_id)
-        return read_labels(f, k, sample_id)  # type: ignore[arg-type]
+        return read_labels(f, k, sample_id, components, confidence, extras)  # type: ignore[arg-type]
 
     def read_images(self, sample_id: str) -> dict[str, np.ndarray]:
         """l1/r1/l2/r2 H×W×3 uint8 RGB if stored (generate --store-images), else KeyError."""

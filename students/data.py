@@ -10,7 +10,7 @@ and ranks of a DistributedDataParallel run see disjoint slices of the same globa
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -40,10 +40,11 @@ class StoreSource:
     """
 
     def __init__(self, stores: Mapping[str, object], items: Sequence[StoreItem], root: Path | None = None,
-                 images: str = "kitti") -> None:
+                 images: str = "kitti", valid_with: str | None = None) -> None:
         if images not in ("kitti", "shard"):
             raise ValueError(f"images must be 'kitti' or 'shard', got {images!r}")
         self.stores, self.items, self.root, self.images = dict(stores), list(items), root, images
+        self.valid_with = valid_with  # prefix of boolean extras ANDed into "proxy" rows' validity
 
     def __len__(self) -> int:
         return len(self.items)
@@ -55,6 +56,8 @@ class StoreSource:
         item = self.items[i]
         store = self.stores[item.store]
         labels = store.read(item.sample_id)
+        if self.valid_with and item.store == "proxy":
+            labels = and_extras(labels, self.valid_with, item.sample_id)
         if self.images == "shard":
             return store.read_images(item.sample_id), labels
         row = store.row(item.sample_id)
@@ -64,6 +67,17 @@ class StoreSource:
             p = Path(row[k])
             imgs[k] = read_image(p if p.is_absolute() else base / p)
         return imgs, labels
+
+
+def and_extras(labels: Labels, prefix: str, where: str) -> Labels:
+    """Labels whose valid[c] is ANDed with the boolean extra ``<prefix>_<c>``; DataError if none exists."""
+    valid = dict(labels.valid)
+    hit = [c for c in valid if f"{prefix}_{c}" in labels.extras]
+    if not hit:
+        raise DataError(Path(where), f"labels have no '{prefix}_<component>' extras to mask with")
+    for c in hit:
+        valid[c] = valid[c] & labels.extras[f"{prefix}_{c}"].astype(bool)
+    return replace(labels, valid=valid)
 
 
 class KittiGTSource:

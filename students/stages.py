@@ -29,11 +29,14 @@ class Selection:
     labels: "proxy" (the --labels dir) or "gt" (the --gt-labels dir); "ft3d" for a FlyingThings3D tree.
     split: manifest split ("multiview" for proxies, "training" for GT).
     replace_pair_with_gt: the px+gt mix: rows with this t are taken from the GT store instead.
+    valid_with: prefix of boolean ``Labels.extras`` ANDed into the proxies' validity (``"consistent"``:
+        extras consistent_d1/_d2/_flow, the teacher's consistency checks), so unreliable pixels are ignored.
     """
 
     labels: str
     split: str
     replace_pair_with_gt: int | None = None
+    valid_with: str | None = None
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,8 @@ class ScheduleConfig:
     # the GT stage's learning rate (ambiguous in the paper): "continue" the global piecewise schedule,
     # "restart" it (the code's retrain: true), or a float multiplying the first stage's final value.
     stage2_lr: str | float | None = None
+    # proxy stages only: AND these boolean extras into label validity (Selection.valid_with), e.g. "consistent"
+    proxy_valid_with: str | None = None
 
 
 PX = Selection("proxy", "multiview")
@@ -110,15 +115,16 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     if crop[0] % 64 or crop[1] % 64:
         raise ConfigError(f"crop {crop} must be multiples of 64 (DWARF's 6-level pyramid)")
     aug = Augment(pad_to=pad_to, crop=crop)
+    px_sel = replace(PX, valid_with=cfg.proxy_valid_with)
     if name != "px-then-gt":
-        sel = {"gt": GT, "px": PX, "px+gt": MIX}[name]
+        sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with)}[name]
         steps = cfg.steps or one
         return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug),)
     steps, gt_steps = cfg.steps or two[0], cfg.gt_steps or two[1]
     # ablation: one 50k budget split 40k + 10k (Table 2), so the halvings sit at 25k/35k/45k of the whole;
     # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
     base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset)
-    first = Stage("px", PX, steps, batch, base, augment=aug)
+    first = Stage("px", px_sel, steps, batch, base, augment=aug)
     second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug)
     return (first, second)
 

@@ -18,6 +18,7 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
+from manifests.faults import fault_point
 from students.data import StepSampler, TrainDataset
 from students.losses import LossConfig, masks4, targets, total_loss
 from students.schedules import lr_at
@@ -66,7 +67,7 @@ def save_state(path: Path, model, optimizer, stage: int, step: int, extra: dict 
 
 
 def load_state(path: Path) -> dict:
-    return torch.load(path, map_location="cpu", weights_only=False)
+    return torch.load(path, map_location="cpu", weights_only=True)  # never unpickle arbitrary objects
 
 
 def _to(batch: dict, device) -> dict:
@@ -123,7 +124,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
             loss.backward()
             optim.step()
             step += 1
-            logs.update(loss=float(loss), lr=lr)
+            logs.update(loss=float(loss.detach()), lr=lr)
             if rank == 0:
                 if hooks.on_step and (step % cfg.log_every == 0 or step == stage.steps):
                     hooks.on_step(si, step, logs)
@@ -131,6 +132,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
                     hooks.on_batch(si, offset + step, b, [p.detach() for p in preds])
                 if cfg.ckpt_every and step % cfg.ckpt_every == 0 and step < stage.steps:
                     save_state(run_dir / STATE, model, optim, si, step)
+                fault_point("train-step")
                 if hooks.validate and cfg.val_every and step % cfg.val_every == 0 and step < stage.steps:
                     last_val = hooks.validate(model, si, step)
                     model.train()

@@ -74,7 +74,7 @@ def register(app: typer.Typer) -> None:
                    "seconds": round(res.seconds, 2), "errors": res.errors[:20]}
         if as_json:
             typer.echo(json.dumps(summary, indent=1))
-        elif res.nothing_to_do and not p["conflicting_configs"]:
+        elif res.nothing_to_do and not p["conflicting_configs"] and not res.failed:
             typer.echo(f"nothing to do: all {p['samples']} samples of {split} are labelled in {out}")
         else:
             typer.echo(f"labelled {res.done} samples ({res.failed} failed) into {p['shards']} shards, "

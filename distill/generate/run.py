@@ -61,10 +61,25 @@ def provenance(cfg: GenerateConfig) -> Provenance:
                       cfg.filters.name, cfg.store_images, __version__)
 
 
+def _past_the_end(listed: list) -> set[str]:
+    """Pairs after the last frame a sequence holds (a short sequence, which `distill splits` reports): skipped,
+    not failed. A gap or a missing/broken file inside the sequence makes its pairs fail, naming the file."""
+    last: dict[int, int] = {}
+    for s in listed:
+        for t, p in ((s.t, s.l1), (s.t, s.r1), (s.t + 1, s.l2), (s.t + 1, s.r2)):
+            if Path(p).exists():
+                last[s.seq] = max(last.get(s.seq, -1), t)
+    return {s.sample_id for s in listed if s.t + 1 > last.get(s.seq, -1)}
+
+
 def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
     from distill.kitti import list_samples
 
-    samples = [sample_task(s) for s in list_samples(cfg.root, cfg.split, cfg.sequences)]
+    listed = list_samples(cfg.root, cfg.split, cfg.sequences, usable_only=False)
+    samples = [sample_task(s) for s in listed if not s.problems]
+    # samples discovery found unusable (a missing or broken file): recorded as failed, naming the file
+    past = _past_the_end(listed)
+    unusable = [(sample_task(s), "; ".join(s.problems)) for s in listed if s.problems and s.sample_id not in past]
     table, shards = Manifest(cfg.out).read()
     rows = {r["sample_id"]: r for r in table.to_pylist()}
     ids = {s.sample_id for s in samples}
@@ -77,14 +92,15 @@ def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
     mine = {r["shard"] for r in rows.values() if r["run_key"] == prov.run_key and r["shard"]}
     sh = [r for r in shards.to_pylist() if r["shard"] in mine]
     per_sample = sum(r["bytes"] for r in sh) / sum(r["samples"] for r in sh) if sh else None
-    return dict(samples=samples, rows=rows, ids=ids, foreign=foreign, done=done, todo=todo, per_sample=per_sample)
+    return dict(samples=samples, rows=rows, ids=ids, foreign=foreign, done=done, todo=todo, per_sample=per_sample,
+                unusable=unusable)
 
 
 def _plan(cfg: GenerateConfig, prov: Provenance, st: dict, tasks: list) -> dict:
     failed_before = sum(1 for s in st["todo"] if (r := st["rows"].get(s.sample_id)) and r["status"] == "failed")
     return {
         "split": cfg.split, "root": str(cfg.root), "out": str(cfg.out), "samples": len(st["samples"]),
-        "done": len(st["done"]), "to_do": len(st["todo"]), "failed_before": failed_before, "shards": len(tasks),
+        "done": len(st["done"]), "to_do": len(st["todo"]), "unusable": len(st["unusable"]), "failed_before": failed_before, "shards": len(tasks),
         "shard_size": cfg.shard_size, "batch_size": cfg.batch_size,
         "estimated_bytes": estimate_bytes(tasks, st["per_sample"], prov.source == GT_SOURCE, cfg.store_images),
         "teacher": prov.teacher, "teacher_version": prov.teacher_version, "weights_sha256": prov.weights_sha256,
@@ -120,7 +136,7 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
                           f"{prov.teacher} {prov.teacher_version} {prov.config_hash[:12]}. Use another --out, "
                           "or --overwrite to replace them")
     result = GenerateResult(plan)
-    if cfg.dry_run or (not tasks and not st["foreign"]):
+    if cfg.dry_run or (not tasks and not st["foreign"] and not st["unusable"]):
         return result
     Path(cfg.out).mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -144,10 +160,24 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
                 advance(len(res.rows))
 
             execute(tasks, cfg, on_result)
+            if st["unusable"]:
+                on_result(_unusable_result(cfg, prov, st["unusable"]))
         manifest.compact()
         _remove_orphans(cfg.out, manifest)
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _unusable_result(cfg: GenerateConfig, prov: Provenance, unusable: list) -> object:
+    """Failed rows (no shard) for samples whose input files discovery found missing or broken."""
+    from distill.generate.worker import TaskResult, _base_row
+
+    why = {s.sample_id: problems for s, problems in unusable}
+    rows = []
+    for task in shard_tasks([s for s, _ in unusable], cfg, prov):
+        for s in task.samples:
+            rows.append({**_base_row(task, s), "error": f"unusable input: {why[s.sample_id]}"})
+    return TaskResult("unusable", rows, None)
 
 
 def _remove_orphans(out: Path, manifest: Manifest) -> None:

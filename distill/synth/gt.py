@@ -7,16 +7,21 @@ occ = every measured pixel (identical for D1, D2, F1); noc = occ where the corre
 the other image and is not occluded there: R1 at (x − D1, y) for D1; L2 at (x + u, y + v) for F1; and for
 D2 both that and R2 at (x + u − D2, y + v). "Occluded" = at the nearest pixel of the other view the
 z-buffer holds a different face closer than this point's own plane.
+
+Speed: for a face f of object j with plane w = π_f·d (d = (X, Y, 1)), the moved point times w is
+(R_j + T_j π_fᵀ)·d, affine in the ray coordinates. So x₂, y₂ and D2 are ratios of three per-face affine
+functions, gathered with single-channel LUTs (no per-object passes, no division by depth).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from distill.synth.renderer import SKY, View, lut
+from distill.synth.renderer import SKY, View, affine
 from distill.synth.rig import Rig
 from distill.synth.scene import Scene
 
@@ -54,6 +59,14 @@ def _rigid(scene: Scene, obj: int, t: int, rig: Rig) -> tuple[np.ndarray, np.nda
     return rot, tr
 
 
+@lru_cache(maxsize=8)
+def _grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates x, y as H×W float32 maps (read-only, shared)."""
+    xs, ys = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    xs.flags.writeable = ys.flags.writeable = False
+    return xs, ys
+
+
 def _occluded(view: View, faces: np.ndarray, xt: np.ndarray, yt: np.ndarray, rig: Rig) -> tuple[np.ndarray, ...]:
     """(inside, occluded) H×W bool for the points of ``faces`` (H×W uint8) seen at (xt, yt) in ``view``.
 
@@ -62,57 +75,58 @@ def _occluded(view: View, faces: np.ndarray, xt: np.ndarray, yt: np.ndarray, rig
     """
     W, H = rig.width, rig.height
     inside = (xt >= 0) & (xt <= W - 1) & (yt >= 0) & (yt <= H - 1)
-    buf = cv2.remap(cv2.merge([view.w, view.face.astype(np.float32)]), xt, yt, cv2.INTER_NEAREST,
-                    borderMode=cv2.BORDER_REPLICATE)
-    hidden = np.zeros((H, W), bool)
-    ys, xs = np.nonzero(inside & (buf[..., 1] != faces) & (faces != SKY))
-    if len(ys):
-        xi = np.clip(np.rint(xt[ys, xs]), 0, W - 1).astype(np.intp)
-        yi = np.clip(np.rint(yt[ys, xs]), 0, H - 1).astype(np.intp)
+    seen = cv2.remap(view.face, xt, yt, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    hidden = np.zeros(H * W, bool)
+    idx = np.flatnonzero(inside & (seen != faces) & (faces != SKY))  # flat indices: ~2× faster than 2D
+    if len(idx):
+        xi = np.clip(np.rint(xt.ravel()[idx]), 0, W - 1).astype(np.intp)
+        yi = np.clip(np.rint(yt.ravel()[idx]), 0, H - 1).astype(np.intp)
         big_x, big_y = rig.rays()
-        f = faces[ys, xs]
+        f = faces.ravel()[idx]
         own = view.plane[f, 0] * big_x[xi] + view.plane[f, 1] * big_y[yi] + view.plane[f, 2]
-        hidden[ys, xs] = (view.face[yi, xi] != f) & (view.w[yi, xi] > own * (1 + OCC_TOL))
+        at = yi * W + xi
+        hidden[idx] = (view.face.ravel()[at] != f) & (view.w.ravel()[at] > own * (1 + OCC_TOL))
+    hidden = hidden.reshape(H, W)
     return inside, hidden
+
+
+def motion_coef(scene: Scene, face_obj: np.ndarray, rig: Rig, t: int, plane: np.ndarray) -> np.ndarray:
+    """(Nf, 3, 3) per-face M_f = R_j + T_j π_fᵀ: M_f·(X, Y, 1) = (moved point at t+1) × w for the L1 pixels
+    of face f (object j, plane π_f in the L1 camera, w = π_f·(X, Y, 1))."""
+    motions = [_rigid(scene, j, t, rig) for j in range(len(scene.motions) + 1)]
+    rot = np.stack([m[0] for m in motions])[face_obj]
+    tr = np.stack([m[1] for m in motions])[face_obj]
+    pl = np.where(np.isfinite(plane), plane, 0.0)
+    return rot + tr[:, :, None] * pl[:, None, :]
 
 
 def pair_gt(scene: Scene, face_obj: np.ndarray, rig: Rig, t: int, l1: View, r1: View, l2: View, r2: View) -> PairGT:
     """Dense GT of the pair t → t+1 from the four rendered views (their z-buffers and planes)."""
-    W, H = rig.width, rig.height
-    big_x, big_y = rig.rays()
-    surface = l1.face != SKY
-    obj = lut(l1.face, face_obj.astype(np.float32)[:, None]).astype(np.int32)  # sky → 0
-    with np.errstate(divide="ignore"):
-        z1 = np.where(surface, 1.0 / np.where(surface, l1.w, 1.0), np.inf).astype(np.float32)
-    zz = np.where(surface, z1, 0.0).astype(np.float32)
-    p2 = np.empty((3, H, W), np.float32)
-    rot, tr = _rigid(scene, 0, t, rig)
-    for i in range(3):
-        p2[i] = (rot[i, 0] * big_x[None, :] + rot[i, 1] * big_y[:, None] + rot[i, 2]) * zz + tr[i]
-    for j in range(1, len(scene.motions) + 1):
-        ys, xs = np.nonzero(obj == j)
-        if len(ys) == 0:
-            continue
-        rot, tr = _rigid(scene, j, t, rig)
-        pts = np.stack([big_x[xs], big_y[ys], np.ones(len(xs), np.float32)]) * zz[ys, xs]
-        p2[:, ys, xs] = (rot @ pts + tr[:, None]).astype(np.float32)
-    z2 = p2[2]
-    ok2 = surface & (z2 > 0.5)
-    iz2 = np.float32(1.0) / np.where(ok2, z2, np.float32(1.0))
-    x2 = np.where(ok2, rig.fx * p2[0] * iz2 + rig.cx, -1.0).astype(np.float32)
-    y2 = np.where(ok2, rig.fy * p2[1] * iz2 + rig.cy, -1.0).astype(np.float32)
-    d2 = np.where(ok2, rig.fx * rig.baseline * iz2, 0.0).astype(np.float32)
-    xs = np.arange(W, dtype=np.float32)[None, :]
-    ys = np.arange(H, dtype=np.float32)[:, None]
-    flow = np.stack([np.where(ok2, x2 - xs, 0.0), np.where(ok2, y2 - ys, 0.0)], axis=-1).astype(np.float32)
-    d1 = np.where(surface, rig.fx * rig.baseline * l1.w, 0.0).astype(np.float32)
-    occ = ok2 & (np.abs(flow).max(axis=-1) < MAX_FLOW) & (d1 < MAX_DISP) & (d2 < MAX_DISP)
-    faces = l1.face
-    inside, hidden = _occluded(r1, faces, xs - d1, np.repeat(ys, W, axis=1), rig)
+    xs, ys = _grid(rig.width, rig.height)
+    faces, w = l1.face, l1.w
+    surface = faces != SKY
+    m = motion_coef(scene, face_obj, rig, t, l1.plane)
+    nx, ny = affine(faces, m[:, 0], rig), affine(faces, m[:, 1], rig)
+    dz = affine(faces, m[:, 2], rig, sky=(0.0, 0.0, 1.0))  # = Z₂·w
+    ok2 = surface & (dz > np.float32(0.5) * w)  # Z₂ > 0.5 m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.float32(1.0) / np.where(ok2, dz, np.float32(1.0))
+        z1 = np.where(surface, np.float32(1.0) / np.where(surface, w, np.float32(1.0)), np.float32(np.inf))
+    x2 = np.where(ok2, np.float32(rig.fx) * nx * inv + np.float32(rig.cx), np.float32(-1.0))
+    y2 = np.where(ok2, np.float32(rig.fy) * ny * inv + np.float32(rig.cy), np.float32(-1.0))
+    fb = np.float32(rig.fx * rig.baseline)
+    d2 = np.where(ok2, fb * w * inv, np.float32(0.0))
+    u = np.where(ok2, x2 - xs, np.float32(0.0))
+    v = np.where(ok2, y2 - ys, np.float32(0.0))
+    d1 = fb * w  # sky: w = 0
+    occ = ok2 & (np.abs(u) < MAX_FLOW) & (np.abs(v) < MAX_FLOW) & (d1 < MAX_DISP) & (d2 < MAX_DISP)
+    inside, hidden = _occluded(r1, faces, xs - d1, ys, rig)
     noc_d1 = occ & inside & ~hidden
     inside, hidden = _occluded(l2, faces, x2, y2, rig)
     noc_flow = occ & inside & ~hidden
     inside, hidden = _occluded(r2, faces, x2 - d2, y2, rig)
     noc_d2 = noc_flow & inside & ~hidden
-    obj_map = obj.astype(np.uint8)
-    return PairGT(d1, d2, flow, occ, noc_d1, noc_d2, noc_flow, obj_map, z1)
+    tab = np.zeros(256, np.uint8)
+    tab[: len(face_obj)] = face_obj
+    obj_map = cv2.LUT(faces, tab)  # sky → 0
+    return PairGT(d1, d2, cv2.merge([u, v]), occ, noc_d1, noc_d2, noc_flow, obj_map, z1)

@@ -6,6 +6,10 @@ inverse depth of its plane, w = 1/Z, which is affine in the normalised ray coord
 w = (n·d)/k for the plane n·P = k and the ray d = (X, Y, 1). Texture coordinates times w are affine
 too (perspective-correct mapping), so after the z-buffer one gather of per-face coefficients and one
 ``cv2.remap`` give every pixel's surface appearance. Pixels where no face is hit are sky (w = 0).
+
+Speed (docs/synth.md): the coplanar ground faces are drawn first without a z-test and their w is one
+pass; per-face work is limited to each face's bounding box; per-pixel tables are single-channel
+``cv2.LUT`` gathers (a 3-channel numpy broadcast costs ~10× a 1-channel pass); everything is float32.
 """
 
 from __future__ import annotations
@@ -15,9 +19,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from distill.synth.noise import NoisePool
 from distill.synth.rig import Rig
 from distill.synth.scene import Scene
-from distill.synth.texture import Atlas
+from distill.synth.texture import LUM_SCALE, Atlas
 
 Z_NEAR = 0.2  # m
 SHIFT = 4  # fillConvexPoly sub-pixel bits
@@ -49,11 +54,15 @@ class FaceSet:
     albedo: np.ndarray
     sun: np.ndarray
     atlas: Atlas
+    ground: np.ndarray  # (Nf,) bool: static faces coplanar with face 0 (road and sidewalks)
 
     @classmethod
     def from_scene(cls, scene: Scene, atlas: Atlas, sun: np.ndarray) -> FaceSet:
         a = scene.arrays()
-        return cls(a["obj"], a["origin"], a["e1"], a["e2"], a["normal"], a["albedo"], sun, atlas)
+        n, o = a["normal"], a["origin"]
+        ground = ((a["obj"] == 0) & np.isclose(n, n[0]).all(axis=1)
+                  & np.isclose(np.einsum("fi,fi->f", n, o), n[0] @ o[0]))
+        return cls(a["obj"], o, a["e1"], a["e2"], n, a["albedo"], sun, atlas, ground)
 
 
 def camera_faces(scene: Scene, faces: FaceSet, r_cw: np.ndarray, centre: np.ndarray, t: int):
@@ -108,46 +117,93 @@ def _clip_rect(pts: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> n
     return pts
 
 
-def render_view(scene: Scene, faces: FaceSet, rig: Rig, t: int, view: int, gain: float,
-                rng: np.random.Generator | None, noise_sigma: float) -> View:
-    """Render camera ``view`` (0 left, 1 right) at frame t. ``gain`` scales the exposure; noise is
-    Gaussian with std ``noise_sigma`` DN drawn from ``rng``."""
-    r_cw, centre = scene.ego.pose(t, view, rig.baseline)
-    o, e1, e2, n, n_world = camera_faces(scene, faces, r_cw, centre, t)
+def _screen_poly(o: np.ndarray, e1: np.ndarray, e2: np.ndarray, rig: Rig) -> np.ndarray | None:
+    """The face (camera coordinates) clipped at the near plane, projected and clipped to the image: (k, 2) px."""
+    poly = _clip_near(np.stack([o, o + e1, o + e1 + e2, o + e2]))
+    if len(poly) < 3:
+        return None
+    pts = np.stack([rig.fx * poly[:, 0] / poly[:, 2] + rig.cx, rig.fy * poly[:, 1] / poly[:, 2] + rig.cy], 1)
+    pts = _clip_rect(pts, -1.0, -1.0, rig.width, rig.height)
+    return pts if len(pts) >= 3 else None
+
+
+def screen_polys(o: np.ndarray, e1: np.ndarray, e2: np.ndarray, rig: Rig, idx: np.ndarray) -> dict[int, np.ndarray]:
+    """Image polygons (k, 2) px of faces ``idx``, clipped at the near plane and to the image; faces that
+    vanish are left out. Projected all at once; only faces that cross a clip boundary take the slow path."""
+    corners = o[idx, None, :] + np.stack([0 * e1[idx], e1[idx], e1[idx] + e2[idx], e2[idx]], axis=1)  # (n, 4, 3)
+    z = corners[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = np.stack([rig.fx * corners[..., 0] / z + rig.cx, rig.fy * corners[..., 1] / z + rig.cy], axis=-1)
+    easy = ((z >= Z_NEAR).all(axis=1) & (px[..., 0] >= -1.0).all(axis=1) & (px[..., 0] <= rig.width).all(axis=1)
+            & (px[..., 1] >= -1.0).all(axis=1) & (px[..., 1] <= rig.height).all(axis=1))
+    out = {}
+    for i, f in enumerate(idx):
+        pts = px[i] if easy[i] else _screen_poly(o[f], e1[f], e2[f], rig)
+        if pts is not None:
+            out[int(f)] = pts
+    return out
+
+
+def _draw_ground(faces: FaceSet, o, e1, e2, plane, front, rig: Rig, wbuf, fbuf, big_x, big_y) -> None:
+    """The coplanar ground faces straight into the empty buffers: they never overlap one another, so no
+    z-test is needed, and w of their common plane is one pass over the rows they cover."""
+    ground = np.nonzero(front & faces.ground)[0][::-1]  # reversed: at a shared edge the first face wins
+    y0, y1 = rig.height, 0
+    for f, pts in screen_polys(o, e1, e2, rig, ground).items():
+        cv2.fillConvexPoly(fbuf, np.round(pts * (1 << SHIFT)).astype(np.int32), int(f), cv2.LINE_8, SHIFT)
+        y0 = min(y0, max(int(np.floor(pts[:, 1].min())), 0))
+        y1 = max(y1, min(int(np.ceil(pts[:, 1].max())) + 1, rig.height))
+    if y1 > y0:
+        p = plane[ground[0]].astype(np.float32)
+        wg = (p[1] * big_y[y0:y1])[:, None] + (p[0] * big_x + p[2])[None, :]
+        np.copyto(wbuf[y0:y1], wg, where=fbuf[y0:y1] != SKY)
+
+
+def rasterise(faces: FaceSet, o, e1, e2, plane, k, rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    """Z-buffer of the faces in camera coordinates: (w H×W float32, face H×W uint8)."""
     big_x, big_y = rig.rays()
-    W, H, nf = rig.width, rig.height, len(o)
-    k = np.einsum("fi,fi->f", n, o)  # plane n·P = k; k < 0 ⇔ the face looks at the camera
-    with np.errstate(divide="ignore"):
-        plane = n / k[:, None]  # w = plane·(X, Y, 1)
+    W, H = rig.width, rig.height
     wbuf = np.zeros((H, W), np.float32)
-    if nf >= SKY:
-        raise ValueError(f"a scene may hold at most {SKY - 1} faces, this one has {nf}")
     fbuf = np.full((H, W), SKY, np.uint8)
-    for f in np.nonzero(k < -1e-9)[0]:
-        poly = _clip_near(np.stack([o[f], o[f] + e1[f], o[f] + e1[f] + e2[f], o[f] + e2[f]]))
-        if len(poly) < 3:
-            continue
-        pts = np.stack([rig.fx * poly[:, 0] / poly[:, 2] + rig.cx, rig.fy * poly[:, 1] / poly[:, 2] + rig.cy], 1)
-        pts = _clip_rect(pts, -1.0, -1.0, W, H)
-        if len(pts) < 3:
-            continue
+    front = k < -1e-9  # k < 0 ⇔ the face looks at the camera
+    _draw_ground(faces, o, e1, e2, plane, front, rig, wbuf, fbuf, big_x, big_y)
+    mask_buf = np.empty(H * W, np.uint8)
+    upd_buf = np.empty(H * W, bool)
+    for f, pts in screen_polys(o, e1, e2, rig, np.nonzero(front & ~faces.ground)[0]).items():
         bx0, by0 = max(int(np.floor(pts[:, 0].min())), 0), max(int(np.floor(pts[:, 1].min())), 0)
         bx1, by1 = min(int(np.ceil(pts[:, 0].max())) + 1, W), min(int(np.ceil(pts[:, 1].max())) + 1, H)
         if bx1 <= bx0 or by1 <= by0:
             continue
-        mask = np.zeros((by1 - by0, bx1 - bx0), np.uint8)
+        shape = (by1 - by0, bx1 - bx0)
+        mask = mask_buf[: shape[0] * shape[1]].reshape(shape)
+        mask[:] = 0
         fixed = np.round((pts - (bx0, by0)) * (1 << SHIFT)).astype(np.int32)
         cv2.fillConvexPoly(mask, fixed, 1, lineType=cv2.LINE_8, shift=SHIFT)
         p = plane[f].astype(np.float32)
-        wb = p[0] * big_x[None, bx0:bx1] + p[1] * big_y[by0:by1, None] + p[2]
+        wb = (p[1] * big_y[by0:by1])[:, None] + (p[0] * big_x[bx0:bx1] + p[2])[None, :]
         sub_w = wbuf[by0:by1, bx0:bx1]
-        upd = (wb > sub_w) & mask.view(bool)
+        upd = np.greater(wb, sub_w, out=upd_buf[: shape[0] * shape[1]].reshape(shape))
+        upd &= mask.view(bool)
         np.copyto(sub_w, wb, where=upd)
         np.copyto(fbuf[by0:by1, bx0:bx1], np.uint8(f), where=upd)
-    image = _shade(faces, o, e1, e2, n_world, plane, big_x, big_y, wbuf, fbuf, gain, rig)
-    if noise_sigma > 0 and rng is not None:
-        noise = rng.standard_normal(image.shape, dtype=np.float32)
-        image = cv2.scaleAdd(noise, float(noise_sigma), image)
+    return wbuf, fbuf
+
+
+def render_view(scene: Scene, faces: FaceSet, rig: Rig, t: int, view: int, gain: float,
+                rng: np.random.Generator | None, noise: NoisePool | None) -> View:
+    """Render camera ``view`` (0 left, 1 right) at frame t. ``gain`` scales the exposure; sensor noise is
+    drawn from ``noise`` (rows picked by ``rng``; either None: noise-free)."""
+    r_cw, centre = scene.ego.pose(t, view, rig.baseline)
+    o, e1, e2, n, n_world = camera_faces(scene, faces, r_cw, centre, t)
+    if len(o) >= SKY:
+        raise ValueError(f"a scene may hold at most {SKY - 1} faces, this one has {len(o)}")
+    k = np.einsum("fi,fi->f", n, o)  # plane n·P = k
+    with np.errstate(divide="ignore", invalid="ignore"):
+        plane = n / k[:, None]  # w = plane·(X, Y, 1)
+    wbuf, fbuf = rasterise(faces, o, e1, e2, plane, k, rig)
+    image = _shade(faces, o, e1, e2, n_world, plane, wbuf, fbuf, gain, rig)
+    if noise is not None and rng is not None:
+        return View(noise.add(image, rng), wbuf, fbuf, plane)
     return View(cv2.add(image, 0.0, dtype=cv2.CV_8U), wbuf, fbuf, plane)  # rounds and saturates
 
 
@@ -160,28 +216,42 @@ def lut(face: np.ndarray, table: np.ndarray) -> np.ndarray:
     return cv2.LUT(src, tab.reshape(256, 1, c))
 
 
-def _shade(faces: FaceSet, o, e1, e2, n_world, plane, big_x, big_y, wbuf, fbuf, gain, rig) -> np.ndarray:
+def lut1(face: np.ndarray, column: np.ndarray, sky: float = 0.0) -> np.ndarray:
+    """``column[face]`` (H×W float32) for a uint8 face image and a per-face column (Nf,); SKY gets ``sky``."""
+    tab = np.full(256, sky, np.float32)
+    tab[: len(column)] = np.where(np.isfinite(column), column, 0.0)
+    return cv2.LUT(face, tab)
+
+
+def affine(face: np.ndarray, coef: np.ndarray, rig: Rig, sky: tuple[float, float, float] = (0.0, 0.0, 0.0)):
+    """Per-face affine function of the ray coordinates: coef[face]·(X, Y, 1), H×W float32; coef (Nf, 3)."""
+    big_x, big_y = rig.rays()
+    out = lut1(face, coef[:, 0], sky[0])
+    out *= big_x[None, :]
+    out += lut1(face, coef[:, 1], sky[1]) * big_y[:, None]
+    out += lut1(face, coef[:, 2], sky[2])
+    return out
+
+
+def _shade(faces: FaceSet, o, e1, e2, n_world, plane, wbuf, fbuf, gain, rig) -> np.ndarray:
     """Colour of every pixel: atlas luminance × face albedo × Lambert shading × gain, or sky. H×W×3 float32."""
-    nf = len(o)
     at = faces.atlas
+    sky = fbuf == SKY
     # tx·w = (x0 − ½)·w + (ê1·d)/s − (ê1·o)/s·w, likewise ty with e2: per-face coefficients of (X, Y, 1).
-    coef = np.zeros((nf, 6))
-    for j, (e, base) in enumerate(((e1, at.x0), (e2, at.y0))):
+    inv_w = np.reciprocal(np.maximum(wbuf, np.float32(1e-30)))  # sky: finite × coefficients 0 → texel (0, 0)
+    maps = []
+    for e, base in ((e1, at.x0), (e2, at.y0)):
         unit = e / np.linalg.norm(e, axis=1, keepdims=True) / at.texel[:, None]
         off = base - 0.5 - np.einsum("fi,fi->f", unit, o)
-        coef[:, 3 * j : 3 * j + 3] = np.where(np.isfinite(plane), off[:, None] * plane, 0.0) + unit
-    sky = fbuf == SKY
-    w = wbuf.copy()
-    w[sky] = 1.0
-    cx, cy = lut(fbuf, coef[:, :3]), lut(fbuf, coef[:, 3:])
-    tx = (cx[..., 0] * big_x[None, :] + cx[..., 1] * big_y[:, None] + cx[..., 2]) / w
-    ty = (cy[..., 0] * big_x[None, :] + cy[..., 1] * big_y[:, None] + cy[..., 2]) / w
-    lum = cv2.remap(at.image, tx, ty, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        coef = np.where(np.isfinite(plane), off[:, None] * plane, 0.0) + unit
+        maps.append(affine(fbuf, coef, rig) * inv_w)
+    lum = cv2.remap(at.image, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     lambert = np.clip(n_world @ faces.sun, 0.0, None)
-    colour = faces.albedo * (0.45 + 0.7 * lambert)[:, None] * (200.0 * gain)
-    image = lut(fbuf, colour) * lum[..., None]
+    colour = faces.albedo * (0.45 + 0.7 * lambert)[:, None] * (200.0 * gain / LUM_SCALE)  # atlas is uint16
+    chans = [lut1(fbuf, colour[:, c]) * lum for c in range(3)]
     if sky.any():
-        rows = np.linspace(0.0, 1.0, rig.height, dtype=np.float32)[:, None, None]
-        sky_rgb = (np.array([150.0, 185.0, 235.0], np.float32) + rows * np.array([60.0, 45.0, 15.0], np.float32))
-        image[sky] = np.broadcast_to(np.minimum(sky_rgb * np.float32(gain), 255.0), image.shape)[sky]
-    return image
+        rows = np.linspace(0.0, 1.0, rig.height, dtype=np.float32)[:, None]
+        for c, (base, slope) in enumerate(((150.0, 60.0), (185.0, 45.0), (235.0, 15.0))):
+            grad = np.broadcast_to(np.minimum((base + rows * slope) * np.float32(gain), 255.0), sky.shape)
+            np.copyto(chans[c], grad, where=sky)
+    return cv2.merge(chans)

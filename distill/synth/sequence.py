@@ -7,12 +7,15 @@ Frames are produced as a stream (only frames t and t+1 are held), so a full-size
 from __future__ import annotations
 
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
 
 from distill.synth.config import KITTI_SIZE, SynthConfig
 from distill.synth.gt import PairGT, pair_gt
+from distill.synth.noise import NoisePool
 from distill.synth.renderer import FaceSet, View, render_view
 from distill.synth.rig import Rig
 from distill.synth.scene import Scene, make_scene
@@ -53,22 +56,42 @@ class Sequence:
         gains = 1.0 + cfg.illumination * np.stack([walk, walk + rng.uniform(-1.0, 1.0)], axis=1)
         return cls(seq, cfg, Rig.kitti_like(cfg.width, cfg.height), scene, faces, np.clip(gains, 0.5, 1.5))
 
-    def render(self, t: int, rng: np.random.Generator | None = None) -> tuple[View, View]:
-        """(left, right) views of frame t; sensor noise from ``rng`` (None: noise-free)."""
-        sigma = self.cfg.noise_sigma
+    def noise_pool(self, rng: np.random.Generator) -> NoisePool | None:
+        """The sensor-noise pool of this sequence drawn from ``rng`` (None when noise_sigma is 0)."""
+        if self.cfg.noise_sigma <= 0:
+            return None
+        return NoisePool(rng, self.rig.height, self.rig.width, self.cfg.noise_sigma)
+
+    def render(self, t: int, rng: np.random.Generator | None = None,
+               noise: NoisePool | None = None) -> tuple[View, View]:
+        """(left, right) views of frame t; sensor noise from ``noise`` (drawn from ``rng`` if not given)
+        at offsets drawn from ``rng`` (None: noise-free)."""
+        if rng is not None and noise is None:
+            noise = self.noise_pool(rng)
         return tuple(
-            render_view(self.scene, self.faces, self.rig, t, v, float(self.gains[t, v]), rng, sigma) for v in (0, 1)
+            render_view(self.scene, self.faces, self.rig, t, v, float(self.gains[t, v]), rng, noise) for v in (0, 1)
         )
 
-    def frames(self) -> Iterator[Frame]:
-        """Frames 0 … frames−1 in order, each with the dense GT of its pair to the next frame."""
+    def frames(self, overlap: bool = True) -> Iterator[Frame]:
+        """Frames 0 … frames−1 in order, each with the dense GT of its pair to the next frame.
+
+        ``overlap``: compute the GT of pair (t, t+1) on a helper thread while frame t+2 renders (numpy and
+        OpenCV release the GIL in their loops); the output is the same either way. Every frame is
+        rendered once: frame t+1's views serve pair t as its second frame and pair t+1 as its first.
+        """
         rng = np.random.default_rng([self.cfg.seed, self.seq, 1])
-        cur = self.render(0, rng)
-        for t in range(self.cfg.frames):
-            if t + 1 == self.cfg.frames:
-                yield Frame(t, cur[0], cur[1], None)
-                break
-            nxt = self.render(t + 1, rng)
-            gt = pair_gt(self.scene, self.faces.obj, self.rig, t, cur[0], cur[1], nxt[0], nxt[1])
-            yield Frame(t, cur[0], cur[1], gt)
-            cur = nxt
+        noise = self.noise_pool(rng)
+        n = self.cfg.frames
+        views = [self.render(0, rng, noise), self.render(1, rng, noise)]  # frames t and t+1
+
+        def gt(t: int, cur, nxt) -> PairGT:
+            return pair_gt(self.scene, self.faces.obj, self.rig, t, cur[0], cur[1], nxt[0], nxt[1])
+
+        with ThreadPoolExecutor(1, thread_name_prefix="synth-gt") if overlap else nullcontext() as pool:
+            for t in range(n - 1):
+                cur, nxt = views
+                job = pool.submit(gt, t, cur, nxt) if overlap else None
+                after = self.render(t + 2, rng, noise) if t + 2 < n else None
+                yield Frame(t, cur[0], cur[1], job.result() if overlap else gt(t, cur, nxt))
+                views = [nxt, after]
+        yield Frame(n - 1, views[0][0], views[0][1], None)

@@ -19,12 +19,14 @@ MARGIN = 3  # texels of reflected border around each tile (edge pixels sample sl
 ATLAS_WIDTH = 4096
 MAX_TILE = 4000  # px; cv2.remap needs coordinates < 32767
 OCTAVES = ((3.0, 0.35), (8.0, 0.3), (24.0, 0.2), (64.0, 0.15))  # (cell size in texels, weight)
+LUM_SCALE = 16000.0  # the atlas stores luminance × LUM_SCALE as uint16 (≤ 4.0 → 64000): half float32's memory
+# traffic in the per-view remap (1.4 vs 3.0 ms at full size), quantisation 6e-5
 
 
 @dataclass(frozen=True)
 class Atlas:
-    """image (Ha, Wa) float32 luminance factor (mean ≈ 1); per face: x0, y0 (atlas px of texel (0, 0)'s
-    centre), texel (m per texel)."""
+    """image (Ha, Wa) uint16 luminance factor × LUM_SCALE (mean factor ≈ 1); per face: x0, y0 (atlas px
+    of texel (0, 0)'s centre), texel (m per texel)."""
 
     image: np.ndarray
     x0: np.ndarray
@@ -32,24 +34,30 @@ class Atlas:
     texel: np.ndarray
 
 
-def _noise(rng: np.random.Generator, nv: int, nu: int) -> np.ndarray:
-    """Zero-mean, unit-ish std multi-octave smooth noise, (nv, nu) float32."""
-    out = np.zeros((nv, nu), np.float32)
-    for cell, weight in OCTAVES:
+def _noise(rng: np.random.Generator, nv: int, nu: int, amp: float) -> np.ndarray:
+    """1 + amp × (zero-mean, unit-ish std multi-octave smooth noise), (nv, nu) float32.
+
+    Summed like a Laplacian pyramid: each octave's random grid is added to the coarser octaves'
+    sum upsampled to its own grid, so only the finest grid is resized to full size (one cubic
+    resize instead of four; 2–3× faster than summing octaves at full size).
+    """
+    grids = []
+    for cell, weight in OCTAVES:  # drawn fine to coarse
         gh, gw = max(2, int(np.ceil(nv / cell)) + 1), max(2, int(np.ceil(nu / cell)) + 1)
-        grid = rng.standard_normal((gh, gw)).astype(np.float32)
-        out += weight * cv2.resize(grid, (nu, nv), interpolation=cv2.INTER_CUBIC)
-    return out * np.float32(2.0)
+        grids.append(rng.standard_normal((gh, gw)).astype(np.float32) * np.float32(2.0 * amp * weight))
+    acc = grids[-1]
+    for grid in grids[-2::-1]:  # coarse to fine
+        acc = grid + cv2.resize(acc, (grid.shape[1], grid.shape[0]), interpolation=cv2.INTER_CUBIC)
+    return cv2.resize(acc + np.float32(1.0), (nu, nv), interpolation=cv2.INTER_CUBIC)
 
 
 def _tile(tex: dict, extent: tuple[float, float], texel: float) -> np.ndarray:
-    """The tile of one face: (nv, nu) float32, from its texture description and size in m."""
+    """The tile of one face: (nv, nu) uint16 (luminance × LUM_SCALE), from its texture description and size in m."""
     nu = int(np.ceil(extent[0] / texel)) + 1
     nv = int(np.ceil(extent[1] / texel)) + 1
     a, sgn = tex.get("face", (0, 0))
     rng = np.random.default_rng([int(tex.get("seed", 0)), a, sgn + 1])
-    amp = float(tex.get("amp", 0.2))
-    img = 1.0 + amp * _noise(rng, nv, nu)
+    img = _noise(rng, nv, nu, float(tex.get("amp", 0.2)))
     u = (np.arange(nu, dtype=np.float32) + 0.5) * texel  # metres along e1
     v = (np.arange(nv, dtype=np.float32) + 0.5) * texel  # metres along e2
     kind = tex["kind"]
@@ -68,7 +76,7 @@ def _tile(tex: dict, extent: tuple[float, float], texel: float) -> np.ndarray:
         glass = (col[:, None] & row[None, :]) if axis == 0 else (row[:, None] & col[None, :])
         img = np.where(glass, np.float32(0.35) + 0.5 * (img - 1), img)
     img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 0.7)
-    return np.clip(img, 0.05, 4.0)
+    return cv2.multiply(cv2.max(img, 0.05), LUM_SCALE, dtype=cv2.CV_16U)  # ≤ 4.096: saturates at 65535
 
 
 def build_atlas(textures: list[dict], e1: np.ndarray, e2: np.ndarray, coarsen: float = 1.0) -> Atlas:
@@ -91,7 +99,7 @@ def build_atlas(textures: list[dict], e1: np.ndarray, e2: np.ndarray, coarsen: f
             x, y, shelf = 0, y + shelf, 0
         pos[i] = (x, y)
         x, shelf = x + w, max(shelf, h)
-    atlas = np.ones((y + shelf, width), np.float32)
+    atlas = np.full((y + shelf, width), LUM_SCALE, np.uint16)
     for i, (px, py) in pos.items():
         h, w = tiles[i].shape
         atlas[py : py + h, px : px + w] = tiles[i]

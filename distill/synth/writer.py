@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from distill.synth import pngio
 from distill.synth.config import SynthConfig
 from distill.synth.gt import PairGT
 from distill.synth.sequence import Sequence
-from manifests import kitti_png
 from manifests.calib import format_calib_cam_to_cam
 
 GT_FOLDERS = ("disp_occ_0", "disp_noc_0", "disp_occ_1", "disp_noc_1", "flow_occ", "flow_noc", "obj_map")
@@ -44,16 +44,16 @@ def lidar_mask(gt: PairGT, cfg: SynthConfig) -> np.ndarray:
 
 def gt_maps(gt: PairGT, keep: np.ndarray | None = None) -> dict[str, tuple]:
     """GT folder name → (writer, array, valid) of one pair; ``keep`` restricts every mask."""
-    k = np.ones_like(gt.occ) if keep is None else keep
+    k = True if keep is None else keep
     occ = gt.occ & k
     return {
-        "disp_occ_0": (kitti_png.write_disp_png, gt.d1, occ),
-        "disp_noc_0": (kitti_png.write_disp_png, gt.d1, gt.noc_d1 & k),
-        "disp_occ_1": (kitti_png.write_disp_png, gt.d2, occ),
-        "disp_noc_1": (kitti_png.write_disp_png, gt.d2, gt.noc_d2 & k),
-        "flow_occ": (kitti_png.write_flow_png, gt.flow, occ),
-        "flow_noc": (kitti_png.write_flow_png, gt.flow, gt.noc_flow & k),
-        "obj_map": (kitti_png.write_obj_map, gt.obj_map, None),
+        "disp_occ_0": (pngio.write_disp, gt.d1, occ),
+        "disp_noc_0": (pngio.write_disp, gt.d1, gt.noc_d1 & k),
+        "disp_occ_1": (pngio.write_disp, gt.d2, occ),
+        "disp_noc_1": (pngio.write_disp, gt.d2, gt.noc_d2 & k),
+        "flow_occ": (pngio.write_flow, gt.flow, occ),
+        "flow_noc": (pngio.write_flow, gt.flow, gt.noc_flow & k),
+        "obj_map": (pngio.write_obj_map, gt.obj_map, None),
     }
 
 
@@ -87,8 +87,8 @@ def write_sequence(out: Path, cfg: SynthConfig, seq: int, pool: ThreadPoolExecut
     jobs = []
     for fr in s.frames():
         name = f"{seq:06d}_{fr.t:02d}.png"
-        jobs.append(pool.submit(kitti_png.write_image, d["mv"] / "image_2" / name, fr.left.image))
-        jobs.append(pool.submit(kitti_png.write_image, d["mv"] / "image_3" / name, fr.right.image))
+        jobs.append(pool.submit(pngio.write_image, d["mv"] / "image_2" / name, fr.left.image))
+        jobs.append(pool.submit(pngio.write_image, d["mv"] / "image_3" / name, fr.right.image))
         if fr.gt is not None:
             jobs += _write_gt(pool, d["side"], name, gt_maps(fr.gt))
             if fr.t == GT_PAIR:

@@ -98,3 +98,21 @@ def test_student_info_cli(cli):
     d = json.loads(r.stdout)
     assert d["params"] == 5_055_296 and d["flops_total"] > d["flops_counted"] > 0
     assert cli("student", "info", "--size", "60x128").code == 2
+
+
+def test_predict_real_kitti_then_eval(kitti_a, ckpt, tmp_path, cli):
+    """Real KITTI files (1242×375, reflect-padded to 1280×384): the submission is read back by ``distill eval``."""
+    import json
+
+    out = tmp_path / "pred"
+    r = cli("predict", "--checkpoint", ckpt, "--root", kitti_a, "--split", "training", "--out", out)
+    assert r.code == 0, r.stderr
+    files = sorted((out / "flow").iterdir())
+    assert files
+    from manifests.kitti_png import png_size
+
+    for f in files:
+        assert png_size(f) == png_size(kitti_a / "training" / "image_2" / f.name)
+    r = cli("eval", "--gt", kitti_a / "training", "--pred", out, "--json")
+    assert r.code == 0, r.stderr
+    assert json.loads(r.stdout)  # an untrained net: the numbers are not checked, only that eval accepts the files

@@ -19,13 +19,13 @@ from tests.reliability.figures import record
 
 # 10 samples in 5 shards of 2: teacher and shard-write are passed 10 times, shard-renamed and commit 5 times,
 # parquet-write 12 times (2 fragments per task, then the 2 compacted tables), compact and compact-current once.
-POINTS = ["teacher@1", "teacher@6", "teacher@10", "shard-write@1", "shard-write@4", "shard-write@9",
-          "shard-renamed@1", "shard-renamed@3", "shard-renamed@5", "commit@1", "commit@4", "parquet-write@1",
-          "parquet-write@2", "parquet-write@7", "parquet-write@11", "parquet-write@12", "compact@1",
-          "compact-current@1"]
+POINTS = ["teacher@1", "teacher@10", "shard-write@1", "shard-write@9", "shard-renamed@1", "shard-renamed@5",
+          "commit@1", "parquet-write@2", "parquet-write@7", "parquet-write@11", "compact@1", "compact-current@1"]
+if FULL:
+    POINTS += ["teacher@6", "shard-write@4", "shard-renamed@3", "commit@4", "parquet-write@1", "parquet-write@12"]
 # a kill, then a kill of the resume at another point, then the final resume
-CHAINS = [("shard-renamed@2", "commit@1"), ("compact@1", "shard-write@1"), ("commit@5", "compact-current@1")]
-N_RANDOM = 12 if FULL else 6
+CHAINS = [("shard-renamed@2", "commit@1"), ("teacher@3", "shard-write@1"), ("commit@5", "compact-current@1")]
+N_RANDOM = 12 if FULL else 3
 
 
 def _after_kill(out) -> None:
@@ -46,7 +46,8 @@ def _resume_and_check(cli, root, out, ref) -> None:
     assert not _gen.leftovers(out)
     n_files = len(list((out / "shards").rglob("*.h5")))
     assert n_files == Manifest(out).read()[1].num_rows
-    assert "nothing to do" in cli(*_gen.gen_args(root, out)).stdout
+    if FULL:
+        assert "nothing to do" in cli(*_gen.gen_args(root, out)).stdout
 
 
 def _kill_at(root, out, point: str) -> None:

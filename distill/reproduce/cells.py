@@ -1,0 +1,167 @@
+"""One cell of Table 2 = one (row, seed) run: train from the shared initial weights, predict, evaluate.
+
+A cell lives in ``OUT/cells/<row>/seed<k>/``: ``train.toml`` (the knobs handed to `distill train`),
+``run/`` (the training run, resumable), ``pred/`` (KITTI submission PNGs of the held-out sequences) and
+``cell.json``, written last (tmp → os.replace): a cell with ``cell.json`` and the same key is skipped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from manifests.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Row:
+    key: str  # folder name
+    label: str  # as printed in the table
+    schedule: str  # students.stages schedule
+    valid_with: str | None = None  # Selection.valid_with for proxy stages
+
+
+ROWS = (
+    Row("gt", "Gt", "gt"),
+    Row("px", "Px", "px"),
+    Row("px+gt", "Px+Gt", "px+gt"),
+    Row("px-then-gt", "Px→Gt", "px-then-gt"),
+    Row("px-then-gt-masked", "Px→Gt, masked", "px-then-gt", "consistent"),
+)
+# table column -> devkit metric (occ = "All" in the paper)
+COLUMNS = {"F1-All": "flow_occ", "D1-All": "disp_occ_0", "D2-All": "disp_occ_1", "SF-All": "scene_flow_occ"}
+NOC = {"F1-Noc": "flow_noc", "D1-Noc": "disp_noc_0", "D2-Noc": "disp_noc_1", "SF-Noc": "scene_flow_noc"}
+
+
+@dataclass(frozen=True)
+class CellContext:
+    """What every cell shares."""
+
+    out: Path
+    root: Path
+    labels: Path
+    gt_labels: Path
+    init: Path
+    variant: str
+    train_preset: str
+    knobs: object  # presets.TrainKnobs
+    train_sequences: tuple[int, ...]
+    heldout: tuple[int, ...]
+    device: str
+    loader_workers: int
+    labels_key: str  # run keys of the label sets: a change invalidates the cells
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _toml(train: dict, loop: dict) -> str:
+    def val(v):
+        return json.dumps(v) if not isinstance(v, str) else f'"{v}"'
+
+    lines = ["[train]"] + [f"{k} = {val(v)}" for k, v in train.items()]
+    lines += ["", "[loop]"] + [f"{k} = {val(v)}" for k, v in loop.items()]
+    return "\n".join(lines) + "\n"
+
+
+def cell_key(ctx: CellContext, row: Row, seed: int) -> dict:
+    return {"row": row.key, "schedule": row.schedule, "valid_with": row.valid_with, "seed": seed,
+            "variant": ctx.variant, "train": ctx.knobs.schedule_config(row.schedule, row.valid_with),
+            "init_sha256": _sha256(ctx.init), "labels": ctx.labels_key,
+            "train_sequences": list(ctx.train_sequences), "heldout": list(ctx.heldout)}
+
+
+def _atomic_json(path: Path, obj: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
+
+
+def scores(result) -> dict:
+    """Table columns (percent) of a students.metrics EvalResult, All and Noc."""
+    out = {}
+    for col, metric in {**COLUMNS, **NOC}.items():
+        if metric in result.metrics:
+            out[col] = 100.0 * result.rates(metric)["all"]
+    return out
+
+
+def final_weights(run_dir: Path, stage: int, name: str, dest: Path) -> Path:
+    """The last stage's weights-only export, linked as ``dest`` (.pt).
+
+    Why: torch ≥ 2.10's torch.load treats any path ending in ``.safetensors`` as a safetensors file, while
+    students.checkpoint writes torch.save blobs, so the run's ``stage*_*.safetensors`` exports cannot be
+    loaded under that name.
+    """
+    found = sorted(run_dir.glob(f"stage{stage}_{name}.*"))
+    if not found:
+        raise ConfigError(f"{run_dir}: training finished without a stage{stage}_{name} export")
+    tmp = dest.with_name(f".{dest.name}.tmp{os.getpid()}")
+    tmp.unlink(missing_ok=True)
+    os.link(found[0], tmp)
+    os.replace(tmp, dest)
+    return dest
+
+
+def run_cell(ctx: CellContext, row: Row, seed: int, log) -> dict:
+    """Train, predict and evaluate one cell; returns its record (``skipped`` True when it was done)."""
+    from distill.predict import predict_split
+    from distill.train import TrainRequest, describe, make_plan
+    from distill.train_run import run
+    from students.metrics import evaluate_dirs
+    from students.trainer import STATE
+
+    cell = ctx.out / "cells" / row.key / f"seed{seed}"
+    done = cell / "cell.json"
+    key = cell_key(ctx, row, seed)
+    if done.exists():
+        rec = json.loads(done.read_text())
+        if rec["key"] != json.loads(json.dumps(key)):
+            raise ConfigError(f"{done}: this cell was run with another configuration; use another --out")
+        return {**rec, "skipped": True}
+    cell.mkdir(parents=True, exist_ok=True)
+    cfg_file = cell / "train.toml"
+    cfg_file.write_text(_toml(key["train"], {"log_every": max(1, ctx.knobs.steps // 10),
+                                             "ckpt_every": max(10, ctx.knobs.steps // 4)}))
+    run_dir = cell / "run"
+    req = TrainRequest(schedule=row.schedule, out=run_dir, root=ctx.root, labels=ctx.labels, gt_labels=ctx.gt_labels,
+                       variant=ctx.variant, preset=ctx.train_preset, config=cfg_file, init=ctx.init,
+                       resume=(run_dir / STATE).exists(), device=ctx.device, seed=seed,
+                       train_sequences=ctx.train_sequences, val_sequences=ctx.heldout, workers=ctx.loader_workers)
+    plan = make_plan(req)
+    log(f"cell {row.label} seed {seed}: " + "; ".join(f"{s['name']} {s['samples']} samples x {s['steps']} steps"
+                                                       for s in describe(plan)["stages"]))
+    t0 = time.perf_counter()
+    result = run(plan, log=lambda s: log(f"  [{row.key}/seed{seed}] {s}"))
+    t_train = time.perf_counter() - t0
+    last = len(plan.stages) - 1
+    ckpt = final_weights(run_dir, last, plan.stages[last].name, cell / "final.pt")
+    t0 = time.perf_counter()
+    pred = predict_split(ckpt, ctx.root, "training", cell / "pred", sequences=ctx.heldout, device=ctx.device)
+    t_pred = time.perf_counter() - t0
+    from distill.kitti import list_samples
+
+    gt0 = list_samples(ctx.root, "training", ctx.heldout)[0].gt
+    gt_dir = Path(gt0["disp_occ_0"]).parent.parent
+    obj_dir = Path(gt0["obj_map"]).parent if "obj_map" in gt0 else None
+    t0 = time.perf_counter()
+    ev = evaluate_dirs(gt_dir, cell / "pred", obj_dir, sequences=ctx.heldout)
+    t_eval = time.perf_counter() - t0
+    rec = {"key": key, "row": row.key, "label": row.label, "seed": seed, "scores": scores(ev),
+           "val_during_training": result.get("val", {}), "images": len(ev.sequences),
+           "plan": describe(plan), "checkpoint": str(ckpt), "checkpoint_sha256": _sha256(ckpt),
+           "seconds": {"train": t_train, "predict": t_pred, "eval": t_eval},
+           "predict_ms_per_pair": 1000 * pred.seconds_per_sample, "eval_notes": list(ev.notes)}
+    _atomic_json(done, rec)
+    log(f"cell {row.label} seed {seed} done in {t_train:.0f} s: "
+        + ", ".join(f"{k} {v:.2f}" for k, v in rec["scores"].items() if k in COLUMNS))
+    return {**rec, "skipped": False}

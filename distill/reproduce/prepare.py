@@ -1,0 +1,96 @@
+"""What the cells need, made once and skipped when present: synthetic trees, proxies, GT, the initial weights.
+
+Every step is resumable on its own terms: a synthetic tree is complete when its SYNTH.json exists
+(distill.synth); labels are resumed by their manifest (distill.generate); pre-training resumes from its
+state.pt and is done when ``init.pt`` exists (written last, tmp → os.replace).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from distill.reproduce.presets import Pretrain, ReproPreset
+from manifests.errors import ConfigError
+
+
+def ensure_tree(path: Path, cfg, log) -> dict:
+    """Generate the synthetic KITTI tree ``cfg`` at ``path`` unless a complete one with that config is there."""
+    from distill.synth import generate_tree, read_meta
+
+    meta = read_meta(path) if path.exists() else None
+    if meta is not None:
+        if meta["config"] != asdict(cfg):
+            raise ConfigError(f"{path}: holds a synthetic tree with another config; choose another --out")
+        return {"path": str(path), "generated": False, "seconds": 0.0, "config": meta["config"]}
+    log(f"synthesising {cfg.sequences} sequences of {cfg.width}x{cfg.height} into {path}")
+    t0 = time.perf_counter()
+    generate_tree(path, cfg, progress=lambda i, n: log(f"  synth {i}/{n}") if i % 20 == 0 or i == n else None)
+    return {"path": str(path), "generated": True, "seconds": time.perf_counter() - t0, "config": asdict(cfg)}
+
+
+def ensure_labels(root: Path, out: Path, split: str, teacher: str, sequences, preset: ReproPreset,
+                  teacher_kwargs: dict, device: str, log) -> dict:
+    """Run `distill generate` (a no-op when the manifest already holds every sample); returns its summary."""
+    from distill.generate import GenerateConfig, generate
+
+    cfg = GenerateConfig(root=root, split=split, teacher=teacher, out=out, sequences=tuple(sequences),
+                         workers=preset.gen_workers if teacher != "gt" else 0, device=device,
+                         teacher_kwargs=dict(teacher_kwargs) if teacher != "gt" else {})
+    t0 = time.perf_counter()
+    res = generate(cfg, quiet=True)
+    dt = time.perf_counter() - t0
+    if res.failed:
+        raise ConfigError(f"{out}: {res.failed} samples failed to label ({'; '.join(res.errors[:3])}); "
+                          "re-run to retry them")
+    log(f"labels {out} ({split}, {teacher}): {res.plan['samples']} samples, {res.done} new, {dt:.0f} s")
+    return {"path": str(out), "split": split, "teacher": teacher, "teacher_kwargs": dict(teacher_kwargs),
+            "samples": res.plan["samples"], "labelled_now": res.done, "seconds": dt,
+            "teacher_version": res.plan["teacher_version"], "config_hash": res.plan["config_hash"],
+            "run_key": res.plan["run_key"], "weights_sha256": res.plan["weights_sha256"]}
+
+
+def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, workers: int, log) -> dict:
+    """Pre-train ``variant`` on every multiview pair of ``tree`` (dense GT) with the FT3D loss form.
+
+    Returns provenance; the weights are ``out/init.pt``. Deterministic for a given seed 0.
+    """
+    import torch
+
+    from distill.kitti import list_samples
+    from students.checkpoint import save_checkpoint
+    from students.data import KittiGTSource, TrainDataset
+    from students.dwarf import build_student
+    from students.schedules import halvings
+    from students.stages import Augment, Selection, Stage
+    from students.trainer import STATE, Hooks, LoopConfig, train
+
+    final = out / "init.pt"
+    info = {"path": str(final), "tree": str(tree), "variant": variant, "steps": cfg.steps, "lr0": cfg.lr0,
+            "batch": cfg.batch, "crop": list(cfg.crop), "loss": "ft3d", "synth": asdict(cfg.synth)}
+    if final.exists():
+        return {**info, "trained_now": False}
+    samples = [s for s in list_samples(tree, "multiview") if "disp_occ_0" in s.gt]
+    if not samples:
+        raise ConfigError(f"{tree}: no multiview pair with dense GT to pre-train on")
+    src = KittiGTSource([(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
+                         for s in samples])
+    bounds = tuple(round(b * cfg.steps / 1_200_000) for b in (400_000, 600_000, 800_000, 1_000_000))
+    stage = Stage("pretrain", Selection("gt", "multiview"), cfg.steps, cfg.batch, halvings(cfg.lr0, bounds),
+                  loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=1.0))
+    torch.manual_seed(0)
+    model = build_student(variant)
+    log(f"pre-training {variant} on {len(samples)} dense-GT pairs of {tree}: {cfg.steps} steps")
+    t0 = time.perf_counter()
+
+    def on_step(si, step, logs):
+        log(f"  pretrain step {step}/{cfg.steps} loss {logs['loss']:.4g}")
+
+    train(model, (stage,), lambda si, st: TrainDataset(src, st.augment, 0, si), out,
+          LoopConfig(seed=0, workers=workers, ckpt_every=100, log_every=max(1, cfg.steps // 10)),
+          Hooks(on_step=on_step), resume=(out / STATE).exists(), device=device)
+    dt = time.perf_counter() - t0
+    info = {**info, "samples": len(samples), "seconds": dt, "trained_now": True}
+    save_checkpoint(final, model, provenance={"reproduce": "pretrain", **{k: str(v) for k, v in info.items()}})
+    return info

@@ -1,0 +1,101 @@
+"""Presets of `distill reproduce table2`: what data, which student, how many steps, which seeds.
+
+paper  the paper's ablation (specs/dwarf.md §3.2, §4.2): the real KITTI tree, the full model, 50k steps
+       (Px→Gt 40k + 10k), lr 3e-5 halved at 25k/35k/45k, crop 896×320, batch 4, initialised from a
+       FlyingThings3D run (--init). For a GPU.
+cpu    the same experiment scaled to this 2-core machine: a synthetic KITTI tree of 200 sequences (GT only
+       at 10→11, LiDAR-like sparsity), the tiny variant, a short schedule, ≥ 2 seeds, initialised from
+       a student pre-trained on a *separate* synthetic tree with dense GT on every multiview pair (the
+       stand-in for FlyingThings3D).
+smoke  the same pipeline on a tree of a few sequences, a handful of steps: for the test suite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from distill.synth import SynthConfig
+from manifests.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class TrainKnobs:
+    """The [train] section handed to `distill train` (students.stages.ScheduleConfig) for every cell."""
+
+    steps: int  # one-stage schedules; px-then-gt: steps = proxy stage + gt stage (split by gt_fraction)
+    gt_fraction: float = 0.2  # Px→Gt: the paper's 40k + 10k of 50k
+    batch: int = 4
+    crop: tuple[int, int] = (896, 320)
+    pad_to: tuple[int, int] = (1280, 384)
+    lr0: float = 3e-5
+    stage2_lr: str = "continue"
+
+    def schedule_config(self, schedule: str, valid_with: str | None = None) -> dict:
+        """The [train] TOML table for ``schedule``."""
+        out = {"batch": self.batch, "crop": list(self.crop), "pad_to": list(self.pad_to), "lr0": self.lr0}
+        if schedule == "px-then-gt":
+            gt = max(1, round(self.steps * self.gt_fraction))
+            out.update(steps=self.steps - gt, gt_steps=gt, stage2_lr=self.stage2_lr)
+        else:
+            out["steps"] = self.steps
+        if valid_with:
+            out["proxy_valid_with"] = valid_with
+        return out
+
+
+@dataclass(frozen=True)
+class Pretrain:
+    """The FlyingThings3D stand-in: a separate synthetic tree with dense GT, trained with the FT3D loss form."""
+
+    synth: SynthConfig
+    steps: int
+    lr0: float = 1e-4
+    batch: int = 4
+    crop: tuple[int, int] = (768, 384)
+
+
+@dataclass(frozen=True)
+class ReproPreset:
+    name: str
+    variant: str
+    train: TrainKnobs
+    train_preset: str  # students.stages preset whose structure the cells use ("ablation" | "smoke")
+    seeds: int
+    synth: SynthConfig | None = None  # the KITTI stand-in generated into OUT when --root is omitted
+    pretrain: Pretrain | None = None  # None: --init is required
+    heldout: tuple[int, ...] | None = None  # None: distill.train.split_sequences (160–199 on a full tree)
+    teacher: str = "distill.reproduce.teacher:RawOpenCVTeacher"
+    teacher_kwargs: dict = field(default_factory=dict)
+    gen_workers: int = 0  # 0: in-process (no dask) for small trees
+    loader_workers: int = 1
+    cost: str = ""
+
+
+PRESETS: dict[str, ReproPreset] = {
+    "smoke": ReproPreset(
+        name="smoke", variant="tiny", train_preset="smoke", seeds=1,
+        train=TrainKnobs(steps=4, gt_fraction=0.5, batch=2, crop=(128, 64), pad_to=(192, 64), lr0=1e-4),
+        synth=SynthConfig(sequences=4, width=192, height=64, seed=7, frames=12),
+        pretrain=Pretrain(SynthConfig(sequences=1, width=192, height=64, seed=1007, frames=12), steps=3, batch=2,
+                          crop=(128, 64)),
+        heldout=(3,), teacher_kwargs={"num_disparities": "32"}, loader_workers=0,
+        cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
+    "cpu": ReproPreset(
+        name="cpu", variant="tiny", train_preset="ablation", seeds=2,
+        train=TrainKnobs(steps=240, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 96), lr0=1e-4),
+        synth=SynthConfig(sequences=200, width=320, height=96, seed=2020),
+        pretrain=Pretrain(SynthConfig(sequences=40, width=320, height=96, seed=9001), steps=600, lr0=5e-4,
+                          crop=(256, 64)),
+        teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
+        cost="about an hour on an idle 2-core machine (200 synthetic sequences at 320x96, tiny student)"),
+    "paper": ReproPreset(
+        name="paper", variant="full", train_preset="ablation", seeds=1,
+        train=TrainKnobs(steps=50_000, gt_fraction=0.2), teacher="netdef-sceneflow", gen_workers=1,
+        loader_workers=4, cost="days of GPU time: 10 runs of 50k steps at 896x320 plus 3200 proxy labellings"),
+}
+
+
+def get_preset(name: str) -> ReproPreset:
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return PRESETS[name]

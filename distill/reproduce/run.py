@@ -1,0 +1,164 @@
+"""`distill reproduce table2` as a plain function: prepare what is missing, run every cell, write the outputs.
+
+OUT/ holds: kitti/ (the synthetic KITTI stand-in when --root is omitted), pretrain_tree/ + pretrain/
+(the FlyingThings3D stand-in and the shared initial weights), labels/proxies, labels/gt, cells/<row>/seed<k>/,
+and the results: results.json, table.md, table2.png.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from distill.reproduce.cells import COLUMNS, ROWS, CellContext, run_cell
+from distill.reproduce.chart import write_chart
+from distill.reproduce.presets import get_preset
+from distill.reproduce.table import PAPER_TABLE2, aggregate, markdown, ranking
+from distill.reproduce.teacher import MASK_PREFIX
+from manifests.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Table2Request:
+    preset: str
+    out: Path
+    root: Path | None = None
+    teacher: str | None = None  # default: the preset's
+    teacher_weights: Path | None = None
+    seeds: int | None = None  # default: the preset's
+    init: Path | None = None  # default: pre-train (smoke, cpu); required for paper
+    device: str = "cpu"
+
+
+def _machine() -> dict:
+    import torch
+
+    return {"platform": platform.platform(), "python": platform.python_version(), "torch": torch.__version__,
+            "cpus": os.cpu_count(), "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+            "loadavg_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
+
+
+def _splits(root: Path, heldout: tuple[int, ...] | None) -> tuple[tuple[int, ...], tuple[int, ...], str]:
+    from distill.kitti import list_samples
+    from distill.train import split_sequences
+
+    seqs = sorted({s.seq for s in list_samples(root, "training", usable_only=False)})
+    train, val, note = split_sequences(seqs, "ablation")
+    if heldout is not None:
+        missing = sorted(set(heldout) - set(seqs))
+        if missing:
+            raise ConfigError(f"{root}: held-out sequences {missing} are not in the training split")
+        val, note = tuple(heldout), f"held-out sequences {list(heldout)} (the preset's)"
+        train = tuple(s for s in seqs if s not in val)
+    return train, val, note
+
+
+def _has_masks(labels: Path) -> bool:
+    from manifests.store import LabelStore
+
+    store = LabelStore(labels)
+    ids = store.ids(split="multiview")
+    return bool(ids) and any(k.startswith(f"{MASK_PREFIX}_") for k in store.read(ids[0]).extras)
+
+
+def conclusions(rows: list[dict]) -> dict:
+    """The paper's claims checked on our means, and whether the consistency masks helped Px→Gt."""
+    by = {r["label"]: r["stats"] for r in rows}
+    mean = lambda lab, c: by[lab][c]["mean"]  # noqa: E731
+    out = {}
+    if all(k in by for k in PAPER_TABLE2):
+        out["px_then_gt_best_on"] = {c: all(mean("Px→Gt", c) <= mean(k, c) for k in PAPER_TABLE2)
+                                     for c in ("F1-All", "D2-All", "SF-All")}
+        out["proxy_rows_beat_gt_on_D1"] = {k: mean(k, "D1-All") < mean("Gt", "D1-All")
+                                           for k in ("Px", "Px+Gt", "Px→Gt")}
+    if "Px→Gt" in by and "Px→Gt, masked" in by:
+        f = {}
+        for c in COLUMNS:
+            a, b = by["Px→Gt"][c], by["Px→Gt, masked"][c]
+            f[c] = {"delta_masked_minus_plain": b["mean"] - a["mean"], "spread_sum": a["std"] + b["std"],
+                    "helps": b["mean"] < a["mean"], "beyond_spread": abs(b["mean"] - a["mean"]) > a["std"] + b["std"]}
+        out["filtering"] = f
+    return out
+
+
+def reproduce_table2(req: Table2Request, log=None) -> dict:
+    """Run (or resume) the whole table; returns the results dict also written to OUT/results.json."""
+    from distill.reproduce.prepare import ensure_labels, ensure_tree, pretrain
+    from distill.reproduce.quality import proxy_quality
+
+    log = log or (lambda s: print(s, file=sys.stderr))
+    preset = get_preset(req.preset)
+    out = Path(req.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    prov: dict = {"preset": preset.name}
+    if req.root is None:
+        if preset.synth is None:
+            raise ConfigError(f"preset {preset.name} needs --root KITTI (the real dataset)")
+        prov["tree"] = ensure_tree(out / "kitti", preset.synth, log)
+        root = out / "kitti"
+    else:
+        root = Path(req.root)
+    train_seqs, heldout, note = _splits(root, preset.heldout)
+    log(f"training sequences {len(train_seqs)}, {note}")
+    teacher = req.teacher or preset.teacher
+    tkw = dict(preset.teacher_kwargs) if req.teacher is None else {}
+    if req.teacher_weights is not None:
+        tkw["weights"] = str(req.teacher_weights)
+    labels, gt_labels = out / "labels" / "proxies", out / "labels" / "gt"
+    prov["proxies"] = ensure_labels(root, labels, "multiview", teacher, train_seqs, preset, tkw, req.device, log)
+    prov["gt"] = ensure_labels(root, gt_labels, "training", "gt", train_seqs, preset, {}, req.device, log)
+    if req.init is not None:
+        init, prov["init"] = Path(req.init), {"path": str(req.init), "given": True}
+    elif preset.pretrain is not None:
+        tree = ensure_tree(out / "pretrain_tree", preset.pretrain.synth, log)
+        prov["init"] = {**pretrain(out / "pretrain_tree", out / "pretrain", preset.variant, preset.pretrain,
+                                   req.device, preset.loader_workers, log), "tree_info": tree}
+        init = out / "pretrain" / "init.pt"
+    else:
+        raise ConfigError(f"preset {preset.name} needs --init CKPT (a FlyingThings3D run: "
+                          "distill train --schedule ft3d ...)")
+    ctx = CellContext(out=out, root=root, labels=labels, gt_labels=gt_labels, init=init, variant=preset.variant,
+                      train_preset=preset.train_preset, knobs=preset.train, train_sequences=train_seqs,
+                      heldout=heldout, device=req.device, loader_workers=preset.loader_workers,
+                      labels_key=f"{prov['proxies']['run_key']}+{prov['gt']['run_key']}")
+    masks = _has_masks(labels)
+    seeds = req.seeds or preset.seeds
+    cells, notes = [], []
+    for row in ROWS:
+        if row.valid_with and not masks:
+            notes.append(f"row {row.label} skipped: the {teacher} proxies carry no '{MASK_PREFIX}_*' masks")
+            continue
+        for seed in range(seeds):
+            cells.append(run_cell(ctx, row, seed, log))
+    log("scoring the proxies themselves (manifest quality)")
+    t0 = time.perf_counter()
+    quality = proxy_quality(labels, masked=masks)
+    t_quality = time.perf_counter() - t0
+    rows = aggregate(cells)
+    header = (f"Table 2 reproduction, preset {preset.name}: {preset.variant} student, {seeds} seed(s), "
+              f"{len(heldout)} held-out pairs, teacher {teacher}")
+    results = {
+        "preset": preset.name, "variant": preset.variant, "seeds": list(range(seeds)), "root": str(root),
+        "train_sequences": list(train_seqs), "heldout": list(heldout), "split_note": note, "teacher": teacher,
+        "paper": PAPER_TABLE2, "rows": rows, "ranking": ranking(rows), "conclusions": conclusions(rows),
+        "label_quality": quality, "cells": cells, "provenance": prov, "notes": notes,
+        "seconds": {"total_this_invocation": time.perf_counter() - t_start, "quality": t_quality,
+                    "cells_train": sum(c["seconds"]["train"] for c in cells)},
+        "cells_skipped": sum(1 for c in cells if c["skipped"]), "machine": _machine(), "preset_cost": preset.cost,
+    }
+    tmp = out / f".results.json.tmp{os.getpid()}"
+    tmp.write_text(json.dumps(results, indent=1, ensure_ascii=False))
+    os.replace(tmp, out / "results.json")
+    md = markdown(rows, quality, f"**{header}**")
+    tmp = out / f".table.md.tmp{os.getpid()}"
+    tmp.write_text(md)
+    os.replace(tmp, out / "table.md")
+    write_chart(out / "table2.png", rows, header)
+    results["markdown"] = md
+    return results

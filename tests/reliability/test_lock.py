@@ -1,0 +1,25 @@
+"""Two `distill generate` processes on one LABELS at once: the second is refused by the lock, naming it, and
+writes nothing; the first finishes with labels equal to an uninterrupted run."""
+
+from __future__ import annotations
+
+from distill.generate.inspect import verify
+from tests.reliability import _gen
+from tests.reliability.figures import record
+
+
+def test_second_writer_is_refused_and_nothing_is_corrupted(mv_tree, mv_reference, tmp_path):
+    out = tmp_path / "labels"
+    a = _gen.popen(_gen.gen_args(mv_tree, out), DISTILL_TEST_TEACHER_DELAY="0.6")  # ~6 s of labelling
+    assert _gen.wait_for(out / ".lock"), a.communicate()[1][-2000:]
+    b = _gen.run(_gen.gen_args(mv_tree, out))
+    assert a.poll() is None, "the first run ended before the second tried: no overlap was tested"
+    assert b.returncode == 1, (b.returncode, b.stderr)
+    assert f"{out / '.lock'}: locked by another distill process (pid {a.pid}" in b.stderr, b.stderr
+    _, err = a.communicate(timeout=120)
+    assert a.returncode == 0, err
+    v = verify(out)
+    assert v["ok"], v["problems"]
+    assert not _gen.same_labels(_gen.labels_of(out), mv_reference[1])
+    assert not _gen.leftovers(out) and not (out / ".lock").exists()
+    record("lock_races")
