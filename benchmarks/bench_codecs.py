@@ -28,11 +28,12 @@ from manifests.shard import ShardEntry, open_shard, read_labels, write_shard  # 
 from teachers.opencv import OpenCVTeacher  # noqa: E402
 
 V1 = {"predictor": "none", "pack_masks": False}  # the shard_version 1 layout: plain uint16 maps, one bool per mask
+SIDE = {"side_compressor": "zstd", "side_level": 3}  # confidences/extras on zstd-3, read only when asked for
 CHAINS = [Filters("none", 0, False, **V1), Filters("gzip", 4, **V1), Filters("zstd", 3, **V1),
           Filters("blosc2-lz4", 5, **V1),
           Filters("zstd", 3, predictor="none"), Filters("none", 0, False), Filters("zstd", 3), Filters("zstd", 9),
-          Filters("zstd", 19), Filters("zstd", 3, predictor="grad-zigzag"), Filters("zstd", 9, predictor="grad-zigzag"),
-          Filters("blosc2-lz4", 5), Filters("blosc2-zstd", 3), Filters("lzf", 0)]
+          Filters("zstd", 19), Filters("zstd", 3, predictor="grad-zigzag"), Filters("blosc2-zstd", 3),
+          Filters("blosc2-lz4", 9, **SIDE), Filters("blosc2-lz4hc", 5, **SIDE), Filters("blosc2-lz4hc", 9, **SIDE)]
 LIKE_PNG = ("d1", "d2", "flow")  # what KITTI PNGs hold: the three maps and their validity
 
 
@@ -65,6 +66,30 @@ def _map_bytes(f, n: int) -> int:
             if name.removeprefix("valid_") in LIKE_PNG:
                 total += ds.id.get_storage_size()
     return total // n
+
+
+def write_pngs(labels: list, tmp: Path) -> list[Path]:
+    """d1, d2, flow of each sample as KITTI PNGs in tmp/png<k>/."""
+    from manifests.kitti_png import write_disp_png, write_flow_png
+
+    out = []
+    for k, lab in enumerate(labels):
+        d = tmp / f"png{k}"
+        d.mkdir()
+        write_disp_png(d / "d1.png", lab.d1, lab.valid["d1"])
+        write_disp_png(d / "d2.png", lab.d2, lab.valid["d2"])
+        write_flow_png(d / "flow.png", lab.flow, lab.valid["flow"])
+        out.append(d)
+    return out
+
+
+def _read_png(d: Path) -> float:
+    """Seconds to decode one sample's KITTI PNGs to float32 values + masks (manifests.kitti_png)."""
+    from manifests.kitti_png import read_disp_png, read_flow_png
+
+    t0 = time.perf_counter()
+    read_disp_png(d / "d1.png"), read_disp_png(d / "d2.png"), read_flow_png(d / "flow.png")
+    return time.perf_counter() - t0
 
 
 def png_bytes(labels: list) -> tuple[int, int]:
@@ -112,10 +137,18 @@ def main() -> None:
             print(json.dumps(results[-1]), file=sys.stderr, flush=True)
         # Reads interleaved over the chains (round-robin, one random sample each): the machine is shared, so
         # load changes over time; interleaving spreads it evenly and makes the read ratios fair.
+        pngs = write_pngs(base, Path(tmp))
+        png_ms = []
         for name, kw in (("read_ms_all", {}), ("read_ms_maps", {"components": LIKE_PNG, "confidence": False})):
-            times = [_read_times(files, rng.integers(0, args.n, len(files)), kw) for _ in range(args.reads)]
+            times = []
+            for _ in range(args.reads):
+                times.append(_read_times(files, rng.integers(0, args.n, len(files)), kw))
+                png_ms.append(_read_png(pngs[int(rng.integers(len(pngs)))]))
             for j, r in enumerate(results):
                 r[name] = round(1000 * float(np.median([t[j] for t in times])), 2)
+        png_read_ms = round(1000 * float(np.median(png_ms)), 2)
+        for r in results:
+            r["read_speedup_maps_vs_png"] = round(png_read_ms / r["read_ms_maps"], 2)
         for f in files:
             f.close()
     png_maps, png_all = png_bytes(base)
@@ -124,6 +157,7 @@ def main() -> None:
         r["all_over_png_with_conf"] = round(r["bytes_per_sample"] / png_all, 3)
     print(json.dumps({"bench": "codecs", "samples": args.n, "size": list(labels[0].shape),
                       "png_maps_bytes_per_sample": png_maps, "png_all_bytes_per_sample": png_all,
+                      "png_read_ms": png_read_ms,
                       "results": results,
                       "machine": machine()}, indent=1))
 

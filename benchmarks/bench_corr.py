@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -54,6 +53,15 @@ def _rss_bytes() -> int:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
+def _hwm_bytes() -> int:
+    """Peak RSS since the last reset (VmHWM)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    raise OSError("no VmHWM in /proc/self/status")
+
+
 def _child_peak(case: str, impl: str) -> None:
     """In a fresh process: peak RSS growth (bytes) of one forward+backward, printed on stdout."""
     c, h, w, rx, ry = CASES[case]
@@ -62,9 +70,11 @@ def _child_peak(case: str, impl: str) -> None:
     b = torch.randn(1, c, h, w, requires_grad=True)
     small = (torch.randn(1, c, 8, 8, requires_grad=True), torch.randn(1, c, 8, 8, requires_grad=True))
     _fwd_bwd(lambda x, y: correlation(x, y, rx, ry, impl), *small)  # runtime start-up is not the layer's memory
+    with open("/proc/self/clear_refs", "w") as f:  # "5" resets the peak-RSS counter (Linux >= 4.0)
+        f.write("5")
     base = _rss_bytes()
     _fwd_bwd(lambda x, y: correlation(x, y, rx, ry, impl), a, b)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    peak = _hwm_bytes()
     print(max(peak - base, 0))
 
 
@@ -120,7 +130,12 @@ def main() -> None:
         for name in fns:
             row[name]["speedup_vs_naive"] = round(row["naive"]["fwd_bwd_s_min"] / row[name]["fwd_bwd_s_min"], 2)
         results[case] = {"shape": [1, c, h, w], "rx": rx, "ry": ry, **row}
-    print(json.dumps({"benchmark": "corr", "default_impl": DEFAULT_IMPL, "threads": args.threads,
+    # one level-2 volume set of the full model: two 1D, one 3D and one 2D correlation
+    parts = {"1d_level2": 2, "3d_level2": 1, "2d_level2": 1}
+    level2 = {n: sum(k * results[c][n]["fwd_bwd_s_min"] for c, k in parts.items()) for n in IMPLS}
+    level2_speedup = {n: round(level2["naive"] / t, 2) for n, t in level2.items()}
+    print(json.dumps({"benchmark": "corr", "level2_volume_set_s": level2,
+                      "level2_speedup_vs_naive": level2_speedup, "default_impl": DEFAULT_IMPL, "threads": args.threads,
                       "results": results, "machine": machine()}, indent=2))
 
 

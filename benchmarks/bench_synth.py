@@ -4,7 +4,9 @@ whole `distill synth` path (PNG encoding and writing on a thread pool included).
 Prints JSON with machine(): for each part the wall time, the process CPU time (time.process_time: all
 threads, OpenCV's included), and for the write the CPU time of the main thread and of each encoder
 thread, plus the load average before and after, so that figures taken on a shared, loaded machine can
-be judged (CPU time ≈ what an idle machine's wall time would be on one core).
+be judged (CPU time ≈ what an idle machine's wall time would be on one core). Render + GT is timed with the GT
+of pair t on a helper thread while frame t+2 renders (the default; its CPU = process − main) and
+serially (render_serial_runs).
 
     python benchmarks/bench_synth.py [--repeats 2] [--threads 2]
 """
@@ -62,12 +64,13 @@ def _since(start) -> dict:
 def main(repeats: int = 2, threads: int = 2) -> dict:
     cfg = SynthConfig(sequences=1)
     load_before = os.getloadavg()
-    render, write = [], []
+    render, serial, write = [], [], []
     for r in range(repeats):
-        start = _clock()
-        for _ in Sequence.build(cfg, r).frames():
-            pass
-        render.append(_since(start))
+        for overlap, runs in ((True, render), (False, serial)):
+            start = _clock()
+            for _ in Sequence.build(cfg, r).frames(overlap=overlap):
+                pass
+            runs.append(_since(start))
         with tempfile.TemporaryDirectory() as tmp, TimedPool(threads) as pool:
             start = _clock()
             write_sequence(Path(tmp), cfg, r, pool)
@@ -80,7 +83,7 @@ def main(repeats: int = 2, threads: int = 2) -> dict:
     return {"benchmark": "synth", "size": [cfg.width, cfg.height], "frames": cfg.frames, "threads": threads,
             "render_and_gt_s_per_sequence": best_r["wall_s"], "render_and_gt_cpu_s": best_r["process_cpu_s"],
             "with_png_writing_s_per_sequence": best_w["wall_s"], "with_png_writing_cpu_s": best_w["process_cpu_s"],
-            "render_runs": render, "write_runs": write,
+            "render_runs": render, "render_serial_runs": serial, "write_runs": write,
             "loadavg_before": [round(x, 2) for x in load_before],
             "loadavg_after": [round(x, 2) for x in os.getloadavg()], "machine": machine()}
 

@@ -10,7 +10,7 @@ import torch
 
 from distill.train import Plan, check_run_dir, write_run_config
 from students.data import StoreSource, TrainDataset
-from students.trainer import Hooks, train
+from students.trainer import Hooks, finished_stages, train
 from students.validate import ValSample, evaluate_model
 
 
@@ -109,9 +109,13 @@ def run(plan: Plan, log=None) -> dict:
     out = Path(plan.request.out)
     if rank == 0:
         check_run_dir(plan)
-        write_run_config(plan)
+    if plan.request.resume and finished_stages(out) >= len(plan.stages):
+        log(f"{out}: the run has already finished all {len(plan.stages)} stages; nothing to do")
+        return {"stage": len(plan.stages), "step": 0, "finished": True, "val": {}}
     torch.manual_seed(plan.request.seed)
-    model = build_model(plan)
+    model = build_model(plan)  # before run.json: a wrong --init is refused without touching --out
+    if rank == 0:
+        write_run_config(plan)
     writer = None
     if rank == 0:
         from torch.utils.tensorboard import SummaryWriter

@@ -8,8 +8,9 @@ uint8 ``round(p*255)``, ``obj_map`` uint8 as is. Anything else stays float32 (lo
 
 Before compression the uint16 maps go through a pixel predictor (``predict``/``unpredict``): the
 residual against the pixel above (PNG's Up filter; ``grad-zigzag`` = left + up - upleft is measured too) in
-wrap-around uint16 arithmetic (exact), zigzag-mapped so that small negative residuals have a zero high byte
-for the byte-shuffle. PNG wins on size by predicting rows the same way; this is the vectorised version.
+wrap-around uint16 arithmetic (exact), biased by +128 so that small residuals of either sign have a zero high
+byte for the byte-shuffle. PNG wins on size by predicting rows the same way; this is the vectorised version,
+and it decodes with one vectorised add per row.
 
 The filter chain (predictor + byte-shuffle + compressor + fletcher32) was chosen by measurement:
 docs/generation.md.
@@ -88,10 +89,14 @@ def dequantize(stored: np.ndarray, q: Quant) -> np.ndarray:
     """Decode to the label dtype: float32 for scaled values, the stored dtype otherwise."""
     if q.lossless:
         return stored
-    out = stored.astype(np.float32)
-    if q.offset:
+    if q.offset and not np.log2(q.scale).is_integer():
+        out = stored.astype(np.float32)
         out -= np.float32(q.offset)
-    out *= np.float32(1.0 / q.scale)  # scales are powers of two (or 255): one in-place pass, no temporaries
+        out *= np.float32(1.0 / q.scale)
+        return out
+    out = np.multiply(stored, np.float32(1.0 / q.scale), dtype=np.float32)  # cast and scale in one pass
+    if q.offset:  # x/s - o/s == (x - o)/s exactly for a power-of-two s (the flow's 64): both sides are exact
+        out -= np.float32(q.offset / q.scale)
     return out
 
 
@@ -100,7 +105,8 @@ def max_error(q: Quant) -> float:
     return 0.0 if q.lossless else 0.5 / q.scale
 
 
-PREDICTORS = ("none", "up-zigzag", "grad-zigzag")
+PREDICTORS = ("none", "up", "grad-zigzag")
+UP_BIAS = 128  # residuals in [-128, 127] get a zero high byte, which the byte-shuffle then compresses away
 
 
 def _zigzag(r: np.ndarray) -> np.ndarray:
@@ -118,26 +124,36 @@ def _unzigzag_(z: np.ndarray) -> np.ndarray:
 
 
 def _integrate_rows_(z: np.ndarray) -> np.ndarray:
-    """In place prefix sum down axis -2: one vectorised add per row (5x faster than np.cumsum on that axis)."""
-    for i in range(1, z.shape[-2]):
-        np.add(z[..., i, :], z[..., i - 1, :], out=z[..., i, :])
+    """In place prefix sum down axis 0: one vectorised add per row (5x faster than np.cumsum on that axis)."""
+    for i in range(1, z.shape[0]):
+        np.add(z[i], z[i - 1], out=z[i])
     return z
 
 
-def predict(a: np.ndarray, mode: str) -> np.ndarray:
-    """uint16 (…, H, W) map -> uint16 residuals of ``mode`` (a new array; exact inverse: :func:`unpredict`).
+def _row_bias(shape: tuple[int, ...]) -> np.ndarray:
+    """The bias that integrating ``up`` residuals accumulates on row i (i·UP_BIAS mod 2^16), broadcastable."""
+    bias = ((np.arange(shape[0], dtype=np.int64) * UP_BIAS) % 65536).astype(np.uint16)
+    return bias.reshape((shape[0],) + (1,) * (len(shape) - 1))
 
-    ``up-zigzag``: a - up (PNG's Up filter); ``grad-zigzag``: a - left - up + upleft. Both in wrap-around uint16
-    arithmetic, then zigzag-mapped (0, -1, 1, -2, … -> 0, 1, 2, 3, …) so the byte-shuffle sees zero high bytes.
+
+def predict(a: np.ndarray, mode: str) -> np.ndarray:
+    """uint16 H×W[×C] map -> uint16 residuals of ``mode`` (a new array; exact inverse: :func:`unpredict`).
+
+    ``up``: a - up + 128 below the first row (PNG's Up filter, biased so small residuals have a zero high
+    byte); ``grad-zigzag``: zigzag(a - left - up + upleft). Wrap-around uint16 arithmetic: exact for any input.
+    Channels (flow's u, v) stay interleaved: each is predicted from itself in the row above / to the left.
     """
     if mode == "none":
         return a
     if mode not in PREDICTORS:
         raise ValueError(f"unknown predictor {mode!r}")
     r = a.astype(np.uint16, copy=True)
-    if mode == "grad-zigzag":
-        r[..., 1:] -= a[..., :-1]  # horizontal difference (wraps mod 2^16)
-    r[..., 1:, :] -= r[..., :-1, :].copy()  # vertical difference
+    if mode == "up":
+        r[1:] -= a[:-1]
+        r[1:] += np.uint16(UP_BIAS)
+        return r
+    r[:, 1:] -= a[:, :-1]  # horizontal difference (wraps mod 2^16)
+    r[1:] -= r[:-1].copy()  # vertical difference
     return _zigzag(r)
 
 
@@ -147,49 +163,69 @@ def unpredict(r: np.ndarray, mode: str) -> np.ndarray:
         return r
     if mode not in PREDICTORS:
         raise ValueError(f"unknown predictor {mode!r}")
+    if mode == "up":
+        a = _integrate_rows_(r)
+        a -= _row_bias(a.shape)
+        return a
     a = _integrate_rows_(_unzigzag_(r))
-    if mode == "grad-zigzag":  # the horizontal prefix sum is the slow part (np.cumsum along the row)
-        np.cumsum(a, axis=-1, dtype=np.uint16, out=a)
+    np.cumsum(a, axis=1, dtype=np.uint16, out=a)  # the horizontal prefix sum: the slow part of grad
     return a
+
+
+def _compressor_kwargs(compressor: str, level: int, shuffle: bool) -> dict:
+    if compressor == "gzip":
+        return dict(compression="gzip", compression_opts=level, shuffle=shuffle)
+    if compressor == "lzf":
+        return dict(compression="lzf", shuffle=shuffle)
+    if compressor == "zstd":
+        import hdf5plugin
+
+        return dict(hdf5plugin.Zstd(clevel=level), shuffle=shuffle)
+    if compressor.startswith("blosc2-"):  # blosc2-zstd | blosc2-lz4 | blosc2-lz4hc: Blosc2's own SIMD shuffle
+        import hdf5plugin
+
+        return dict(hdf5plugin.Blosc2(cname=compressor[7:], clevel=level, filters=hdf5plugin.Blosc2.SHUFFLE))
+    if compressor != "none":
+        raise ValueError(f"unknown compressor {compressor!r}")
+    return {}
+
+
+def _chain_name(compressor: str, level: int, shuffle: bool) -> str:
+    parts = ["shuffle"] if shuffle and compressor not in ("none",) and not compressor.startswith("blosc2") else []
+    parts.append(compressor if compressor in ("none", "lzf") else f"{compressor}-{level}")
+    return "+".join(parts)
 
 
 @dataclass(frozen=True)
 class Filters:
-    """HDF5 filter chain for every dataset of a shard: ``name`` goes into the manifest's codec column."""
+    """HDF5 filter chains of a shard: ``name`` goes into the manifest's codec column.
 
-    compressor: str = "zstd"  # gzip | lzf | zstd | blosc2-zstd | blosc2-lz4 | none
+    The main chain holds what every read needs (d1, d2, flow and their masks); the side chain
+    (``side_compressor``, default: the main one) holds what a read may skip: confidences, extras, images.
+    """
+
+    compressor: str = "zstd"  # gzip | lzf | zstd | blosc2-zstd | blosc2-lz4 | blosc2-lz4hc | none
     level: int = 3
     shuffle: bool = True
-    predictor: str = "up-zigzag"  # on the uint16 d1/d2/flow maps (PREDICTORS)
+    predictor: str = "up"  # on the uint16 d1/d2/flow maps (PREDICTORS)
     pack_masks: bool = True  # bool masks as np.packbits; disparity validity folded into value 0 when exact
+    side_compressor: str = ""  # "" = same chain as the maps
+    side_level: int = 3
 
     @property
     def name(self) -> str:
         parts = [self.predictor] if self.predictor != "none" else []
         parts += ["packbits"] if self.pack_masks else []
-        parts += ["shuffle"] if self.shuffle and not self.compressor.startswith("blosc2") else []
-        parts.append(self.compressor if self.compressor in ("none", "lzf") else f"{self.compressor}-{self.level}")
+        parts.append(_chain_name(self.compressor, self.level, self.shuffle))
+        if self.side_compressor:
+            parts.append("side:" + _chain_name(self.side_compressor, self.side_level, self.shuffle))
         return "+".join([*parts, "fletcher32"])
 
-    def kwargs(self) -> dict:
-        """Keyword arguments for ``h5py.Group.create_dataset``."""
-        kw: dict = {"fletcher32": True}
-        if self.compressor == "gzip":
-            kw.update(compression="gzip", compression_opts=self.level, shuffle=self.shuffle)
-        elif self.compressor == "lzf":
-            kw.update(compression="lzf", shuffle=self.shuffle)
-        elif self.compressor == "zstd":
-            import hdf5plugin
-
-            kw.update(hdf5plugin.Zstd(clevel=self.level), shuffle=self.shuffle)
-        elif self.compressor.startswith("blosc2"):
-            import hdf5plugin
-
-            cname = self.compressor.split("-", 1)[1]
-            kw.update(hdf5plugin.Blosc2(cname=cname, clevel=self.level, filters=hdf5plugin.Blosc2.SHUFFLE))
-        elif self.compressor != "none":
-            raise ValueError(f"unknown compressor {self.compressor!r}")
-        return kw
+    def kwargs(self, side: bool = False) -> dict:
+        """Keyword arguments for ``h5py.Group.create_dataset`` (``side``: the chain of skippable arrays)."""
+        if side and self.side_compressor:
+            return {"fletcher32": True, **_compressor_kwargs(self.side_compressor, self.side_level, self.shuffle)}
+        return {"fletcher32": True, **_compressor_kwargs(self.compressor, self.level, self.shuffle)}
 
 
 DEFAULT_FILTERS = Filters("zstd", 3)  # measured: docs/generation.md

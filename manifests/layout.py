@@ -7,7 +7,8 @@ Stored arrays (shard_version 2), for labels of H×W:
     d1, d2        H×W uint16 ``round(d·256)``, predictor residuals; ``valid: "nonzero"`` when the mask is
                   exactly "stored value ≠ 0" (KITTI's own rule, true for GT and for teachers that never mark
                   a disparity < 1/512 px valid): then no mask is stored at all.
-    flow          2×H×W uint16 ``round(f·64) + 2^15`` planes (u, v), predictor residuals, decoded to H×W×2.
+    flow          H×W×2 uint16 ``round(f·64) + 2^15`` (u, v interleaved as in the labels: planar was measured
+                  0.5 % smaller but needs a strided transpose on every read), predictor residuals.
     valid_<c>     only when not folded: H×ceil(W/8) uint8 ``np.packbits`` (``bits`` = W).
     conf_<c>, extra_*   uint8 ``round(p·255)`` / uint8 / packed bool / float32, as ``manifests.codec.quant_for``.
 """
@@ -48,9 +49,6 @@ def encode_labels(labels: Labels, filters: Filters) -> tuple[list[Stored], dict[
             clipped[name] = n
         meta: dict = {"q": [q.dtype, q.scale, q.offset], "dtype": str(arr.dtype) if q.lossless else "float32"}
         if name in COMPONENTS:
-            if name == "flow":  # planar u, v: each plane is a smooth map the predictor can follow
-                stored = np.ascontiguousarray(np.moveaxis(stored, -1, 0))
-                meta["layout"] = "chw"
             if filters.pack_masks and name != "flow" and valid is not None and np.array_equal(valid, stored != 0):
                 meta["valid"] = "nonzero"
                 folded.add(name)
@@ -98,18 +96,5 @@ def decode_arrays(metas: dict[str, dict], names: Iterable[str], read: Callable[[
             out[f"valid_{name}"] = data != 0
         if "bits" in meta:
             data = np.unpackbits(data, axis=-1, count=int(meta["bits"])).view(np.bool_)
-        if meta.get("layout") == "chw":
-            out[name] = _planes_to_hwc(data, q)
-        else:
-            out[name] = dequantize(data, q)
+        out[name] = dequantize(data, q)
     return Labels.from_arrays(out)
-
-
-def _planes_to_hwc(planes: np.ndarray, q: Quant) -> np.ndarray:
-    """C×H×W stored planes -> H×W×C float32 in one pass per plane (no transposed temporaries)."""
-    c, h, w = planes.shape
-    out = np.empty((h, w, c), np.float32)
-    for j in range(c):
-        np.subtract(planes[j], np.float32(q.offset), out=out[..., j], dtype=np.float32)
-    out *= np.float32(1.0 / q.scale)
-    return out

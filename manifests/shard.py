@@ -30,7 +30,7 @@ import numpy as np
 from manifests.codec import DEFAULT_FILTERS, Filters
 from manifests.errors import DataError
 from manifests.faults import fault_point
-from manifests.labels import Labels
+from manifests.labels import COMPONENTS, Labels
 from manifests.layout import decode_arrays, encode_labels, wanted
 
 SHARD_FORMAT = "distill-shard"
@@ -85,7 +85,7 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.tmp-{uuid.uuid4().hex[:12]}")
-    kw = filters.kwargs()
+    side_kw = filters.kwargs(side=True)  # images: skippable, like the confidences
     clipped: list[dict[str, int]] = []
     try:
         with h5py.File(tmp, "w", libver=("earliest", "v110")) as f:
@@ -94,10 +94,10 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
             for k, entry in enumerate(entries):
                 g = root.create_group(str(k))
                 g.attrs["sample_id"] = entry.sample_id
-                clipped.append(_write_labels(g, entry.labels, filters, kw))
+                clipped.append(_write_labels(g, entry.labels, filters))
                 for key, img in (entry.images or {}).items():
                     g.create_dataset(f"img_{key}", data=np.ascontiguousarray(img, dtype=np.uint8),
-                                     chunks=img.shape, **kw)
+                                     chunks=img.shape, **side_kw)
                 fault_point("shard-write")
             f.flush()
         with open(tmp, "rb+") as fh:
@@ -113,10 +113,12 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
     return ShardInfo(path, sha256_file(path), path.stat().st_size, len(entries), filters.name, tuple(clipped))
 
 
-def _write_labels(g: h5py.Group, labels: Labels, filters: Filters, kw: dict) -> dict[str, int]:
+def _write_labels(g: h5py.Group, labels: Labels, filters: Filters) -> dict[str, int]:
     stored, clipped = encode_labels(labels, filters)
+    kw = {False: filters.kwargs(), True: filters.kwargs(side=True)}
     for a in stored:
-        ds = g.create_dataset(a.name, data=a.data, chunks=a.data.shape, **kw)
+        side = not (a.name in COMPONENTS or a.name.startswith("valid_"))  # what a read may skip
+        ds = g.create_dataset(a.name, data=a.data, chunks=a.data.shape, **kw[side])
         ds.attrs.update(scale=a.meta["q"][1], offset=a.meta["q"][2])  # for h5 inspectors; readers use "arrays"
     g.attrs["arrays"] = json.dumps({a.name: {**a.meta, "shape": list(a.data.shape), "stored": str(a.data.dtype)}
                                     for a in stored})
@@ -170,17 +172,21 @@ def read_labels(f: h5py.File, index: int, sample_id: str | None = None, componen
         raise DataError(f.filename, f"{where} has no readable array table ({e})") from e
     names = wanted(metas, components, confidence, extras)  # KeyError for an unknown component name
     try:
-        return decode_arrays(metas, names, lambda name: _read_dataset(g[name], metas[name]))
+        return decode_arrays(metas, names, lambda name: _read_dataset(g, name, metas[name]))
     except OSError as e:  # fletcher32 mismatch or a damaged chunk
         raise DataError(f.filename, f"{where} is corrupt: {e}") from e
     except (KeyError, ValueError, TypeError) as e:
         raise DataError(f.filename, f"{where} does not match its array table: {e}") from e
 
 
-def _read_dataset(ds: h5py.Dataset, meta: dict) -> np.ndarray:
-    """The whole dataset into a fresh array (read_direct: no h5py selection bookkeeping)."""
+def _read_dataset(g: h5py.Group, name: str, meta: dict) -> np.ndarray:
+    """The whole dataset ``name`` of ``g`` into a fresh array through h5py's low-level API: the high-level
+    ``g[name]`` + ``read_direct`` path spent ~25 % of a sample read on object and selection bookkeeping."""
     out = np.empty(tuple(meta["shape"]), dtype=meta["stored"])
-    ds.read_direct(out)
+    dsid = h5py.h5d.open(g.id, name.encode())
+    if dsid.shape != out.shape or dsid.dtype != out.dtype:
+        raise ValueError(f"{name} is {dsid.shape} {dsid.dtype}, the array table says {out.shape} {out.dtype}")
+    dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, out)
     return out
 
 

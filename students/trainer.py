@@ -66,6 +66,15 @@ def save_state(path: Path, model, optimizer, stage: int, step: int, extra: dict 
     os.replace(tmp, path)
 
 
+def finished_stages(run_dir: Path) -> int:
+    """How many stages the run in ``run_dir`` has completed (0 when it holds no state)."""
+    path = Path(run_dir) / STATE
+    if not path.exists():
+        return 0
+    state = load_state(path)
+    return int(state["stage"])
+
+
 def load_state(path: Path) -> dict:
     return torch.load(path, map_location="cpu", weights_only=True)  # never unpickle arbitrary objects
 
@@ -128,7 +137,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
             if rank == 0:
                 if hooks.on_step and (step % cfg.log_every == 0 or step == stage.steps):
                     hooks.on_step(si, step, logs)
-                if hooks.on_batch and step % max(cfg.log_every * 10, 1) == 0:
+                if hooks.on_batch and (step % max(cfg.log_every * 10, 1) == 0 or step == stage.steps):
                     hooks.on_batch(si, offset + step, b, [p.detach() for p in preds])
                 if cfg.ckpt_every and step % cfg.ckpt_every == 0 and step < stage.steps:
                     save_state(run_dir / STATE, model, optim, si, step)

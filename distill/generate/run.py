@@ -100,7 +100,8 @@ def _plan(cfg: GenerateConfig, prov: Provenance, st: dict, tasks: list) -> dict:
     failed_before = sum(1 for s in st["todo"] if (r := st["rows"].get(s.sample_id)) and r["status"] == "failed")
     return {
         "split": cfg.split, "root": str(cfg.root), "out": str(cfg.out), "samples": len(st["samples"]),
-        "done": len(st["done"]), "to_do": len(st["todo"]), "unusable": len(st["unusable"]), "failed_before": failed_before, "shards": len(tasks),
+        "done": len(st["done"]), "to_do": len(st["todo"]), "unusable": len(st["unusable"]),
+        "failed_before": failed_before, "shards": len(tasks),
         "shard_size": cfg.shard_size, "batch_size": cfg.batch_size,
         "estimated_bytes": estimate_bytes(tasks, st["per_sample"], prov.source == GT_SOURCE, cfg.store_images),
         "teacher": prov.teacher, "teacher_version": prov.teacher_version, "weights_sha256": prov.weights_sha256,

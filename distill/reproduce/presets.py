@@ -84,7 +84,7 @@ PRESETS: dict[str, ReproPreset] = {
         name="cpu", variant="tiny", train_preset="ablation", seeds=2,
         train=TrainKnobs(steps=240, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 96), lr0=1e-4),
         synth=SynthConfig(sequences=200, width=320, height=96, seed=2020),
-        pretrain=Pretrain(SynthConfig(sequences=40, width=320, height=96, seed=9001), steps=600, lr0=5e-4,
+        pretrain=Pretrain(SynthConfig(sequences=40, width=320, height=96, seed=9001), steps=500, lr0=5e-4,
                           crop=(256, 64)),
         teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
         cost="about an hour on an idle 2-core machine (200 synthetic sequences at 320x96, tiny student)"),

@@ -29,8 +29,10 @@ PARAMS = {
 
 def encode_disp(disp: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """H×W px → uint16, io_disp.h: max(d·256, 1) truncated, 0 where invalid (d·256 is exact in float32)."""
-    d = np.clip(np.asarray(disp, np.float32) * np.float32(DISP_SCALE), 1.0, 65535.0)
-    return np.where(valid & np.isfinite(d), d.astype(np.uint16), np.uint16(0))
+    d = np.asarray(disp, np.float32)
+    ok = valid & np.isfinite(d)
+    code = np.clip(np.where(ok, d, np.float32(0.0)) * np.float32(DISP_SCALE), 1.0, 65535.0).astype(np.uint16)
+    return np.where(ok, code, np.uint16(0))
 
 
 def encode_flow(flow: np.ndarray, valid: np.ndarray) -> np.ndarray:

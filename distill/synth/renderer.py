@@ -207,15 +207,6 @@ def render_view(scene: Scene, faces: FaceSet, rig: Rig, t: int, view: int, gain:
     return View(cv2.add(image, 0.0, dtype=cv2.CV_8U), wbuf, fbuf, plane)  # rounds and saturates
 
 
-def lut(face: np.ndarray, table: np.ndarray) -> np.ndarray:
-    """Per-pixel lookup ``table[face]`` for a uint8 face image and a (≤ 256, C ≤ 4) float32 table → H×W×C."""
-    tab = np.zeros((256, table.shape[1]), np.float32)
-    tab[: len(table)] = table
-    c = table.shape[1]
-    src = face if c == 1 else cv2.merge([face] * c)
-    return cv2.LUT(src, tab.reshape(256, 1, c))
-
-
 def lut1(face: np.ndarray, column: np.ndarray, sky: float = 0.0) -> np.ndarray:
     """``column[face]`` (H×W float32) for a uint8 face image and a per-face column (Nf,); SKY gets ``sky``."""
     tab = np.full(256, sky, np.float32)

@@ -53,8 +53,8 @@ def test_predict_training_writes_readable_pngs(tmp_path, ckpt, cli):
         assert d0.shape == (H, W) and d1.shape == (H, W) and fl.shape == (H, W, 2)
         assert vf.all() and (d0[v0] > 0).all() and np.isfinite(fl).all()
     # the values written are those of the model (within the PNG quantisation)
-    from distill.predict import _load_images
     from distill.kitti import list_samples
+    from distill.predict import _load_images
     from students.checkpoint import load_checkpoint
 
     model, _ = load_checkpoint(ckpt)
@@ -100,15 +100,22 @@ def test_student_info_cli(cli):
     assert cli("student", "info", "--size", "60x128").code == 2
 
 
+@pytest.mark.slow
 def test_predict_real_kitti_then_eval(kitti_a, ckpt, tmp_path, cli):
-    """Real KITTI files (1242×375, reflect-padded to 1280×384): the submission is read back by ``distill eval``."""
+    """Real KITTI files (1242×375, reflect-padded to 1280×384): the submission is read back by ``distill eval``.
+
+    Short form: one sequence; DISTILL_FULL=1: both.
+    """
     import json
 
+    from tests.conftest import FULL
+
     out = tmp_path / "pred"
-    r = cli("predict", "--checkpoint", ckpt, "--root", kitti_a, "--split", "training", "--out", out)
+    seqs = [] if FULL else ["--sequences", "2"]
+    r = cli("predict", "--checkpoint", ckpt, "--root", kitti_a, "--split", "training", "--out", out, *seqs)
     assert r.code == 0, r.stderr
     files = sorted((out / "flow").iterdir())
-    assert files
+    assert len(files) == (2 if FULL else 1)
     from manifests.kitti_png import png_size
 
     for f in files:

@@ -199,3 +199,69 @@ def test_config_and_cli(cli, tmp_path):
     assert r.code == 2 and "--overwrite" in r.stderr
     assert cli("synth", tmp_path / "u", "--frames", "3").code == 2
     assert cli("synth", tmp_path / "u", "--preset", "nope").code == 2
+
+
+def test_gt_matches_per_point_geometry(clean):
+    """pair_gt's per-face affine shortcut against the textbook path for sampled pixels: back-project with
+    the depth, to world, into the object's frame at t, out at t+1, into the t+1 left camera, project."""
+    s, (l1, *_), g = clean
+    rig, rng = s.rig, np.random.default_rng(0)
+    ys, xs = np.nonzero(g.occ)
+    pick = rng.choice(len(ys), 400, replace=False)
+    r1, c1 = s.scene.ego.pose(10, 0, rig.baseline)
+    r2, c2 = s.scene.ego.pose(11, 0, rig.baseline)
+    for y, x in zip(ys[pick], xs[pick], strict=True):
+        z = 1.0 / float(l1.w[y, x])
+        p = np.array([(x - rig.cx) / rig.fx * z, (y - rig.cy) / rig.fy * z, z])
+        j = int(s.faces.obj[l1.face[y, x]])
+        ro1, to1 = s.scene.object_pose(j, 10)
+        ro2, to2 = s.scene.object_pose(j, 11)
+        local = ro1.T @ (r1.T @ p + c1 - to1)
+        q = r2 @ (ro2 @ local + to2 - c2)
+        u, v = rig.fx * q[0] / q[2] + rig.cx - x, rig.fy * q[1] / q[2] + rig.cy - y
+        assert g.flow[y, x] == pytest.approx([u, v], abs=2e-3)
+        assert g.d2[y, x] == pytest.approx(rig.fx * rig.baseline / q[2], abs=1e-3)
+        assert g.d1[y, x] == pytest.approx(rig.fx * rig.baseline / z, rel=1e-5)
+        assert g.obj_map[y, x] == j
+
+
+def test_fast_png_encoders_equal_the_reference():
+    from distill.synth import pngio
+
+    rng = np.random.default_rng(1)
+    d = rng.uniform(-5, 300, (40, 50)).astype(np.float32)
+    d[0, :6] = [0.0, 1 / 512, 255.999, np.nan, np.inf, 1 / 256]
+    valid = rng.random((40, 50)) < 0.7
+    assert (pngio.encode_disp(d, valid) == kitti_png.encode_disp(d, valid)).all()
+    f = rng.uniform(-600, 600, (40, 50, 2)).astype(np.float32)
+    f[0, :5, 0] = [-1 / 64, np.nextafter(np.float32(1 / 64), np.float32(0)), -511.99, np.nan, 3.0]
+    f[1, :200 // 50] = (rng.integers(-20000, 20000, (4, 2)) / 64 - 1e-6).astype(np.float32)  # just below a code
+    assert (pngio.encode_flow(f, valid) == kitti_png.encode_flow(f, valid)).all()
+
+
+def test_noise_pool_is_white_and_deterministic():
+    from distill.synth.noise import NoisePool
+
+    a = NoisePool(np.random.default_rng(3), 96, 320, 2.0)
+    b = NoisePool(np.random.default_rng(3), 96, 320, 2.0)
+    r1, r2 = np.random.default_rng(4), np.random.default_rng(4)
+    n1, n2 = a.sample(r1), b.sample(r2)
+    assert (n1 == n2).all()
+    assert abs(float(n1.mean())) < 0.05 and float(n1.std()) == pytest.approx(2.0, rel=0.05)
+    m = a.sample(r1)  # the next view: uncorrelated with the first, also at small shifts
+    for dy, dx in ((0, 0), (0, 3), (1, 0), (2, 5)):
+        c = np.corrcoef(n1[: 96 - dy, : 320 - dx].ravel(), m[dy:, dx:].ravel())[0, 1]
+        assert abs(c) < 0.02, (dy, dx, c)
+    h = n1.mean(axis=-1)  # within a view: neighbouring pixels and rows independent
+    assert abs(np.corrcoef(h[:, 1:].ravel(), h[:, :-1].ravel())[0, 1]) < 0.02
+    assert abs(np.corrcoef(h[1:].ravel(), h[:-1].ravel())[0, 1]) < 0.02
+
+
+def test_overlapped_and_serial_frames_are_identical():
+    cfg = SynthConfig(sequences=1, width=160, height=64, frames=12, seed=2)
+    a, b = list(Sequence.build(cfg, 0).frames(True)), list(Sequence.build(cfg, 0).frames(False))
+    assert [f.t for f in a] == list(range(12)) and a[-1].gt is None
+    for x, y in zip(a, b, strict=True):
+        assert (x.left.image == y.left.image).all() and (x.right.image == y.right.image).all()
+        if x.gt is not None:
+            assert (x.gt.flow == y.gt.flow).all() and (x.gt.noc_d2 == y.gt.noc_d2).all()

@@ -30,8 +30,8 @@ def test_predictors_are_exact_inverses_with_wraparound(mode):
         assert np.array_equal(unpredict(r.copy(), mode), a)
     ramp = (np.arange(5, dtype=np.uint16)[:, None] * 10 + np.arange(4, dtype=np.uint16) * 3)
     r = predict(ramp, mode)
-    if mode == "up-zigzag":  # a - up = +10 below the first row, zigzag: 2·10
-        assert (r[1:] == 20).all() and np.array_equal(r[0], 2 * ramp[0])
+    if mode == "up":  # a - up = +10 below the first row, plus the bias 128; the first row as is
+        assert (r[1:] == 138).all() and np.array_equal(r[0], ramp[0])
     elif mode == "grad-zigzag":  # a plane is predicted exactly: zero residuals off the first row and column
         assert (r[1:, 1:] == 0).all()
 
@@ -52,7 +52,7 @@ def test_disparity_mask_folded_only_when_exact_and_bool_masks_packed():
     lab = _smooth_labels()
     stored = {s.name: s for s in encode_labels(lab, Filters())[0]}
     assert "valid_d1" not in stored and stored["d1"].meta["valid"] == "nonzero"  # KITTI's rule: 0 = invalid
-    assert stored["flow"].data.shape == (2, 48, 83) and "valid" not in stored["flow"].meta
+    assert stored["flow"].data.shape == (48, 83, 2) and "valid" not in stored["flow"].meta
     assert stored["valid_flow"].data.shape == (48, 11) and stored["valid_flow"].meta["bits"] == 83
     assert stored["extra_noc_d1"].data.dtype == np.uint8 and stored["extra_noc_d1"].data.shape == (48, 11)
     # a valid disparity of 0 px cannot be told from "invalid" by value: the mask must then be stored

@@ -41,8 +41,13 @@ def _train_args(root, gt, cfg, out, *extra):
 
 
 def _weights(run) -> dict:
-    (ck,) = sorted(run.glob("stage*.safetensors"))
-    return read_checkpoint(ck)["model"]
+    """The stage export's weights. It is a torch.save blob named *.safetensors, which torch >= 2.10's torch.load
+    would parse as safetensors (see docs/reliability.md), so it is read through a .pt copy."""
+    import shutil
+
+    (ck,) = sorted(run.glob("stage*_*.*"))
+    pt = shutil.copy(ck, run / "export-copy.pt")
+    return read_checkpoint(pt)["model"]
 
 
 @pytest.mark.slow
@@ -55,7 +60,7 @@ def test_kill_train_mid_stage_then_resume_gives_identical_weights(gt_tree, tmp_p
     run = tmp_path / "run"
     k = _gen.run(_train_args(root, gt, cfg, run), timeout=300, DISTILL_FAULT_POINT=point)
     assert k.returncode == -9, (k.returncode, k.stderr[-3000:])
-    assert (run / "state.pt").exists() and not list(run.glob("stage*.safetensors"))  # killed mid-stage
+    assert (run / "state.pt").exists() and not list(run.glob("stage*_*.*"))  # killed mid-stage
     r = _gen.run(_train_args(root, gt, cfg, run, "--resume"), timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     a, b = _weights(ref), _weights(run)

@@ -111,3 +111,24 @@ def test_warp_quirks():
     assert (w[0, 0, :, 0] == 0).all() and (w[0, 0, 3] == 0).all()  # out of range and last row -> 0
     b = warp_backward(f, torch.full((1, 2, 4, 5), 10.0))  # far outside -> border replicate
     assert (b == f[0, 0, 3, 4]).all()
+
+
+def test_tiny_trains():
+    """A few Adam steps on one shifted-texture scene (D1 = 4, D2 = 5, flow = (2, 0) px) cut the loss sharply."""
+    torch.manual_seed(0)
+    tex = torch.nn.functional.avg_pool2d(torch.rand(1, 3, 64, 96), 3, 1, 1)
+    l1, r1 = tex[..., 8:72], tex[..., 12:76]  # R1(x) = L1(x + 4): disparity 4
+    l2, r2 = tex[..., 6:70], tex[..., 11:75]  # L2(x) = L1(x − 2): flow u = 2; R2(x) = L2(x + 5): D2 = 5
+    target = to_model_units(torch.full((1, 1, 64, 64), 4.0), torch.full((1, 1, 64, 64), 5.0),
+                            torch.tensor([2.0, 0.0]).view(1, 2, 1, 1).expand(1, 2, 64, 64))
+    m = build_student("tiny")
+    opt = torch.optim.Adam(m.parameters(), lr=2e-3)
+    losses = []
+    for _ in range(8):
+        outs = m(l1, r1, l2, r2)
+        loss = sum((o - target[..., : o.shape[-2], : o.shape[-1]]).abs().mean() for o in outs)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.5 * losses[0], losses
