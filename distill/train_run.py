@@ -74,7 +74,7 @@ def val_samples(plan: Plan) -> list[ValSample]:
 
 
 def _export(out: Path, model, stage_index: int, stage, plan: Plan) -> Path:
-    path = out / f"stage{stage_index}_{stage.name}.safetensors"
+    path = out / f"stage{stage_index}_{stage.name}.pt"  # torch.save blob: torch.load reads *.safetensors as safetensors
     prov = {"schedule": plan.request.schedule, "preset": plan.request.preset, "stage": stage.name,
             "steps": stage.steps, "variant": plan.request.variant, "seed": plan.request.seed}
     from students.checkpoint import save_checkpoint

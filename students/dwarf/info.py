@@ -29,6 +29,15 @@ def correlation_flops(config: DwarfConfig, height: int, width: int, batch: int =
     return total
 
 
+def params_by_part(model) -> dict[str, int]:
+    """Parameters of the encoder, each level's estimator (with its upsampling) and the refinement nets."""
+    parts = {"encoder": model.encoder}
+    parts.update({f"level{k}": model.estimators[str(k)] for k in LEVELS})
+    if model.refiners is not None:
+        parts["refine"] = model.refiners
+    return {name: sum(p.numel() for p in m.parameters()) for name, m in parts.items()}
+
+
 def student_info(variant: str = "full", size: tuple[int, int] = (384, 1280), batch: int = 1) -> dict:
     """dict(variant, size (H, W), params, params_by_part, flops_counted, flops_correlation, flops_total, config)."""
     h, w = size
@@ -37,11 +46,7 @@ def student_info(variant: str = "full", size: tuple[int, int] = (384, 1280), bat
 
         raise ConfigError(f"--size must be positive multiples of 64 (HxW), got {h}x{w}")
     model = build_student(variant).eval()
-    parts = {"encoder": model.encoder}
-    parts.update({f"level{k}": model.estimators[str(k)] for k in LEVELS})
-    if model.refiners is not None:
-        parts["refine"] = model.refiners
-    by_part = {name: sum(p.numel() for p in m.parameters()) for name, m in parts.items()}
+    by_part = params_by_part(model)
     x = torch.zeros(batch, 3, h, w)
     with torch.inference_mode(), FlopCounterMode(display=False) as fc:
         model(x, x, x, x)

@@ -58,7 +58,7 @@ def test_train_writes_loadable_exports_and_reports_validation(finished):
     assert "validation (1 pairs) stage 0 step 4" in r.stderr and "validation (1 pairs) stage 1 step 2" in r.stderr
     assert {"D1-all", "D2-all", "Fl-all", "SF-all"} <= set(summary["val"])
     assert all(0.0 <= v <= 100.0 for v in summary["val"].values())
-    ex0, ex1 = out / "stage0_px.safetensors", out / "stage1_gt.safetensors"
+    ex0, ex1 = out / "stage0_px.pt", out / "stage1_gt.pt"
     m0, meta0 = load_checkpoint(ex0, variant="tiny")
     m1, meta1 = load_checkpoint(ex1, variant="tiny")
     assert meta0["provenance"]["stage"] == "px" and meta1["provenance"]["steps"] == 2
@@ -118,7 +118,7 @@ def test_init_from_an_export(tree, finished):
     from students.checkpoint import load_checkpoint
 
     out, _ = finished
-    ex = out / "stage1_gt.safetensors"
+    ex = out / "stage1_gt.pt"
     cfg = tree["base"] / "one.toml"
     cfg.write_text("[train]\nsteps = 1\n")
     run = tree["base"] / "init"
@@ -126,7 +126,7 @@ def test_init_from_an_export(tree, finished):
                 "--config", cfg, "--init", ex, *TINY)
     assert r.code == 0, r.stderr[-3000:]
     start, _ = load_checkpoint(ex, variant="tiny")
-    end, _ = load_checkpoint(run / "stage0_gt.safetensors", variant="tiny")
+    end, _ = load_checkpoint(run / "stage0_gt.pt", variant="tiny")
     # one Adam step at lr 3e-5 from the init weights: close to them, but moved
     diffs = [float((a - b).abs().max()) for a, b in zip(start.state_dict().values(), end.state_dict().values(),
                                                           strict=True) if a.is_floating_point()]

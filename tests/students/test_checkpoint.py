@@ -12,7 +12,8 @@ from students.dwarf import build_student
 torch.set_num_threads(1)
 
 
-def _trained_tiny():
+@pytest.fixture(scope="module")
+def trained():
     torch.manual_seed(0)
     m = build_student("tiny", corr_impl="naive")
     opt = torch.optim.Adam(m.parameters(), lr=1e-3)
@@ -22,8 +23,8 @@ def _trained_tiny():
     return m, opt
 
 
-def test_round_trip_exact(tmp_path):
-    m, opt = _trained_tiny()
+def test_round_trip_exact(tmp_path, trained):
+    m, opt = trained
     rng = torch.get_rng_state()
     state = {"step": 7, "stage": "px", "lr": 3e-5, "rng": {"torch": rng, "python": (3, (1, 2, 3), None)},
              "history": [1.5, 2.5], "flags": {"done": True}, 3: "int key"}
@@ -47,16 +48,16 @@ def test_round_trip_exact(tmp_path):
     assert not list(tmp_path.glob("a/.*tmp*"))  # no temporary left behind
 
 
-def test_wrong_variant_refused(tmp_path):
-    m, _ = _trained_tiny()
+def test_wrong_variant_refused(tmp_path, trained):
+    m, _ = trained
     p = save_checkpoint(tmp_path / "t.pt", m, provenance={})
     with pytest.raises(ConfigError) as e:
         load_checkpoint(p, variant="full")
     assert str(p) in str(e.value) and "'tiny'" in str(e.value) and "'full'" in str(e.value)
 
 
-def test_weights_that_do_not_fit_refused(tmp_path):
-    m, _ = _trained_tiny()
+def test_weights_that_do_not_fit_refused(tmp_path, trained):
+    m, _ = trained
     p = save_checkpoint(tmp_path / "t.pt", m, provenance={})
     blob = read_checkpoint(p)
     blob["config"]["radius"] = 2  # a config the weights do not fit
@@ -78,10 +79,10 @@ def test_bad_files(tmp_path):
         load_checkpoint(other)
 
 
-def test_unstorable_state_refused_at_save(tmp_path):
+def test_unstorable_state_refused_at_save(tmp_path, trained):
     import numpy as np
 
-    m, _ = _trained_tiny()
+    m, _ = trained
     with pytest.raises(ConfigError, match="ndarray"):
         save_checkpoint(tmp_path / "x.pt", m, provenance={}, trainer_state={"np": np.zeros(3)})
     assert not (tmp_path / "x.pt").exists()

@@ -7,7 +7,7 @@ import torch
 
 from manifests.errors import ConfigError
 from students.dwarf import VARIANTS, build_student, from_model_units, resize_bilinear_tf1, to_model_units
-from students.dwarf.info import student_info
+from students.dwarf.info import params_by_part, student_info
 
 torch.set_num_threads(1)
 
@@ -20,11 +20,19 @@ def test_exact_parameter_counts(variant):
 
 
 def test_per_level_counts_of_full_match_spec():
-    d = student_info("full", (64, 64))
-    parts = d["params_by_part"]
+    parts = params_by_part(build_student("full"))
     assert parts["encoder"] == 1_665_804 and parts["level6"] == 2_436_668 and parts["level5"] == 3_233_628
+    assert parts["level4"] == 3_046_108 and parts["level3"] == 2_858_588
     assert parts["level2"] + parts["refine"] == 6_377_400 and parts["refine"] == 3_749_188
-    assert d["flops_correlation"] > 0 and d["flops_total"] == d["flops_counted"] + d["flops_correlation"]
+
+
+def test_flops_include_correlations():
+    d = student_info("tiny", (64, 64))
+    # tiny, radius 3: per level 2·px·(2·7·C + 49·C + 49·7); level k has (64/2^k)² px
+    levels = zip((2, 3, 4, 5, 6), (12, 16, 24, 32, 48), strict=True)
+    expect = sum(2 * (64 >> k) ** 2 * (2 * 7 * c + 49 * c + 49 * 7) for k, c in levels)
+    assert d["flops_correlation"] == expect
+    assert d["flops_total"] == d["flops_counted"] + expect and d["flops_counted"] > 10 * expect
 
 
 def test_rz1_width():
