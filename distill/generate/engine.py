@@ -65,7 +65,8 @@ def _client(cfg: GenerateConfig) -> Iterator[object]:
                               "with GPU workers)")
         n = min(n, gpus)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, resources={"GPU": 1} if cuda else None)
+                           # A random loopback port: a fixed 8787 clashes when two runs share a host.
+                           dashboard_address="127.0.0.1:0", resources={"GPU": 1} if cuda else None)
     with cluster, Client(cluster) as client:
         yield client
 
