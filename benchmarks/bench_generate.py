@@ -102,12 +102,12 @@ def png_compare(store: LabelStore, tmp: Path, rounds: int = 5) -> dict:
 
 def _map_bytes(store: LabelStore, ids: list[str]) -> float:
     """Stored bytes per sample of d1/d2/flow and their masks (what the KITTI PNGs hold)."""
-    import h5py
+    from manifests.shard import open_shard
 
     total = 0
     for sid in ids:
         row = store.row(sid)
-        with h5py.File(inside(store.root, row["shard"]), "r") as f:
+        with open_shard(inside(store.root, row["shard"])) as f:
             for name, ds in f[f"s/{row['shard_index']}"].items():
                 total += ds.id.get_storage_size() if name.removeprefix("valid_") in ("d1", "d2", "flow") else 0
     return total / len(ids)

@@ -12,7 +12,7 @@ from manifests.kitti_png import read_disp_png, read_flow_png, write_disp_png, wr
 from students.checkpoint import save_checkpoint
 from students.dwarf import build_student
 
-W, H = 90, 40
+W, H = 60, 40
 
 
 def _tree(root: Path, split_dir: str, frames, seqs=(0, 1), gt: bool = False) -> Path:

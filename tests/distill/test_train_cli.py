@@ -16,11 +16,19 @@ from tests.conftest import run_cli
 TINY = ["--preset", "smoke", "--variant", "tiny", "--workers", "0", "--seed", "1"]
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """One torch thread: on 2 shared cores, 2 threads per process measured 68-88 s for the run below, 1 thread 11 s."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
-def tree(tmp_path_factory):
+def tree(tmp_path_factory, one_thread):
     from distill.synth import SynthConfig, generate_tree
 
-    torch.set_num_threads(2)
     base = tmp_path_factory.mktemp("train_cli")
     # frames=12 (the minimum: pairs 00→01 … 10→11) keeps the OpenCV labelling to 22 samples (~7 s under load)
     root = generate_tree(base / "kitti", SynthConfig(sequences=5, width=256, height=128, seed=3, frames=12))

@@ -17,8 +17,8 @@ def trained():
     torch.manual_seed(0)
     m = build_student("tiny", corr_impl="naive")
     opt = torch.optim.Adam(m.parameters(), lr=1e-3)
-    outs = m(*[torch.rand(1, 3, 64, 64) for _ in range(4)])
-    outs[0].abs().mean().backward()
+    for p in m.parameters():  # a real Adam step (state exp_avg / exp_avg_sq / step) without a forward pass
+        p.grad = torch.randn_like(p)
     opt.step()
     return m, opt
 

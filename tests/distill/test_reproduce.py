@@ -1,0 +1,59 @@
+"""`distill reproduce table2 --preset smoke` end to end on its own tiny synthetic tree, then resumed."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+
+from distill.reproduce.cells import COLUMNS, ROWS
+from distill.reproduce.table import PAPER_TABLE2, aggregate, markdown
+
+
+def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
+    out = tmp_path / "t2"
+    r = cli("reproduce", "table2", "--preset", "smoke", "--out", str(out))
+    assert r.code == 0, r.stderr[-2000:]
+    res = json.loads((out / "results.json").read_text())
+    assert [row["label"] for row in res["rows"]] == [row.label for row in ROWS]
+    assert res["heldout"] == [3] and res["train_sequences"] == [0, 1, 2]
+    assert res["paper"]["Px→Gt"]["SF-All"] == 19.00
+    for row in res["rows"]:
+        for col in COLUMNS:
+            s = row["stats"][col]
+            assert 0.0 <= s["mean"] <= 100.0 and len(s["seeds"]) == 1 and s["std"] == 0.0
+    for cell in res["cells"]:
+        assert not cell["skipped"] and cell["images"] == 1 and len(cell["checkpoint_sha256"]) == 64
+        assert cell["seconds"]["train"] > 0
+    masked = [c for c in res["cells"] if c["row"] == "px-then-gt-masked"][0]
+    assert masked["plan"]["stages"][0]["samples"] == 33  # 3 sequences x 11 multiview pairs
+    # provenance: proxies by the raw OpenCV teacher, GT import, the shared pre-trained init
+    assert res["provenance"]["proxies"]["samples"] == 33 and res["provenance"]["gt"]["samples"] == 3
+    assert res["provenance"]["init"]["trained_now"] is True
+    # label quality: masking removes pixels (density drops) and is scored on the same 33 rows
+    raw, msk = res["label_quality"]
+    assert raw["scored"] == msk["scored"] == 33 and msk["density"] < raw["density"] <= 1.0
+    assert "filtering" in res["conclusions"]
+    # stdout: the table in the paper's layout with the paper's numbers beside ours
+    assert "| Px→Gt |" in r.stdout and "| 16.75 |" in r.stdout and "| 19.0 |" in r.stdout
+    md = (out / "table.md").read_text()
+    assert md.count("\n| ") == len(ROWS) + 2 + 1  # header + 5 rows + 2 quality rows
+    img = cv2.imread(str(out / "table2.png"))
+    assert img is not None and img.shape[2] == 3 and (img < 255).any()
+    # second invocation: every cell is skipped, same numbers
+    r2 = cli("reproduce", "table2", "--preset", "smoke", "--out", str(out), "--json")
+    assert r2.code == 0, r2.stderr[-2000:]
+    res2 = json.loads(r2.stdout)
+    assert res2["cells_skipped"] == len(res2["cells"]) == len(ROWS)
+    assert [r["stats"] for r in res2["rows"]] == [r["stats"] for r in res["rows"]]
+
+
+def test_aggregate_mean_spread_and_markdown():
+    cells = [{"row": "gt", "seed": s, "scores": {c: v + s for c, v in PAPER_TABLE2["Gt"].items()}} for s in (0, 1)]
+    rows = aggregate(cells)
+    st = rows[0]["stats"]["F1-All"]
+    assert rows[0]["label"] == "Gt" and st["seeds"] == [18.53, 19.53]
+    assert np.isclose(st["mean"], 19.03) and np.isclose(st["std"], np.sqrt(0.5))
+    md = markdown(rows, [], "h")
+    assert "| Gt | 19.03 ± 0.71 | 18.53 |" in md
