@@ -89,7 +89,10 @@ def test_sanity_tiny_model_learns(tmp_path):
                                                                                                    ckpt_every=0))
     after = epe(model)
     print("EPE before", before, "after", after)
-    # short form (16 steps, measured 3.56 -> 0.84 px): D1 only; flow needs the long form (DISTILL_FULL=1)
+    # short form (16 steps, measured 3.56 -> 0.84 px): D1 only. Not a bug: D1 ~ U(2, 6) is learnt as its mean first
+    # (the best constant has EPE 1.0 px, from 4 px at zero), while the flow (u, v) ~ U(±3) × U(±2) is mean-zero, so
+    # zero is already the best constant and only real matching lowers it. tests/students/test_sanity_synth.py shows
+    # flow learning (Fl EPE −29 % in 60 steps) on distill.synth scenes; flow here needs the long form (DISTILL_FULL=1)
     assert after[0] < 0.5 * before[0]
     if FULL:
         assert after[1] < 0.7 * before[1]
