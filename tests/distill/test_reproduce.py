@@ -6,11 +6,13 @@ import json
 
 import cv2
 import numpy as np
+import pytest
 
 from distill.reproduce.cells import COLUMNS, ROWS
 from distill.reproduce.table import PAPER_TABLE2, aggregate, markdown
 
 
+@pytest.mark.slow  # ~2.5 CPU-min (10 min wall under the shared machine's load)
 def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
     out = tmp_path / "t2"
     r = cli("reproduce", "table2", "--preset", "smoke", "--out", str(out))
@@ -60,14 +62,13 @@ def test_aggregate_mean_spread_and_markdown():
 
 
 def test_raw_teacher_keeps_dense_values_and_the_default_checks_as_extras():
-    from teachers.opencv import OpenCVTeacher
-
     from distill.reproduce.teacher import RawOpenCVTeacher
+    from teachers.opencv import OpenCVTeacher
 
     rng = np.random.default_rng(0)
     tex = cv2.GaussianBlur((rng.random((64, 200, 3)) * 255).astype(np.uint8), (3, 3), 0)
-    l1, r1 = tex[:, 8:168], tex[:, 2:162]  # disparity 6 px
-    l2, r2 = tex[:, 10:170], tex[:, 4:164]  # flow u = +2 px... (shifted scene), same disparity
+    l1, r1 = tex[:, 8:168], tex[:, 14:174]  # L(x) = R(x - 6): disparity 6 px
+    l2, r2 = tex[:, 10:170], tex[:, 16:176]  # the scene moved 2 px left, same disparity
     batch = [x[None].copy() for x in (l1, r1, l2, r2)]
     raw = RawOpenCVTeacher(num_disparities="32").predict(*batch)[0]
     ref = OpenCVTeacher(RawOpenCVTeacher(num_disparities=32).config).predict(*batch)[0]
