@@ -88,15 +88,18 @@ def zoom(x: np.ndarray, cfg: Augment, rng: np.random.Generator) -> np.ndarray:
     nh, nw = int(s * h), int(s * w)
     if (nh, nw) == (h, w):
         return x
-    # cv2.resize handles at most 4 channels per call for some paths; resize in groups of 4
-    parts = [cv2.resize(x[..., i:i + 4], (nw, nh), interpolation=cv2.INTER_AREA) for i in range(0, x.shape[2], 4)]
-    big = np.concatenate([p if p.ndim == 3 else p[..., None] for p in parts], axis=2)
-    wr, hr = np.float32(nw / w), np.float32(nh / h)
-    big[..., 12:14] *= wr
-    big[..., 14] *= wr
-    big[..., 15] *= hr
+    # cv2.resize handles at most 4 channels per call for some paths; resize in groups of 4, and keep only the
+    # centre window of each group (no full-size concatenation: the zoomed stack is up to 3.2× the crop)
     y0, x0 = (nh - h) // 2, (nw - w) // 2
-    return big[y0:y0 + h, x0:x0 + w]
+    out = np.empty_like(x)
+    for i in range(0, x.shape[2], 4):
+        part = cv2.resize(x[..., i:i + 4], (nw, nh), interpolation=cv2.INTER_AREA)
+        out[..., i:i + 4] = (part if part.ndim == 3 else part[..., None])[y0:y0 + h, x0:x0 + w]
+    wr, hr = np.float32(nw / w), np.float32(nh / h)
+    out[..., 12:14] *= wr
+    out[..., 14] *= wr
+    out[..., 15] *= hr
+    return out
 
 
 def augment(x: np.ndarray, cfg: Augment, rng: np.random.Generator) -> np.ndarray:
@@ -113,3 +116,63 @@ def center(x: np.ndarray, cfg: Augment) -> np.ndarray:
     h, w = x.shape[:2]
     y0, x0 = (h - cfg.crop[1]) // 2, (w - cfg.crop[0]) // 2
     return np.ascontiguousarray(x[y0:y0 + cfg.crop[1], x0:x0 + cfg.crop[0]])
+
+
+def _reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
+    """Source index of padded positions ``idx`` (relative to the array start) under numpy's 'reflect' padding."""
+    if n == 1:
+        return np.zeros_like(idx)
+    period = 2 * n - 2
+    i = np.mod(idx, period)
+    return np.where(i >= n, period - i, i)
+
+
+def _color_luts(cfg: Augment, rng: np.random.Generator) -> list[np.ndarray | None]:
+    """Per image a 256×3 float32 table of :func:`color`'s result for every uint8 value, drawn in its rng order."""
+    if rng.random() >= cfg.color_p:
+        return [None] * len(IMAGES)
+    base = np.arange(256, dtype=np.float32) * np.float32(1 / 255)
+    luts = []
+    for _ in IMAGES:
+        gamma = rng.uniform(*cfg.gamma)
+        bright = rng.uniform(*cfg.brightness)
+        chan = rng.uniform(*cfg.channel, size=3).astype(np.float32)
+        luts.append(np.clip(np.power(base, np.float32(gamma))[:, None] * np.float32(bright) * chan, 0.0, 1.0))
+    return luts
+
+
+def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_flow, cfg: Augment,
+                   rng: np.random.Generator) -> np.ndarray:
+    """``augment(stack(...), cfg, rng)`` with the same rng draws and the same values, several times faster.
+
+    Why: the pad → crop → colour steps only touch the crop window, so they run on it alone: the crop is
+    gathered straight from the unpadded arrays through reflect indices (no padded float copy), and the
+    colour chain becomes a uint8 → float32 lookup table per image (the same float32 operations on the
+    256 possible values). Only the zoom runs on the stacked float32 crop, as before.
+    """
+    h, w = images["l1"].shape[:2]
+    ph, pw = max(cfg.pad_to[1] - h, 0), max(cfg.pad_to[0] - w, 0)
+    hp, wp = h + ph, w + pw
+    cw, ch = cfg.crop
+    if hp < ch or wp < cw:
+        raise ValueError(f"cannot crop {cw}x{ch} from {wp}x{hp}; pad_to must be at least the crop")
+    y0 = int(rng.integers(0, hp - ch + 1))
+    x0 = int(rng.integers(0, wp - cw + 1))
+    ys = _reflect_index(np.arange(y0, y0 + ch) - ph // 2, h)
+    xs = _reflect_index(np.arange(x0, x0 + cw) - pw // 2, w)
+    win = np.ix_(ys, xs)
+    luts = _color_luts(cfg, rng)
+    out = np.empty((ch, cw, 19), np.float32)
+    for k, lut in zip(IMAGES, luts, strict=True):
+        img = images[k][win]
+        if lut is None:
+            out[..., _SLICES[k]] = img.astype(np.float32) * np.float32(1 / 255)
+        else:
+            for c in range(3):
+                out[..., _SLICES[k].start + c] = lut[img[..., c], c]
+    m1, m2, mf = m_d1[win], m_d2[win], m_flow[win]
+    out[..., 12] = np.where(m1, d1[win], 0)
+    out[..., 13] = np.where(m2, d2[win], 0)
+    out[..., 14:16] = np.where(mf[..., None], flow[win], 0)
+    out[..., 16], out[..., 17], out[..., 18] = m1, m2, mf
+    return np.ascontiguousarray(zoom(out, cfg, rng))

@@ -20,7 +20,7 @@ from torch.utils.data import Dataset, Sampler
 from manifests.errors import DataError
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image
 from manifests.labels import Labels
-from students.augment import IMAGES, augment, stack, unstack
+from students.augment import IMAGES, augment_sample, unstack
 from students.stages import Augment
 
 
@@ -133,9 +133,8 @@ class TrainDataset(Dataset):
         d1, m1 = _component(labels, "d1", shape)
         d2, m2 = _component(labels, "d2", shape)
         fl, mf = _component(labels, "flow", shape)
-        x = stack(imgs, d1, d2, fl, m1, m2, mf)
         rng = np.random.default_rng([self.seed, self.salt, int(epoch), int(q)])
-        x = augment(x, self.cfg, rng)
+        x = augment_sample(imgs, d1, d2, fl, m1, m2, mf, self.cfg, rng)  # == augment(stack(...)), on the crop only
         parts = unstack(x)
         return {k: torch.from_numpy(np.ascontiguousarray(v.transpose(2, 0, 1) if v.ndim == 3 else v[None]))
                 for k, v in parts.items()}

@@ -44,3 +44,21 @@ def test_colour_touches_images_only_and_is_deterministic():
     assert pa["l1"].min() >= 0 and pa["l1"].max() <= 1
     # each image draws its own factors
     assert not np.allclose(pa["l1"] / np.maximum(pb["l1"], 1e-3), pa["r1"] / np.maximum(pb["r1"], 1e-3))
+
+
+def test_fast_augment_sample_equals_the_reference_chain():
+    """augment_sample (crop-first, colour LUTs) is bit-identical to augment(stack(...)) for the same rng."""
+    from students.augment import augment_sample
+
+    r = np.random.default_rng(1)
+    for (h, w), cfg in [((37, 61), Augment(pad_to=(80, 48), crop=(64, 32))),  # pads on both axes, odd sizes
+                        ((20, 30), Augment(pad_to=(96, 64), crop=(64, 64))),  # pads wider than the image: 2 reflections
+                        ((40, 70), Augment(pad_to=(64, 32), crop=(64, 32)))]:  # no padding, crop only
+        imgs = {k: r.integers(0, 256, (h, w, 3), dtype=np.uint8) for k in ("l1", "r1", "l2", "r2")}
+        d1, d2 = r.uniform(1, 9, (h, w)).astype(np.float32), r.uniform(1, 9, (h, w)).astype(np.float32)
+        fl = r.normal(0, 3, (h, w, 2)).astype(np.float32)
+        m1, m2, mf = (r.random((h, w)) > 0.3 for _ in range(3))
+        for seed in range(12):  # covers colour on/off and zoom on/off
+            a = augment(stack(imgs, d1, d2, fl, m1, m2, mf), cfg, np.random.default_rng(seed))
+            b = augment_sample(imgs, d1, d2, fl, m1, m2, mf, cfg, np.random.default_rng(seed))
+            assert a.shape == b.shape and np.array_equal(a, b), (h, w, seed)
