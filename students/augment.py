@@ -127,6 +127,16 @@ def _reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
     return np.where(i >= n, period - i, i)
 
 
+_IDENTITY = np.repeat((np.arange(256, dtype=np.float32) * np.float32(1 / 255))[:, None], 3, axis=1)
+
+
+def _window(start: int, size: int, n: int) -> slice | np.ndarray:
+    """Rows (or columns) start … start+size−1 of a reflect-padded axis of length n: a slice when no padding is hit."""
+    if start >= 0 and start + size <= n:
+        return slice(start, start + size)
+    return _reflect_index(np.arange(start, start + size), n)
+
+
 def _color_luts(cfg: Augment, rng: np.random.Generator) -> list[np.ndarray | None]:
     """Per image a 256×3 float32 table of :func:`color`'s result for every uint8 value, drawn in its rng order."""
     if rng.random() >= cfg.color_p:
@@ -158,18 +168,15 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
         raise ValueError(f"cannot crop {cw}x{ch} from {wp}x{hp}; pad_to must be at least the crop")
     y0 = int(rng.integers(0, hp - ch + 1))
     x0 = int(rng.integers(0, wp - cw + 1))
-    ys = _reflect_index(np.arange(y0, y0 + ch) - ph // 2, h)
-    xs = _reflect_index(np.arange(x0, x0 + cw) - pw // 2, w)
-    win = np.ix_(ys, xs)
+    win = (_window(y0 - ph // 2, ch, h), _window(x0 - pw // 2, cw, w))
+    if isinstance(win[0], np.ndarray) or isinstance(win[1], np.ndarray):
+        win = np.ix_(np.arange(h)[win[0]], np.arange(w)[win[1]])
     luts = _color_luts(cfg, rng)
     out = np.empty((ch, cw, 19), np.float32)
     for k, lut in zip(IMAGES, luts, strict=True):
-        img = images[k][win]
-        if lut is None:
-            out[..., _SLICES[k]] = img.astype(np.float32) * np.float32(1 / 255)
-        else:
-            for c in range(3):
-                out[..., _SLICES[k].start + c] = lut[img[..., c], c]
+        img = np.ascontiguousarray(images[k][win])
+        # cv2.LUT with a float32 table gives float32 output: the same values as the indexing lut[img]
+        out[..., _SLICES[k]] = cv2.LUT(img, (_IDENTITY if lut is None else lut).reshape(256, 1, 3))
     m1, m2, mf = m_d1[win], m_d2[win], m_flow[win]
     out[..., 12] = np.where(m1, d1[win], 0)
     out[..., 13] = np.where(m2, d2[win], 0)

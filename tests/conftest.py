@@ -10,6 +10,11 @@ from pathlib import Path
 
 import pytest
 
+# One math thread per process: pytest-xdist runs 2 workers on the 2 cores, and OpenMP teams of 2 threads per
+# worker (oversubscribed) were measured 10-50x slower for small convolutions than 1 thread each.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("DISTILL_SHARED", REPO.parent / "shared"))
 KITTI_A = SHARED / "kitti_samples" / "A"

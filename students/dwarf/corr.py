@@ -9,6 +9,10 @@ Implementations (measured in benchmarks/bench_corr.py, numbers in docs/student.m
 - ``shift``: the same loop inside a custom autograd Function: forward and backward accumulate in place
   into preallocated buffers and keep only the two inputs for backward (no per-displacement graph).
 - ``unfold``: channels-last, per dy a strided window over x and one batched matmul for all 2rx+1 dx.
+- ``band`` (default): channels-last, the row is cut into tiles of T columns and each tile of a meets the
+  T+2rx columns of b it can reach in ONE batched matmul for all dy and tiles (T×C @ C×(T+2rx)); the 2rx+1
+  diagonals of each T×(T+2rx) block are the correlation. It does (T+2rx)/(2rx+1) times the needed FLOPs but runs
+  as a handful of ops instead of 2-3 per displacement; autograd differentiates it (no custom backward).
 The default (``DEFAULT_IMPL``) is the fastest forward+backward measured on this CPU.
 """
 
@@ -17,8 +21,10 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-IMPLS = ("naive", "shift", "unfold")
-DEFAULT_IMPL = "shift"
+IMPLS = ("naive", "shift", "unfold", "band")
+DEFAULT_IMPL = "band"
+BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
+BAND_TILE_2D = 8  # 2D tiles of 8×8 pixels against (8+2ry)×(8+2rx) windows
 
 
 def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | None = None) -> torch.Tensor:
@@ -40,6 +46,8 @@ def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | 
         return _ShiftCorr.apply(a, b, rx, ry)
     if impl == "unfold":
         return _corr_unfold(a, b, rx, ry)
+    if impl == "band":
+        return _corr_band(a, b, rx, ry)
     raise ValueError(f"unknown correlation impl {impl!r}; expected one of {IMPLS}")
 
 
@@ -158,3 +166,51 @@ def _corr_unfold(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Te
         outs.append(torch.matmul(al, win).squeeze(-2))  # B×H×W×kx
     out = torch.cat(outs, -1) if len(outs) > 1 else outs[0]
     return out.permute(0, 3, 1, 2).div(c).contiguous()
+
+
+def _tiles(n: int, tile: int) -> tuple[int, int]:
+    """(number of tiles, tile size): the fewest tiles of at most ``tile`` cells covering n (padding < count)."""
+    nb = -(-n // tile)
+    return nb, -(-n // nb)
+
+
+def _corr_band(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Tensor:
+    """Tiled batched matmul (see module doc). Returns a channels-last B×K×H×W tensor.
+
+    a is cut into ty×tx pixel tiles; each tile meets the (ty+2ry)×(tx+2rx) window of zero-padded b around it in
+    one GEMM (ty·tx × C @ C × window); the correlation is the "diagonal" m[(iy, ix), (iy+dy, ix+dx)], read with
+    one strided view. 2D: 8×8 tiles (16×16 windows, 3.2× the needed FLOPs at r=4); 1D: 1×32 (40/9 = 4.4×).
+    """
+    n, c, h, w = a.shape
+    ty_max, tx_max = (1, BAND_TILE) if ry == 0 else (BAND_TILE_2D, BAND_TILE_2D)
+    nby, ty = _tiles(h, ty_max)
+    nbx, tx = _tiles(w, tx_max)
+    hp, wp, ky, kx = nby * ty, nbx * tx, 2 * ry + 1, 2 * rx + 1
+    wy, wx = ty + 2 * ry, tx + 2 * rx  # window size
+    al = F.pad(a.permute(0, 2, 3, 1), (0, 0, 0, wp - w, 0, hp - h))  # B×hp×wp×C
+    tiles = al.reshape(n, nby, ty, nbx, tx, c).permute(0, 1, 3, 2, 4, 5).reshape(-1, ty * tx, c)
+    bl = F.pad(b.permute(0, 2, 3, 1), (0, 0, rx, rx + wp - w, ry, ry + hp - h))  # zeros outside the image
+    win = bl.unfold(1, wy, ty).unfold(2, wx, tx)  # B×nby×nbx×C×wy×wx (a view)
+    m = torch.bmm(tiles, win.reshape(-1, c, wy * wx))  # N×(ty·tx)×(wy·wx)
+    # m[t, iy*tx + ix, (iy+dy)*wx + ix+dx]: strides over (t, iy, ix, dy, dx) in m's flat storage
+    cols = wy * wx
+    band = _StridedGather.apply(m, (m.shape[0], ty, tx, ky, kx), (ty * tx * cols, tx * cols + wx, cols + 1, wx, 1))
+    out = band.reshape(n, nby, nbx, ty, tx, ky * kx).permute(0, 1, 3, 2, 4, 5).reshape(n, hp, wp, ky * kx)
+    return out[:, :h, :w].permute(0, 3, 1, 2).div(c)
+
+
+class _StridedGather(torch.autograd.Function):
+    """y = contiguous copy of the non-overlapping strided view x.as_strided(size, stride); backward scatters g
+    into zeros with the same view (a plain strided copy: autograd's generic as_strided backward is far slower)."""
+
+    @staticmethod
+    def forward(ctx, x, size, stride):  # noqa: D401 - autograd signature
+        ctx.geom = (x.shape, size, stride)
+        return x.as_strided(size, stride).contiguous()
+
+    @staticmethod
+    def backward(ctx, g):
+        shape, size, stride = ctx.geom
+        gx = g.new_zeros(shape)
+        gx.as_strided(size, stride).copy_(g)
+        return gx, None, None

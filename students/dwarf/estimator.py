@@ -10,6 +10,7 @@ import torch
 from torch import nn
 
 from students.dwarf.encoder import conv
+from students.dwarf.fused import fusable, fused_estimator
 
 HEADS = (("d1", 1), ("d12", 1), ("flow", 2))  # output order [D1, D12, u, v]
 
@@ -34,7 +35,7 @@ class DenseStack(nn.Module):
 
 
 class Estimator(nn.Module):
-    """forward(x: B×cin×h×w) -> (sf B×4×h×w [D1, D12, u, v] in /20 units, zetas dict name -> B×ζ×h×w,
+    """forward(x: B×cin×h×w) -> (sf B×4×h×w [D1, D12, u, v] in /20 units, zetas dict (see forward),
     up: None or (sf_up B×4×2h×2w, feat_up B×4×2h×2w [ζD1↑, ζD12↑, ζF↑(2)])).
 
     ``upsample``: the learned 4×4 stride-2 transposed convs of levels 6..3 (values are not rescaled).
@@ -56,7 +57,24 @@ class Estimator(nn.Module):
                 self.up_feat[name] = nn.ConvTranspose2d(zc, n, 4, 2, 1)
         self.zeta_channels = self.heads["d1"].out_channels
 
-    def forward(self, x: torch.Tensor):
+    def forward(self, x: torch.Tensor, extra: dict[str, nn.Conv2d] | None = None, fused: bool = True):
+        """extra: optional name -> 3×3 conv applied to head name's ζ (the refinement nets' first convs); with
+        ``fused`` (the default, students.dwarf.fused) ζ is then never built and ``zetas`` holds those convs'
+        pre-activation outputs instead of ζ. fused=False is the literal (reference) evaluation."""
+        if fused and fusable(self, extra):
+            names = tuple(n for n, _ in HEADS)
+            outs, feat_up, extra_out = fused_estimator(self, x, names, extra)
+            sf = torch.cat([outs[n] for n in names], 1)
+            up = None
+            if self.up_sf is not None:
+                up = (torch.cat([self.up_sf[n](outs[n]) for n in names], 1), feat_up)
+            return sf, (extra_out if extra else {}), up
+        sf, zetas, up = self._forward_unfused(x)
+        if extra:
+            zetas = {n: extra[n](z) for n, z in zetas.items() if n in extra}
+        return sf, zetas, up
+
+    def _forward_unfused(self, x: torch.Tensor):
         x = self.backbone(x)
         zetas = {name: self.heads[name](x) for name, _ in HEADS}
         outs = {name: self.preds[name](zetas[name]) for name, _ in HEADS}

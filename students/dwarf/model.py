@@ -47,6 +47,7 @@ class DWARF(nn.Module):
             )
         else:
             self.refiners = None
+        self.fused = True  # students.dwarf.fused evaluation of the heads (not state: checkpoints are unaffected)
         self.reset_parameters()
 
     def reset_parameters(self) -> None:
@@ -87,9 +88,11 @@ class DWARF(nn.Module):
                 fl2 = warp_backward(fl2, m[:, 2:4])
                 fr2 = warp_backward(fr2, m[:, 2:4] + F.pad(m[:, 1:2], (0, 0, 0, 0, 0, 1)))
                 x = torch.cat((self.volume(f1, fr1, fl2, fr2), f1, sf_up, feat_up), 1)
-            sf, zetas, up = self.estimators[str(k)](x)
-            if k == 2 and self.refiners is not None:
-                res = torch.cat([self.refiners[n](zetas[n]) for n in ("d1", "d12", "flow")], 1)
+            refine = k == 2 and self.refiners is not None
+            extra = {n: r.first for n, r in self.refiners.items()} if refine else None
+            sf, firsts, up = self.estimators[str(k)](x, extra, fused=self.fused)
+            if refine:
+                res = torch.cat([self.refiners[n].forward_from_first(firsts[n]) for n in ("d1", "d12", "flow")], 1)
                 sf = sf + res
             outs.append(sf)
         return outs[::-1]

@@ -24,3 +24,12 @@ class ContextNet(nn.Module):
 
     def forward(self, zeta: torch.Tensor) -> torch.Tensor:
         return self.net(zeta)
+
+    @property
+    def first(self) -> nn.Conv2d:
+        """The conv that reads ζ (the estimator can fuse it, see students.dwarf.fused)."""
+        return self.net[0][0]
+
+    def forward_from_first(self, pre: torch.Tensor) -> torch.Tensor:
+        """The net given ``first(zeta)`` (pre-activation, bias included)."""
+        return self.net[1:](nn.functional.leaky_relu(pre, 0.1))

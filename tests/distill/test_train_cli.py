@@ -1,7 +1,7 @@
 """`distill train` end to end on a synthetic tree: GT + OpenCV proxy labels → px-then-gt smoke run → exports.
 
-One module-scoped tree (5 sequences, 256×128; proxies of 2 sequences) and one finished run are shared by the
-tests; each test then checks one promise of the command (exports, dry-run, overlap refusal, resume, --init).
+One tree (5 sequences, 256×128; proxies of 2 sequences) and one finished run are shared by the checks;
+each helper checks one promise of the command (dry-run, overlap refusal, exports, resume, --init).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from tests.conftest import run_cli
 TINY = ["--preset", "smoke", "--variant", "tiny", "--workers", "0", "--seed", "1"]
 
 
-@pytest.fixture(scope="module", autouse=True)
+@pytest.fixture
 def one_thread():
     """One torch thread: on 2 shared cores, 2 threads per process measured 68-88 s for the run below, 1 thread 11 s."""
     before = torch.get_num_threads()
@@ -25,7 +25,7 @@ def one_thread():
     torch.set_num_threads(before)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def tree(tmp_path_factory, one_thread):
     from distill.synth import SynthConfig, generate_tree
 
@@ -48,15 +48,24 @@ def _args(tree, out, *extra, schedule="px-then-gt"):
             tree["gt"], "--out", out, "--config", tree["cfg"], *TINY, *extra]
 
 
-@pytest.fixture(scope="module")
-def finished(tree):
+def _train(tree):
     out = tree["base"] / "run"
     r = run_cli(*_args(tree, out))
     assert r.code == 0, r.stderr[-3000:]
     return out, r
 
 
-def test_train_writes_loadable_exports_and_reports_validation(finished):
+def test_train_cli_end_to_end(tree):
+    """One test, so that pytest -n 2 builds the tree once (a module fixture is built per xdist worker)."""
+    _dry_run(tree)
+    _overlap_refused(tree)
+    finished = _train(tree)
+    _exports_and_validation(finished)
+    _resume_is_a_no_op(tree, finished)
+    _init_from_an_export(tree, finished)
+
+
+def _exports_and_validation(finished):
     from students.checkpoint import load_checkpoint
 
     out, r = finished
@@ -88,7 +97,7 @@ def test_train_writes_loadable_exports_and_reports_validation(finished):
     assert {"flow/gt", "flow/pred", "d1/gt", "d1/pred"} <= set(tags["images"])
 
 
-def test_dry_run_prints_stages_and_writes_nothing(tree):
+def _dry_run(tree):
     out = tree["base"] / "dry"
     r = run_cli(*_args(tree, out, "--dry-run"))
     assert r.code == 0, r.stderr
@@ -101,7 +110,7 @@ def test_dry_run_prints_stages_and_writes_nothing(tree):
     assert js["val_sequences"] == "4" and not out.exists()
 
 
-def test_training_sequences_overlapping_validation_are_refused(tree):
+def _overlap_refused(tree):
     out = tree["base"] / "overlap"
     r = run_cli(*_args(tree, out, "--train-sequences", "0-4"))
     assert r.code == 2
@@ -109,20 +118,20 @@ def test_training_sequences_overlapping_validation_are_refused(tree):
     assert not out.exists()
 
 
-def test_resume_of_a_finished_run_is_a_no_op(tree, finished):
+def _resume_is_a_no_op(tree, finished):
     out, _ = finished
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
     r = run_cli(*_args(tree, out, "--resume"))
     assert r.code == 0, r.stderr
     assert json.loads(r.stdout.strip().splitlines()[-1])["finished"]
-    assert "already finished" in r.stderr
+    assert "already finished" in " ".join(r.stderr.split())  # rich wraps long lines
     after = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
     assert after == before  # nothing rewritten, no new TensorBoard file
     # a second run into the same folder without --resume is refused
     assert run_cli(*_args(tree, out)).code == 2
 
 
-def test_init_from_an_export(tree, finished):
+def _init_from_an_export(tree, finished):
     from students.checkpoint import load_checkpoint
 
     out, _ = finished

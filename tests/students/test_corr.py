@@ -31,7 +31,8 @@ def test_values_match_reference(impl, rx, ry):
 
 def test_channel_layout_dy_outer():
     # b = a shifted right by 2 px and down by 1: the peak is at dy=+1, dx=+2 -> index (1+4)*9 + (2+4) = 51.
-    a = torch.randn(1, 8, 12, 12, dtype=torch.float64)
+    # seeded and 32 channels: with 8 unseeded channels a random cross term could beat mean(a²) (a flaky test)
+    a = torch.randn(1, 32, 12, 12, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
     b = torch.zeros_like(a)
     b[:, :, 1:, 2:] = a[:, :, :-1, :-2]
     out = corr2d(a, b)

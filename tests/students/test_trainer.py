@@ -11,6 +11,15 @@ STAGES = build_schedule("px-then-gt", "smoke", ScheduleConfig(steps=3, gt_steps=
                                                               pad_to=(128, 64)))
 
 
+@pytest.fixture(autouse=True)
+def one_thread():
+    """1 torch thread: on the 2 shared cores 2 threads per pytest worker run several times slower (oversubscribed)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def _ds(si, stage):
     return TrainDataset(WarpedTexture(5, seed=si), stage.augment, seed=3, salt=si)
 
@@ -63,7 +72,7 @@ def test_sanity_tiny_model_learns(tmp_path):
     """The tiny DWARF on warped textures (not distill.synth, which was not ready): D1 validation EPE falls."""
     from tests.conftest import FULL
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)
     steps = 300 if FULL else 16
     stages = build_schedule("gt", "smoke", ScheduleConfig(steps=steps, batch=2, crop=(128, 64), pad_to=(128, 64),
                                                            lr0=2e-3))

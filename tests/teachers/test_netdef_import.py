@@ -13,7 +13,7 @@ from teachers.netdef.importer import expected, load_weights
 from teachers.tfbundle import write_bundle
 from tests.conftest import FULL
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 
 
 def _checkpoint(teacher: str, prefix, seed: int = 0) -> dict[str, np.ndarray]:

@@ -11,7 +11,7 @@ from manifests.errors import ConfigError
 from teachers.registry import get_teacher
 from tests.conftest import FULL
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 
 
 def _batch(n: int, h: int = 64, w: int = 128, seed: int = 0):

@@ -1,0 +1,81 @@
+"""Seconds per DWARF training step (forward, KITTI loss + weight decay, backward, Adam) per variant.
+
+    .venv/bin/python benchmarks/bench_train.py [--variants full,dense-3dcorr,dense,baseline,tiny] [--size 896x320]
+        [--batch 4] [--steps 2] [--warmup 1] [--threads N] [--device cpu|cuda]
+
+Inputs are random images and targets at the crop size (the loader is measured by bench_loader.py); the step is
+exactly students.trainer's: students.losses.total_loss on the model's pyramid, Adam (0.9, 0.999, 1e-8).
+Prints one JSON object with benchmarks._machine.machine().
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks._machine import machine  # noqa: E402
+from students.dwarf import build_student  # noqa: E402
+from students.losses import LossConfig, masks4, targets, total_loss  # noqa: E402
+
+VARIANTS = ("full", "dense-3dcorr", "dense", "baseline", "tiny")
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def step_seconds(variant: str, w: int, h: int, batch: int, steps: int, warmup: int, device: str) -> dict:
+    torch.manual_seed(0)
+    model = build_student(variant).to(device).train()
+    optim = torch.optim.Adam(model.parameters(), lr=3e-5, betas=(0.9, 0.999), eps=1e-8)
+    g = torch.Generator().manual_seed(0)
+    imgs = [torch.rand(batch, 3, h, w, generator=g).to(device) for _ in range(4)]
+    d1 = (torch.rand(batch, 1, h, w, generator=g) * 60 + 1).to(device)
+    d2 = d1 * 0.95
+    flow = (torch.randn(batch, 2, h, w, generator=g) * 10).to(device)
+    valid = (torch.rand(batch, 1, h, w, generator=g) > 0.5).to(device)
+    target, mask = targets(d1, d2, flow), masks4(valid, valid, valid)
+    cfg = LossConfig("kitti")
+    times = []
+    for i in range(warmup + steps):
+        _sync(device)
+        t0 = time.perf_counter()
+        loss, _ = total_loss(model, model(*imgs), target, mask, cfg)
+        optim.zero_grad(set_to_none=True)
+        loss.backward()
+        optim.step()
+        _sync(device)
+        if i >= warmup:
+            times.append(time.perf_counter() - t0)
+    return {"variant": variant, "params": sum(p.numel() for p in model.parameters()),
+            "seconds_per_step": [round(t, 3) for t in times], "min_s": round(min(times), 3),
+            "samples_per_s": round(batch / min(times), 3)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--size", default="896x320", help="W x H, multiples of 64")
+    ap.add_argument("--batch", type=int, default=4)
+    ap.add_argument("--steps", type=int, default=2)
+    ap.add_argument("--warmup", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    w, h = (int(v) for v in args.size.lower().split("x"))
+    runs = [step_seconds(v, w, h, args.batch, args.steps, args.warmup, args.device) for v in args.variants.split(",")]
+    print(json.dumps({"benchmark": "train_step", "size": [w, h], "batch": args.batch, "device": args.device,
+                      "runs": runs, "machine": machine()}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,163 @@
+"""Fused evaluation of an Estimator's three heads (same parameters, same function, fewer and larger convs).
+
+Every 3×3 conv of a head reads ``cat(x, h1, ..., h_j)`` (dense) and is linear in its input channels, so it equals
+``conv(x, W[:, x-part]) + conv(h1, W[:, h1-part]) + ...`` plus its bias. All the x-parts of all heads (layer 1,
+the later layers, the prediction conv and, at level 2, the first conv of each refinement net) run as ONE conv on
+x (e.g. 572 -> 3·64 + 3·32 + 4 + 3·128 channels), and each h_i feeds one conv per head for everything that reads
+it. This never materialises the dense concatenations (x is 500-700 channels and was copied by 9 concatenations
+and re-read by 12 convs per level) and replaces the 1-2-channel prediction convs over 600+ channels (slow: oneDNN
+is inefficient with so few outputs) by a few extra output channels of the big conv. The learned upsampling of ζ
+(transposed convs) is split the same way. Results equal the unfused path up to float summation order (a test).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def _conv(layer: nn.Module) -> nn.Conv2d:
+    return layer[0] if isinstance(layer, nn.Sequential) else layer
+
+
+def fusable(est: nn.Module, extra: dict[str, nn.Conv2d] | None = None) -> bool:
+    """True when every conv a head runs on its inputs is a plain 3×3, stride 1, padding 1, dilation 1 conv."""
+    convs = [_conv(m) for h in est.heads.values() for m in h.layers] + list(est.preds.values())
+    convs += [_conv(m) for m in est.backbone.layers]
+    convs += list((extra or {}).values())
+    return all(c.kernel_size == (3, 3) and c.stride == (1, 1) and c.padding == (1, 1) and c.dilation == (1, 1)
+               and c.groups == 1 and c.bias is not None for c in convs)
+
+
+def _stacked(est: nn.Module, key, rs, build, like: torch.Tensor):
+    """The stacked (weight, bias) of one source's conv. Without autograd they are cached on est (keyed by the
+    parameters' versions, so an optimizer step or load_state_dict invalidates them): building them is a strided
+    copy of the weights that costs as much as a small conv on every call."""
+    if torch.is_grad_enabled():
+        return build()
+    params = [p for c, _, _ in rs for p in (c.conv.weight, c.conv.bias)]
+    stamp = tuple((p.data_ptr(), p._version) for p in params) + (like.device, like.is_contiguous())
+    cache = est.__dict__.setdefault("_fused_cache", {})
+    hit = cache.get(key)
+    if hit is None or hit[0] != stamp:
+        w, b = build()
+        fmt = torch.contiguous_format if like.is_contiguous() else torch.channels_last
+        hit = (stamp, (w.contiguous(memory_format=fmt), b.contiguous()))
+        cache[key] = hit
+    return hit[1]
+
+
+class _Up:
+    """Adapter so _stacked sees a transposed conv's weight and bias as ``.conv``."""
+
+    def __init__(self, conv: nn.ConvTranspose2d) -> None:
+        self.conv = conv
+
+
+class _Consumer:
+    """A 3×3 conv reading a concatenation of sources: parts = [(source id, input-channel offset, width)]."""
+
+    def __init__(self, conv: nn.Conv2d, parts: list[tuple[str, int, int]], act: bool) -> None:
+        self.conv, self.parts, self.act = conv, parts, act
+        self.acc: torch.Tensor | None = None
+        self.pending = len(parts)
+
+
+def fused_estimator(est: nn.Module, x0: torch.Tensor, names: tuple[str, ...], extra: dict[str, nn.Conv2d] | None):
+    """Run est (backbone and heads) on its input x0 (B×C×h×w) as a DAG of convs over *sources*: x0, the backbone
+    outputs b1..bm, each head's h1..hk. Each source is read by ONE conv that computes its share of every consumer
+    reading it; a consumer's output is the sum of its shares (its bias goes with its first source).
+
+    Returns (preds: name -> B×n×h×w, feat_up: B×4×2h×2w or None, extra_out: name -> pre-activation output of
+    ``extra[name]`` applied to head name's ζ, bias included).
+    """
+    dense = est.backbone.dense
+    widths: dict[str, int] = {"x0": x0.shape[1]}
+    consumers: dict[str, _Consumer] = {}  # keyed by the source it produces (or pred:/extra: name)
+
+    def concat(srcs: list[str]) -> list[tuple[str, int, int]]:
+        out, o = [], 0
+        for s in srcs:
+            out.append((s, o, widths[s]))
+            o += widths[s]
+        return out
+
+    srcs = ["x0"]
+    for j, layer in enumerate(est.backbone.layers):
+        reads = srcs if dense else [srcs[-1]]
+        consumers[f"b{j}"] = _Consumer(_conv(layer), concat(reads), True)
+        widths[f"b{j}"] = _conv(layer).out_channels
+        srcs = srcs + [f"b{j}"]
+    backbone_out = srcs if dense else [srcs[-1]]
+    zeta_srcs = {}
+    for n in names:
+        hs = list(backbone_out)
+        for j, layer in enumerate(est.heads[n].layers):
+            reads = hs if dense else [hs[-1]]
+            consumers[f"{n}/h{j}"] = _Consumer(_conv(layer), concat(reads), True)
+            widths[f"{n}/h{j}"] = _conv(layer).out_channels
+            hs = hs + [f"{n}/h{j}"]
+        zeta_srcs[n] = hs if dense else [hs[-1]]
+        consumers[f"pred:{n}"] = _Consumer(est.preds[n], concat(zeta_srcs[n]), False)
+        if extra and n in extra:
+            consumers[f"extra:{n}"] = _Consumer(extra[n], concat(zeta_srcs[n]), False)
+    readers: dict[str, list[tuple[_Consumer, int, int]]] = {}
+    for c in consumers.values():
+        for s, off, w in c.parts:
+            readers.setdefault(s, []).append((c, off, w))
+
+    values = {"x0": x0}
+    order = ["x0"] + [k for k in consumers if ":" not in k]  # producers are listed in topological order
+    for s in order:
+        if s != "x0":
+            c = consumers[s]
+            values[s] = F.leaky_relu(c.acc, 0.1)
+        rs = readers.get(s, [])
+        if not rs:
+            continue
+        weight, bias = _stacked(est, ("conv", s, extra is not None), rs, lambda rs=rs, s=s: (
+            torch.cat([c.conv.weight[:, off : off + w] for c, off, w in rs], 0),
+            torch.cat([c.conv.bias if c.parts[0][0] == s else c.conv.bias.new_zeros(c.conv.out_channels)
+                       for c, _, _ in rs])), values[s])
+        y = F.conv2d(values[s], weight, bias, padding=1)
+        o = 0
+        for c, _, _ in rs:
+            k = c.conv.out_channels
+            piece = y[:, o : o + k]
+            c.acc = piece if c.acc is None else c.acc + piece
+            o += k
+    preds = {n: consumers[f"pred:{n}"].acc for n in names}
+    extra_out = {n: consumers[f"extra:{n}"].acc for n in names if f"extra:{n}" in consumers}
+    feat_up = None
+    if est.up_feat is not None:
+        feat_up = _fused_up(est, names, values, concat, zeta_srcs)
+    return preds, feat_up, extra_out
+
+
+def _fused_up(est, names, values, concat, zeta_srcs) -> torch.Tensor:
+    """cat over heads of up_feat[name](ζ_name) without building ζ: sources shared by all heads (x0, b*) in one
+    transposed conv (outputs stacked), each head's own sources per head."""
+    ups = [est.up_feat[n] for n in names]
+    parts = {n: concat(zeta_srcs[n]) for n in names}
+    shared = [s for s, _, _ in parts[names[0]] if "/" not in s]
+    out = None
+    for s in shared:
+        rs = [(_Up(u), off, wd) for u, n in zip(ups, names, strict=True) for s2, off, wd in parts[n] if s2 == s]
+        w, b = _stacked(est, ("up", s), rs, lambda rs=rs: (
+            torch.cat([c.conv.weight[off : off + wd] for c, off, wd in rs], 1),
+            torch.cat([c.conv.bias for c, _, _ in rs])), values[s])
+        q = F.conv_transpose2d(values[s], w, b if s == shared[0] else None, stride=2, padding=1)
+        out = q if out is None else out + q
+    own = []
+    for u, n in zip(ups, names, strict=True):
+        p = None
+        for s, off, wd in parts[n]:
+            if "/" in s:
+                q = F.conv_transpose2d(values[s], u.weight[off : off + wd], None, stride=2, padding=1)
+                p = q if p is None else p + q
+        own.append(p)
+    if own[0] is None:
+        return out
+    own_cat = torch.cat(own, 1)
+    return own_cat if out is None else out + own_cat
