@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -140,3 +142,59 @@ def test_tiny_trains():
         opt.step()
         losses.append(loss.item())
     assert losses[-1] < 0.5 * losses[0], losses
+
+
+# Outputs of the implementation before the performance work (students/dwarf at the start of issue 7's follow-up:
+# `shift` correlation, unfused estimator), computed once with these seeds and stored; the current default path
+# must reproduce them (fused heads + banded correlation change only the float summation order).
+REF = Path(__file__).parent / "data" / "dwarf_ref_outputs.pt"
+_REF_BUILD = {
+    "tiny": lambda: build_student("tiny"),
+    "full": lambda: build_student("full"),
+    "baseline_small": lambda: build_student("baseline", enc_channels=(8, 12, 16, 24, 32, 48), est_channels=(32, 32, 24),
+                                            head_channels=(16, 8), radius=3),
+}
+
+
+def _ref_inputs():
+    g = torch.Generator().manual_seed(1)
+    return [torch.rand(1, 3, 64, 128, generator=g) for _ in range(4)]
+
+
+@pytest.mark.parametrize("variant", sorted(_REF_BUILD))
+@pytest.mark.parametrize("fused", [True, False])
+def test_outputs_match_pre_optimisation_reference(variant, fused):
+    ref = torch.load(REF, weights_only=True)
+    torch.manual_seed(0)
+    m = _REF_BUILD[variant]()
+    m.fused = fused
+    with torch.no_grad():
+        outs = m(*_ref_inputs())
+    for i, o in enumerate(outs):
+        r = ref[f"{variant}/{i}"]
+        assert float((o - r).abs().max()) <= 2e-5 * float(r.abs().max()), (variant, i)
+    with torch.inference_mode():  # the cached stacked weights give the same result, channels_last too
+        m = m.to(memory_format=torch.channels_last)
+        o2 = m(*[x.contiguous(memory_format=torch.channels_last) for x in _ref_inputs()])[0]
+    torch.testing.assert_close(o2, ref[f"{variant}/0"], rtol=0, atol=2e-5 * float(ref[f"{variant}/0"].abs().max()))
+
+
+def test_fused_gradients_and_cache_invalidation():
+    torch.manual_seed(0)
+    a, b = build_student("tiny"), build_student("tiny", corr_impl="shift")
+    b.load_state_dict(a.state_dict())
+    b.fused = False
+    imgs = _ref_inputs()
+    for m in (a, b):
+        sum(o.square().mean() for o in m(*imgs)).backward()
+    for (n, pa), pb in zip(a.named_parameters(), b.parameters(), strict=True):
+        torch.testing.assert_close(pa.grad, pb.grad, rtol=1e-4, atol=1e-6 * float(pb.grad.abs().max()) + 1e-12, msg=n)
+    with torch.inference_mode():
+        before = a(*imgs)[0]
+        with torch.no_grad():
+            for p in a.parameters():
+                p.mul_(0.5)  # bumps the versions: the stacked-weight cache must not serve stale weights
+        after = a(*imgs)[0]
+        b.load_state_dict(a.state_dict())
+        torch.testing.assert_close(after, b(*imgs)[0], rtol=1e-4, atol=1e-6)
+    assert not torch.allclose(before, after)
