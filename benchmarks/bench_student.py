@@ -1,18 +1,25 @@
 """DWARF forward latency, FLOPs and achieved FLOP/s vs this machine's matmul throughput; bf16 error vs fp32.
 
     .venv/bin/python benchmarks/bench_student.py [--variants full,baseline] [--size 384x1280] [--reps 3]
-        [--threads N] [--no-channels-last] [--compare-layouts] [--device cuda [--compile] [--cuda-graphs]]
+        [--threads N] [--no-channels-last] [--compare-layouts] [--compare-impl]
+        [--device cuda [--compile] [--cuda-graphs]]
 
 Per variant: batch 1, torch.inference_mode, fp32 and bf16 autocast (fp16 too on CUDA), min/median latency,
 FLOPs (students.dwarf.info: FlopCounterMode convs + analytic correlations), achieved FLOP/s and its ratio to a
 large torch.matmul measured here in the same dtype, and the relative error ||bf16 − fp32|| / ||fp32|| of the
 refined level-2 output. Prints one JSON object with benchmarks._machine.machine().
+
+``--compare-impl``: per variant, the pre-optimisation forward (``shift`` correlation, unfused estimator) and the
+default one (``band`` correlation, fused heads, students/dwarf/fused.py) with the SAME weights, timed interleaved
+(before, after, before, after, ...) in fp32, best of reps, with the 1-min load average at every rep: on a loaded
+machine only such interleaved ratios mean anything.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -113,6 +120,32 @@ def bench_variant(variant, size, precisions, reps, device, channels_last, compil
     return row
 
 
+def compare_impl(variant, size, reps, channels_last) -> dict:
+    """Interleaved fp32 latency of the pre-optimisation path vs the default path (same weights)."""
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+    torch.manual_seed(0)
+    after = build_student(variant).eval().to(memory_format=fmt)
+    before = build_student(variant, corr_impl="shift").eval().to(memory_format=fmt)
+    before.load_state_dict(after.state_dict())
+    before.fused = False
+    g = torch.Generator().manual_seed(1)
+    imgs = [torch.rand(1, 3, *size, generator=g).contiguous(memory_format=fmt) for _ in range(4)]
+    ts: dict[str, list[float]] = {"before": [], "after": []}
+    loads = []
+    with torch.inference_mode():
+        ref, out = before(*imgs)[0], after(*imgs)[0]  # warm-up
+        for _ in range(reps):
+            for name, m in (("before", before), ("after", after)):
+                t = time.perf_counter()
+                m(*imgs)
+                ts[name].append(time.perf_counter() - t)
+            loads.append(round(os.getloadavg()[0], 2))
+    b, a = min(ts["before"]), min(ts["after"])
+    return {"before_s_min": round(b, 4), "after_s_min": round(a, 4), "speedup": round(b / a, 3),
+            "before_s": [round(t, 4) for t in ts["before"]], "after_s": [round(t, 4) for t in ts["after"]],
+            "loadavg_1min": loads, "max_rel_diff": float((out - ref).abs().max() / ref.abs().max())}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--variants", default="full,dense-3dcorr,dense,baseline,tiny")
@@ -122,6 +155,7 @@ def main() -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--no-channels-last", action="store_true")
     ap.add_argument("--compare-layouts", action="store_true", help="also run the first variant in NCHW")
+    ap.add_argument("--compare-impl", action="store_true", help="also time the pre-optimisation path, interleaved")
     ap.add_argument("--compile", action="store_true", help="torch.compile the forward")
     ap.add_argument("--cuda-graphs", action="store_true", help="capture the forward in a CUDA graph")
     args = ap.parse_args()
@@ -132,6 +166,12 @@ def main() -> None:
     mm = {p: matmul_flops(DTYPES[p], args.device) for p in precisions}
     variants = args.variants.split(",")
     res = {}
+    load0 = os.getloadavg()
+    impl_cmp = {}
+    if args.compare_impl:
+        for v in variants:
+            impl_cmp[v] = compare_impl(v, (h, w), args.reps, not args.no_channels_last)
+            print(f"{v} before/after: {json.dumps(impl_cmp[v])}", file=sys.stderr, flush=True)
     for v in variants:
         res[v] = bench_variant(v, (h, w), precisions, args.reps, args.device, not args.no_channels_last,
                                args.compile, args.cuda_graphs, mm)
@@ -144,7 +184,9 @@ def main() -> None:
     print(json.dumps({"benchmark": "student", "size": [h, w], "batch": 1, "device": args.device,
                       "channels_last": not args.no_channels_last, "compile": args.compile,
                       "cuda_graphs": args.cuda_graphs, "matmul_flops": {k: round(v) for k, v in mm.items()},
-                      "results": res, "layout_comparison": layouts, "machine": machine()}, indent=2))
+                      "threads": torch.get_num_threads(), "loadavg_start": load0, "loadavg_end": os.getloadavg(),
+                      "results": res, "impl_comparison": impl_cmp or None, "layout_comparison": layouts,
+                      "machine": machine()}, indent=2))
 
 
 if __name__ == "__main__":

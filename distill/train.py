@@ -43,7 +43,7 @@ class TrainRequest:
     seed: int = 0
     train_sequences: tuple[int, ...] | None = None
     val_sequences: tuple[int, ...] | None = None
-    images: str = "kitti"  # "kitti" | "shard"
+    images: str = "auto"  # "auto" | "kitti" | "shard" (students.data.StoreSource; the same pixels either way)
     workers: int = 2
 
 
@@ -184,7 +184,7 @@ def run_config(plan: Plan) -> dict:
     """The JSON recorded in RUN/run.json; a resume with a different one is refused."""
     req = plan.request
     return {"request": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(req).items()
-                        if k not in ("resume", "workers", "device")},
+                        if k not in ("resume", "workers", "device", "images")},
             "stages": [repr(s) for s in plan.stages], "items": [len(i) for i in plan.items],
             "train_sequences": list(plan.train_sequences), "val_sequences": list(plan.val_sequences)}
 

@@ -6,8 +6,10 @@ zoom (probability 0.5, one s ~ U[1, 1.8] for all tensors: AREA resize, dispariti
 flow × (w, h) ratios, centre crop back). All randomness comes from the ``rng`` passed in, so a
 sample is a pure function of (seed, epoch, position).
 
-Arrays are H×W×C float32 numpy: images in [0, 1]; labels in positive px; masks 0/1 float that
-become fractional under AREA zoom (still valid where > 0, as the official masks test ``!= 0``).
+The reference chain (``stack`` → ``augment``) works on H×W×C float32 numpy: images in [0, 1]; labels in
+positive px; masks 0/1 float that become fractional under AREA zoom (still valid where > 0, as the official
+masks test ``!= 0``). Training uses :func:`augment_sample`: the same draws on the kept window only, uint8
+images, C×H×W outputs (its differences to the reference are bounded and tested: tests/students/test_augment.py).
 """
 
 from __future__ import annotations
@@ -127,9 +129,6 @@ def _reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
     return np.where(i >= n, period - i, i)
 
 
-_IDENTITY = np.repeat((np.arange(256, dtype=np.float32) * np.float32(1 / 255))[:, None], 3, axis=1)
-
-
 def _window(start: int, size: int, n: int) -> slice | np.ndarray:
     """Rows (or columns) start … start+size−1 of a reflect-padded axis of length n: a slice when no padding is hit."""
     if start >= 0 and start + size <= n:
@@ -138,27 +137,55 @@ def _window(start: int, size: int, n: int) -> slice | np.ndarray:
 
 
 def _color_luts(cfg: Augment, rng: np.random.Generator) -> list[np.ndarray | None]:
-    """Per image a 256×3 float32 table of :func:`color`'s result for every uint8 value, drawn in its rng order."""
+    """Per image a 256×1×3 uint8 table: :func:`color`'s float32 result for every uint8 value, rounded back to
+    uint8 (drawn in the reference's rng order; None when colour does not fire)."""
     if rng.random() >= cfg.color_p:
         return [None] * len(IMAGES)
     base = np.arange(256, dtype=np.float32) * np.float32(1 / 255)
-    luts = []
+    luts: list[np.ndarray | None] = []
     for _ in IMAGES:
         gamma = rng.uniform(*cfg.gamma)
         bright = rng.uniform(*cfg.brightness)
         chan = rng.uniform(*cfg.channel, size=3).astype(np.float32)
-        luts.append(np.clip(np.power(base, np.float32(gamma))[:, None] * np.float32(bright) * chan, 0.0, 1.0))
+        lut = np.clip(np.power(base, np.float32(gamma))[:, None] * np.float32(bright) * chan, 0.0, 1.0)
+        luts.append(np.rint(lut * 255).astype(np.uint8).reshape(256, 1, 3))
     return luts
 
 
-def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_flow, cfg: Augment,
-                   rng: np.random.Generator) -> np.ndarray:
-    """``augment(stack(...), cfg, rng)`` with the same rng draws and the same values, several times faster.
+def zoom_window(crop: tuple[int, int], s: float | None) -> tuple[int, int, int, int] | None:
+    """(y, x, h, w) of the part of a (W, H) crop that a zoom by ``s`` + centre crop keeps; None = no zoom.
 
-    Why: the pad → crop → colour steps only touch the crop window, so they run on it alone: the crop is
-    gathered straight from the unpadded arrays through reflect indices (no padded float copy), and the
-    colour chain becomes a uint8 → float32 lookup table per image (the same float32 operations on the
-    256 possible values). Only the zoom runs on the stacked float32 crop, as before.
+    The reference resizes the crop to (int(s·H), int(s·W)) and cuts the centre back out; here the kept
+    source window (H·H/int(s·H) × W·W/int(s·W), rounded to whole pixels, centred) is resized straight to
+    the crop: the same scale up to < 1 px over the window, the output-size work instead of up to 3.2× it.
+    """
+    if s is None:
+        return None
+    cw, ch = crop
+    nh, nw = int(s * ch), int(s * cw)
+    if (nh, nw) == (ch, cw):
+        return None
+    wh, ww = max(1, round(ch * ch / nh)), max(1, round(cw * cw / nw))
+    if (wh, ww) == (ch, cw):
+        return None
+    return (ch - wh) // 2, (cw - ww) // 2, wh, ww
+
+
+def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_flow, cfg: Augment,
+                   rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The chain of :func:`augment` (same rng draws, same parameters), computed on the kept window only.
+
+    In: H×W×3 uint8 images, H×W float32 d1/d2 (px), H×W×2 flow (px), H×W bool masks. Out (C×h×w, (w, h) =
+    cfg.crop): l1, r1, l2, r2 3×h×w **uint8**; d1, d2 1×h×w and flow 2×h×w float32 px; valid_d1, valid_d2,
+    valid_flow 1×h×w bool. Why it is fast: every random parameter is drawn first (crop, colour, zoom, in the
+    reference's order), so the one source window that survives crop + zoom is known up front; it is gathered
+    straight from the unpadded arrays through reflect indices, the colour chain is one uint8 LUT per image
+    (cv2.LUT), the zoom is one AREA resize of that window to the crop, and the images stay uint8 (4× less to
+    ship from a DataLoader worker; :func:`students.data.images_to_float` gives [0, 1] float32 in the main
+    process). Differences to :func:`augment` (tested): images are rounded to uint8 after colour and after
+    zoom (≤ 1/255), and the zoom window is whole pixels (scale off by < 1 px over the crop; disparities and
+    flow are multiplied by the window's actual ratios, so labels and images stay consistent). Masks are
+    valid where the AREA-zoomed mask is > 0, as the official code.
     """
     h, w = images["l1"].shape[:2]
     ph, pw = max(cfg.pad_to[1] - h, 0), max(cfg.pad_to[0] - w, 0)
@@ -168,18 +195,40 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
         raise ValueError(f"cannot crop {cw}x{ch} from {wp}x{hp}; pad_to must be at least the crop")
     y0 = int(rng.integers(0, hp - ch + 1))
     x0 = int(rng.integers(0, wp - cw + 1))
-    win = (_window(y0 - ph // 2, ch, h), _window(x0 - pw // 2, cw, w))
+    luts = _color_luts(cfg, rng)
+    s = rng.uniform(*cfg.zoom) if rng.random() < cfg.zoom_p else None
+    zw = zoom_window(cfg.crop, s)
+    wy, wx, wh, ww = zw if zw is not None else (0, 0, ch, cw)
+    win = (_window(y0 + wy - ph // 2, wh, h), _window(x0 + wx - pw // 2, ww, w))
     if isinstance(win[0], np.ndarray) or isinstance(win[1], np.ndarray):
         win = np.ix_(np.arange(h)[win[0]], np.arange(w)[win[1]])
-    luts = _color_luts(cfg, rng)
-    out = np.empty((ch, cw, 19), np.float32)
+    out: dict[str, np.ndarray] = {}
     for k, lut in zip(IMAGES, luts, strict=True):
-        img = np.ascontiguousarray(images[k][win])
-        # cv2.LUT with a float32 table gives float32 output: the same values as the indexing lut[img]
-        out[..., _SLICES[k]] = cv2.LUT(img, (_IDENTITY if lut is None else lut).reshape(256, 1, 3))
-    m1, m2, mf = m_d1[win], m_d2[win], m_flow[win]
-    out[..., 12] = np.where(m1, d1[win], 0)
-    out[..., 13] = np.where(m2, d2[win], 0)
-    out[..., 14:16] = np.where(mf[..., None], flow[win], 0)
-    out[..., 16], out[..., 17], out[..., 18] = m1, m2, mf
-    return np.ascontiguousarray(zoom(out, cfg, rng))
+        img = images[k][win]  # a strided view when no padding is hit: cv2 reads views without a copy
+        if lut is not None:
+            img = cv2.LUT(img, lut)
+        if zw is not None:
+            img = cv2.resize(img, (cw, ch), interpolation=cv2.INTER_AREA)
+        out[k] = np.ascontiguousarray(img.transpose(2, 0, 1))
+    masks = [m_d1[win], m_d2[win], m_flow[win]]
+    fw = flow[win]
+    planes = ((d1[win], masks[0]), (d2[win], masks[1]), (fw[..., 0], masks[2]), (fw[..., 1], masks[2]))
+    lab = np.empty((4, ch, cw), np.float32)
+    buf = lab if zw is None else np.empty((4, wh, ww), np.float32)
+    for i, (p, m) in enumerate(planes):  # invalid pixels → 0, as KITTI stores them (and the reference stacks them)
+        buf[i] = 0
+        np.copyto(buf[i], p, where=np.asarray(m, bool))
+    if zw is None:
+        valid = [np.asarray(m, bool) for m in masks]
+    else:
+        for i in range(4):  # one plane at a time, written in place: C×h×w without a transpose
+            cv2.resize(buf[i], (cw, ch), dst=lab[i], interpolation=cv2.INTER_AREA)
+        # AREA-zoomed masks are fractional; the official code counts every non-zero pixel as valid
+        zm = cv2.resize(np.dstack(masks).astype(np.float32), (cw, ch), interpolation=cv2.INTER_AREA) > 0
+        valid = [zm[..., 0], zm[..., 1], zm[..., 2]]
+        lab[0:3] *= np.float32(cw / ww)
+        lab[3] *= np.float32(ch / wh)
+    out.update(d1=lab[0:1], d2=lab[1:2], flow=lab[2:4])
+    for c, v in zip(("d1", "d2", "flow"), valid, strict=True):
+        out[f"valid_{c}"] = np.ascontiguousarray(v)[None]
+    return out

@@ -20,7 +20,7 @@ from torch.utils.data import Dataset, Sampler
 from manifests.errors import DataError
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image
 from manifests.labels import Labels
-from students.augment import IMAGES, augment_sample, unstack
+from students.augment import IMAGES, augment_sample
 from students.stages import Augment
 
 
@@ -36,13 +36,15 @@ class StoreSource:
     """Rows of one or more LabelStores (picklable: the stores open their HDF5 lazily per process).
 
     images: "kitti" reads the row's l1/r1/l2/r2 PNG paths (relative ones under ``root`` or the row's
-    kitti_root); "shard" reads the images stored with ``generate --store-images``.
+    kitti_root); "shard" reads the images stored with ``generate --store-images`` (KeyError where a shard has
+    none); "auto" reads the shard's images where stored and the PNGs elsewhere (shard images are ~2× faster
+    to load: no PNG decoding; docs/training.md).
     """
 
     def __init__(self, stores: Mapping[str, object], items: Sequence[StoreItem], root: Path | None = None,
                  images: str = "kitti", valid_with: str | None = None) -> None:
-        if images not in ("kitti", "shard"):
-            raise ValueError(f"images must be 'kitti' or 'shard', got {images!r}")
+        if images not in ("kitti", "shard", "auto"):
+            raise ValueError(f"images must be 'kitti', 'shard' or 'auto', got {images!r}")
         self.stores, self.items, self.root, self.images = dict(stores), list(items), root, images
         self.valid_with = valid_with  # prefix of boolean extras ANDed into "proxy" rows' validity
 
@@ -55,11 +57,17 @@ class StoreSource:
     def load(self, i: int) -> tuple[dict[str, np.ndarray], Labels]:
         item = self.items[i]
         store = self.stores[item.store]
-        labels = store.read(item.sample_id)
-        if self.valid_with and item.store == "proxy":
+        masked = bool(self.valid_with) and item.store == "proxy"
+        # only what the loss needs: values and masks (+ the extras that mask them); no confidences
+        labels = store.read(item.sample_id, confidence=False, extras=masked)
+        if masked:
             labels = and_extras(labels, self.valid_with, item.sample_id)
-        if self.images == "shard":
-            return store.read_images(item.sample_id), labels
+        if self.images != "kitti":
+            try:
+                return store.read_images(item.sample_id), labels
+            except KeyError:
+                if self.images == "shard":
+                    raise
         row = store.row(item.sample_id)
         base = Path(self.root) if self.root is not None else Path(row.get("kitti_root") or ".")
         imgs = {}
@@ -116,8 +124,9 @@ def _component(labels: Labels, name: str, shape: tuple[int, int]) -> tuple[np.nd
 class TrainDataset(Dataset):
     """Augmented samples; index with the (index, epoch, q) keys of :class:`StepSampler`.
 
-    Returns a dict of float32 tensors: l1, r1, l2, r2 3×H×W in [0, 1]; d1, d2 1×H×W and flow
-    2×H×W in positive px; valid_d1, valid_d2, valid_flow 1×H×W bool; H×W = the stage's crop.
+    Returns a dict of tensors: l1, r1, l2, r2 3×H×W **uint8** (0–255; :func:`images_to_float` turns a batch
+    into float32 [0, 1] in the main process, so workers ship 4× less); d1, d2 1×H×W and flow 2×H×W float32
+    in positive px; valid_d1, valid_d2, valid_flow 1×H×W bool; H×W = the stage's crop.
     """
 
     def __init__(self, source, augment_cfg: Augment, seed: int = 0, salt: int = 0, train: bool = True) -> None:
@@ -134,10 +143,40 @@ class TrainDataset(Dataset):
         d2, m2 = _component(labels, "d2", shape)
         fl, mf = _component(labels, "flow", shape)
         rng = np.random.default_rng([self.seed, self.salt, int(epoch), int(q)])
-        x = augment_sample(imgs, d1, d2, fl, m1, m2, mf, self.cfg, rng)  # == augment(stack(...)), on the crop only
-        parts = unstack(x)
-        return {k: torch.from_numpy(np.ascontiguousarray(v.transpose(2, 0, 1) if v.ndim == 3 else v[None]))
-                for k, v in parts.items()}
+        parts = augment_sample(imgs, d1, d2, fl, m1, m2, mf, self.cfg, rng)  # C×H×W arrays of the crop
+        return {k: torch.from_numpy(v) for k, v in parts.items()}
+
+
+def images_to_float(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The batch with its uint8 images (l1, r1, l2, r2) as float32 in [0, 1]; everything else as is.
+
+    Call it in the main process (after ``.to(device)``: on a GPU the conversion is free and the copy 4× smaller).
+    """
+    out = dict(batch)
+    for k in IMAGES:
+        if k in out and out[k].dtype == torch.uint8:
+            out[k] = out[k].float().mul_(1 / 255)
+    return out
+
+
+def worker_init(_worker_id: int) -> None:
+    """One math thread per DataLoader worker: the workers are the parallelism, threads inside them only contend."""
+    import cv2
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+
+
+def loader_kwargs(workers: int, pin_memory: bool = False) -> dict:
+    """The DataLoader settings of every training loader (measured: docs/training.md, benchmarks/bench_loader.py).
+
+    prefetch 4 batches per worker; one math thread per worker; no persistent workers: a training loader is
+    iterated exactly once (the sampler spans the whole stage), so persisting would only keep processes alive.
+    """
+    if workers <= 0:
+        return {"num_workers": 0, "pin_memory": pin_memory}
+    return {"num_workers": workers, "pin_memory": pin_memory, "prefetch_factor": 4, "persistent_workers": False,
+            "worker_init_fn": worker_init}
 
 
 def permutation(n: int, seed: int, salt: int, epoch: int) -> np.ndarray:

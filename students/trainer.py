@@ -19,7 +19,7 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader
 
 from manifests.faults import fault_point
-from students.data import StepSampler, TrainDataset
+from students.data import StepSampler, TrainDataset, images_to_float, loader_kwargs
 from students.losses import LossConfig, masks4, targets, total_loss
 from students.schedules import lr_at
 from students.stages import Stage
@@ -80,14 +80,13 @@ def load_state(path: Path) -> dict:
 
 
 def _to(batch: dict, device) -> dict:
-    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+    return images_to_float({k: v.to(device, non_blocking=True) for k, v in batch.items()})  # uint8 images -> [0, 1]
 
 
 def _loader(ds: TrainDataset, stage: Stage, seed: int, salt: int, start: int, workers: int) -> DataLoader:
     rank, world = rank_world()
     sampler = StepSampler(len(ds), stage.batch, stage.steps, seed, salt, start, rank, world)
-    return DataLoader(ds, batch_sampler=sampler, num_workers=workers, persistent_workers=False,
-                      pin_memory=torch.cuda.is_available(), prefetch_factor=4 if workers else None)
+    return DataLoader(ds, batch_sampler=sampler, **loader_kwargs(workers, pin_memory=torch.cuda.is_available()))
 
 
 def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[[int, Stage], TrainDataset],

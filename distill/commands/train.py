@@ -26,7 +26,8 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed"),
         train_sequences: str = typer.Option(None, "--train-sequences", help="e.g. 0-159 (default: all but val)."),
         val_sequences: str = typer.Option(None, "--val-sequences", help="e.g. 160-199 (default: see docs)."),
-        images: str = typer.Option("kitti", "--images", help="kitti (read PNGs) | shard (--store-images)."),
+        images: str = typer.Option("auto", "--images",
+                                   help="auto (shard images where stored, else PNGs) | kitti (PNGs) | shard."),
         workers: int = typer.Option(2, "--workers", help="DataLoader workers."),
         as_json: bool = typer.Option(False, "--json", help="--dry-run: print JSON."),
     ) -> None:

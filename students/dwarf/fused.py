@@ -37,12 +37,16 @@ def _stacked(est: nn.Module, key, rs, build, like: torch.Tensor):
     if torch.is_grad_enabled():
         return build()
     params = [p for c, _, _ in rs for p in (c.conv.weight, c.conv.bias)]
-    stamp = tuple((p.data_ptr(), p._version) for p in params) + (like.device, like.is_contiguous())
+    # under CPU autocast the cast copy is cached too (autocast would re-cast the stacked weights on every call)
+    cast = torch.get_autocast_dtype("cpu") if like.device.type == "cpu" and torch.is_autocast_enabled("cpu") else None
+    stamp = tuple((p.data_ptr(), p._version) for p in params) + (like.device, like.is_contiguous(), cast)
     cache = est.__dict__.setdefault("_fused_cache", {})
     hit = cache.get(key)
     if hit is None or hit[0] != stamp:
         w, b = build()
         fmt = torch.contiguous_format if like.is_contiguous() else torch.channels_last
+        if cast is not None:
+            w, b = w.to(cast), b.to(cast)
         hit = (stamp, (w.contiguous(memory_format=fmt), b.contiguous()))
         cache[key] = hit
     return hit[1]
@@ -108,10 +112,23 @@ def fused_estimator(est: nn.Module, x0: torch.Tensor, names: tuple[str, ...], ex
             readers.setdefault(s, []).append((c, off, w))
 
     values = {"x0": x0}
+    glob = list(consumers.values())
+    offsets, o = {}, 0
+    for c in glob:
+        offsets[id(c)] = o
+        o += c.conv.out_channels
+    pos = {id(c): i for i, c in enumerate(glob)}
+    block = not torch.is_grad_enabled() and len(readers.get("x0", [])) == len(glob)
+    for rs in readers.values():  # every source's readers must be one contiguous run of the global order
+        idx = [pos[id(c)] for c, _, _ in rs]
+        block = block and idx == list(range(idx[0], idx[0] + len(idx)))
+    acc = None
     order = ["x0"] + [k for k in consumers if ":" not in k]  # producers are listed in topological order
     for s in order:
         if s != "x0":
             c = consumers[s]
+            if block:
+                c.acc = acc[:, offsets[id(c)] : offsets[id(c)] + c.conv.out_channels]
             values[s] = F.leaky_relu(c.acc, 0.1)
         rs = readers.get(s, [])
         if not rs:
@@ -121,12 +138,27 @@ def fused_estimator(est: nn.Module, x0: torch.Tensor, names: tuple[str, ...], ex
             torch.cat([c.conv.bias if c.parts[0][0] == s else c.conv.bias.new_zeros(c.conv.out_channels)
                        for c, _, _ in rs])), values[s])
         y = F.conv2d(values[s], weight, bias, padding=1)
+        if block:
+            # without autograd, y_x0 holds every consumer (global order) and is the accumulator; each later
+            # source adds its share as ONE in-place add of a contiguous channel block (not per-consumer adds of
+            # 1-2-channel strided slices, which cost as much as the convs at level 2)
+            if acc is None:
+                acc = y
+            else:
+                lo = offsets[id(rs[0][0])]
+                acc[:, lo : lo + y.shape[1]].add_(y)
+            continue
         o = 0
         for c, _, _ in rs:
             k = c.conv.out_channels
             piece = y[:, o : o + k]
             c.acc = piece if c.acc is None else c.acc + piece
             o += k
+    if block:
+        for k in consumers:
+            if ":" in k:
+                c = consumers[k]
+                c.acc = acc[:, offsets[id(c)] : offsets[id(c)] + c.conv.out_channels]
     preds = {n: consumers[f"pred:{n}"].acc for n in names}
     extra_out = {n: consumers[f"extra:{n}"].acc for n in names if f"extra:{n}" in consumers}
     feat_up = None
@@ -149,15 +181,19 @@ def _fused_up(est, names, values, concat, zeta_srcs) -> torch.Tensor:
             torch.cat([c.conv.bias for c, _, _ in rs])), values[s])
         q = F.conv_transpose2d(values[s], w, b if s == shared[0] else None, stride=2, padding=1)
         out = q if out is None else out + q
-    own = []
-    for u, n in zip(ups, names, strict=True):
-        p = None
-        for s, off, wd in parts[n]:
-            if "/" in s:
-                q = F.conv_transpose2d(values[s], u.weight[off : off + wd], None, stride=2, padding=1)
-                p = q if p is None else p + q
-        own.append(p)
-    if own[0] is None:
+    # each head's own sources (h1..hk) of all heads: one grouped transposed conv (groups = heads, outputs padded
+    # to the widest head) instead of k small calls per head, which run on a slow non-oneDNN path
+    own = {n: [(s, off, wd) for s, off, wd in parts[n] if "/" in s] for n in names}
+    if not own[names[0]]:
         return out
-    own_cat = torch.cat(own, 1)
+    nmax = max(u.out_channels for u in ups)
+    hcat = torch.cat([values[s] for n in names for s, _, _ in own[n]], 1)
+    rs = [(_Up(u), off, wd) for u, n in zip(ups, names, strict=True) for _, off, wd in own[n]]
+    w, b = _stacked(est, ("up-own",), rs, lambda: (
+        torch.cat([F.pad(torch.cat([u.weight[off : off + wd] for _, off, wd in own[n]], 0),
+                         (0, 0, 0, 0, 0, nmax - u.out_channels)) for u, n in zip(ups, names, strict=True)], 0),
+        torch.cat([F.pad(u.bias, (0, nmax - u.out_channels)) for u in ups])), hcat)
+    q = F.conv_transpose2d(hcat, w, b if out is None else None, stride=2, padding=1, groups=len(names))
+    keep = [g * nmax + i for g, u in enumerate(ups) for i in range(u.out_channels)]
+    own_cat = q if len(keep) == q.shape[1] else q[:, keep]
     return own_cat if out is None else out + own_cat

@@ -45,7 +45,10 @@ def student_info(variant: str = "full", size: tuple[int, int] = (384, 1280), bat
         from manifests.errors import ConfigError
 
         raise ConfigError(f"--size must be positive multiples of 64 (HxW), got {h}x{w}")
-    model = build_student(variant).eval()
+    # the network's FLOPs, not an implementation's: the reference path (the `band` correlation's matmuls would be
+    # counted with their padding waste on top of the analytic correlation FLOPs; the fused upsampling pads outputs)
+    model = build_student(variant, corr_impl="shift").eval()
+    model.fused = False
     by_part = params_by_part(model)
     x = torch.zeros(batch, 3, h, w)
     with torch.inference_mode(), FlopCounterMode(display=False) as fc:
@@ -61,5 +64,5 @@ def student_info(variant: str = "full", size: tuple[int, int] = (384, 1280), bat
         "flops_counted": counted,
         "flops_correlation": corr,
         "flops_total": counted + corr,
-        "config": model.config.to_dict(),
+        "config": {**model.config.to_dict(), "corr_impl": None},  # the variant's config (default impl)
     }

@@ -46,19 +46,167 @@ def test_colour_touches_images_only_and_is_deterministic():
     assert not np.allclose(pa["l1"] / np.maximum(pb["l1"], 1e-3), pa["r1"] / np.maximum(pb["r1"], 1e-3))
 
 
-def test_fast_augment_sample_equals_the_reference_chain():
-    """augment_sample (crop-first, colour LUTs) is bit-identical to augment(stack(...)) for the same rng."""
+def _case(r, h, w):
+    imgs = {k: r.integers(0, 256, (h, w, 3), dtype=np.uint8) for k in ("l1", "r1", "l2", "r2")}
+    d1, d2 = r.uniform(1, 9, (h, w)).astype(np.float32), r.uniform(1, 9, (h, w)).astype(np.float32)
+    fl = r.normal(0, 3, (h, w, 2)).astype(np.float32)
+    m1, m2, mf = (r.random((h, w)) > 0.3 for _ in range(3))
+    return imgs, d1, d2, fl, m1, m2, mf
+
+
+def _as_reference(parts):
+    """augment_sample's C×H×W dict in the reference's H×W×19 float layout (images / 255)."""
+    chans = [parts[k].transpose(1, 2, 0).astype(np.float32) * np.float32(1 / 255) for k in ("l1", "r1", "l2", "r2")]
+    chans += [parts[k].transpose(1, 2, 0) for k in ("d1", "d2", "flow")]
+    chans += [parts[f"valid_{c}"].transpose(1, 2, 0).astype(np.float32) for c in ("d1", "d2", "flow")]
+    return np.concatenate(chans, axis=2)
+
+
+def test_fast_augment_sample_equals_the_reference_chain_without_zoom():
+    """augment_sample (crop-first, uint8 colour LUTs) against augment(stack(...)) for the same rng: crop and labels
+    bit-identical, images within the uint8 rounding of the colour (half a step), the rng consumed identically."""
     from students.augment import augment_sample
 
     r = np.random.default_rng(1)
-    for (h, w), cfg in [((37, 61), Augment(pad_to=(80, 48), crop=(64, 32))),  # pads on both axes, odd sizes
-                        ((20, 30), Augment(pad_to=(96, 64), crop=(64, 64))),  # pads wider than the image: 2 reflections
-                        ((40, 70), Augment(pad_to=(64, 32), crop=(64, 32)))]:  # no padding, crop only
-        imgs = {k: r.integers(0, 256, (h, w, 3), dtype=np.uint8) for k in ("l1", "r1", "l2", "r2")}
-        d1, d2 = r.uniform(1, 9, (h, w)).astype(np.float32), r.uniform(1, 9, (h, w)).astype(np.float32)
-        fl = r.normal(0, 3, (h, w, 2)).astype(np.float32)
-        m1, m2, mf = (r.random((h, w)) > 0.3 for _ in range(3))
-        for seed in range(12):  # covers colour on/off and zoom on/off
-            a = augment(stack(imgs, d1, d2, fl, m1, m2, mf), cfg, np.random.default_rng(seed))
-            b = augment_sample(imgs, d1, d2, fl, m1, m2, mf, cfg, np.random.default_rng(seed))
-            assert a.shape == b.shape and np.array_equal(a, b), (h, w, seed)
+    for (h, w), cfg in [((37, 61), Augment(pad_to=(80, 48), crop=(64, 32), zoom_p=0.0)),  # pads both axes, odd sizes
+                        ((20, 30), Augment(pad_to=(96, 64), crop=(64, 64), zoom_p=0.0)),  # 2 reflections
+                        ((40, 70), Augment(pad_to=(64, 32), crop=(64, 32), zoom_p=0.0))]:  # no padding, crop only
+        case = _case(r, h, w)
+        for seed in range(12):  # covers colour on/off
+            ga, gb = np.random.default_rng(seed), np.random.default_rng(seed)
+            a = augment(stack(*case[:1], *case[1:]), cfg, ga)
+            parts = augment_sample(*case, cfg, gb)
+            b = _as_reference(parts)
+            assert a.shape == b.shape and parts["l1"].dtype == np.uint8, (h, w, seed)
+            assert np.array_equal(a[..., 12:], b[..., 12:]), (h, w, seed)  # labels and masks exact
+            assert np.abs(a[..., :12] - b[..., :12]).max() <= 0.5 / 255 + 1e-6, (h, w, seed)
+            assert ga.random() == gb.random()  # same draws: the parameters are the reference's
+    # colour off: the crop itself is exact
+    cfg = Augment(pad_to=(80, 48), crop=(64, 32), zoom_p=0.0, color_p=0.0)
+    case = _case(r, 37, 61)
+    a = augment(stack(*case), cfg, np.random.default_rng(5))
+    assert np.array_equal(a, _as_reference(augment_sample(*case, cfg, np.random.default_rng(5))))
+
+
+def test_fast_zoom_matches_the_reference_zoom():
+    """With zoom: same s (same draws), scale within 1 px over the crop, labels rescaled by the window's ratio.
+
+    On smooth inputs the output is the reference's within a small tolerance; constant labels come out exactly
+    value × the applied ratio; AREA-zoomed sparse masks stay valid where > 0 (reference semantics)."""
+    import cv2
+
+    from students.augment import augment_sample, zoom_window
+
+    h, w = 48, 96
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    smooth = np.clip(128 + 60 * np.sin(xx / 9) * np.cos(yy / 7), 0, 255).astype(np.uint8)
+    imgs = {k: np.dstack([smooth] * 3) for k in ("l1", "r1", "l2", "r2")}
+    d1 = (2 + xx / 20).astype(np.float32)
+    d2 = np.full((h, w), 6.0, np.float32)
+    fl = np.dstack([np.full((h, w), 2.0, np.float32), np.full((h, w), -1.0, np.float32)])
+    m = np.ones((h, w), bool)
+    sparse = (np.add.outer(np.arange(h), np.arange(w)) % 3 == 0)  # 1/3 of pixels valid, like sparse GT
+    cfg = Augment(pad_to=(w, h), crop=(w, h), color_p=0.0, zoom_p=1.0, zoom=(1.2, 1.8))
+    for seed in range(6):
+        ref = augment(stack(imgs, d1, d2, fl, m, m, sparse), cfg, np.random.default_rng(seed))
+        parts = augment_sample(imgs, d1, d2, fl, m, m, m, cfg, np.random.default_rng(seed))
+        sparse_out = augment_sample(imgs, d1, d2, fl, m, m, sparse, cfg, np.random.default_rng(seed))
+        g2 = np.random.default_rng(seed)
+        g2.integers(0, 1), g2.integers(0, 1), g2.random(), g2.random()
+        s = g2.uniform(*cfg.zoom)
+        y, x, wh, ww = zoom_window(cfg.crop, s)
+        assert abs(w * w / ww - int(s * w)) <= w / ww and abs(h * h / wh - int(s * h)) <= h / wh  # same scale ±1 px
+        got = _as_reference(parts)
+        assert np.abs(got[..., 0] - ref[..., 0]).max() < 0.12  # smooth image: ≤ 12 % of full scale at the worst px
+        assert np.abs(got[..., 0] - ref[..., 0]).mean() < 0.02
+        assert np.allclose(parts["d2"], 6.0 * w / ww) and np.allclose(parts["flow"][0], 2.0 * w / ww)
+        assert np.allclose(parts["flow"][1], -1.0 * h / wh)
+        # the linear d1 ramp (1/20 px per px): the same mean slope as the reference (AREA steps are phase-dependent)
+        slope = [np.polyfit(np.arange(w - 4), row[2:-2], 1)[0] for row in (parts["d1"][0, h // 2], ref[h // 2, :, 12])]
+        assert abs(slope[0] / slope[1] - 1) < 0.01
+        assert np.abs(parts["d1"][0] - ref[..., 12]).max() < 0.1
+        # sparse flow mask: AREA-zoomed, valid where > 0, as the reference (compare with cv2 on the window)
+        win = sparse[y:y + wh, x:x + ww].astype(np.float32)
+        expect = cv2.resize(win, (w, h), interpolation=cv2.INTER_AREA) > 0
+        assert np.array_equal(sparse_out["valid_flow"][0], expect) and expect.mean() > 0.5  # 1/3 valid in
+        assert abs(sparse_out["valid_flow"].mean() - (ref[..., 18] > 0).mean()) < 0.05  # phase-dependent on a grid
+        assert parts["valid_flow"].all()
+
+
+def test_fast_augment_is_deterministic_and_keeps_the_colour_distribution():
+    """Same rng key → identical arrays; over many keys colour fires with p and each image gets its own factors."""
+    from students.augment import augment_sample
+
+    r = np.random.default_rng(3)
+    case = _case(r, 40, 70)
+    cfg = Augment(pad_to=(64, 32), crop=(64, 32), zoom_p=0.5)
+    a = augment_sample(*case, cfg, np.random.default_rng([7, 1, 0, 5]))
+    b = augment_sample(*case, cfg, np.random.default_rng([7, 1, 0, 5]))
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    plain = Augment(pad_to=(64, 32), crop=(64, 32), zoom_p=0.0, color_p=0.0)
+    fired, own = 0, 0
+    for seed in range(200):
+        c = augment_sample(*case, Augment(pad_to=(64, 32), crop=(64, 32), zoom_p=0.0), np.random.default_rng(seed))
+        p = augment_sample(*case, plain, np.random.default_rng(seed))
+        if not np.array_equal(c["l1"], p["l1"]):
+            fired += 1
+            ratio = [c[k].astype(float).mean() / p[k].astype(float).mean() for k in ("l1", "r1")]
+            own += abs(ratio[0] - ratio[1]) > 1e-3
+    assert 80 <= fired <= 120 and own >= fired - 2  # p = 0.5 of 200; per-image factors
+
+
+class _FakeStore:
+    """read / read_images / row like manifests.store.LabelStore; images only for the ids in ``stored``."""
+
+    def __init__(self, tmp_path, stored):
+        from manifests.kitti_png import write_image
+        from manifests.labels import Labels
+
+        r = np.random.default_rng(0)
+        self.imgs = {k: r.integers(0, 256, (40, 70, 3), dtype=np.uint8) for k in ("l1", "r1", "l2", "r2")}
+        for k, v in self.imgs.items():
+            write_image(tmp_path / f"{k}.png", v)
+        m = np.ones((40, 70), bool)
+        self.labels = Labels(d1=np.full((40, 70), 5.0, np.float32), d2=np.full((40, 70), 4.0, np.float32),
+                             flow=np.zeros((40, 70, 2), np.float32), valid={"d1": m, "d2": m, "flow": m})
+        self.stored, self.calls = set(stored), []
+
+    def read(self, sid, components=None, confidence=True, extras=True):
+        self.calls.append((confidence, extras))
+        return self.labels
+
+    def read_images(self, sid):
+        if sid not in self.stored:
+            raise KeyError(f"{sid}: shard holds no images")
+        return {k: v.copy() for k, v in self.imgs.items()}
+
+    def row(self, sid):
+        return {k: f"{k}.png" for k in ("l1", "r1", "l2", "r2")}
+
+
+def test_dataset_ships_uint8_and_the_main_process_gets_the_reference_floats(tmp_path):
+    """TrainDataset items: uint8 images; images_to_float → float32 [0, 1] equal to the reference chain's values
+    (no colour, no zoom: exact); labels read without confidences; 'auto' falls back to PNGs, 'shard' does not."""
+    import pytest
+    import torch
+
+    from students.data import StoreItem, StoreSource, TrainDataset, images_to_float
+
+    store = _FakeStore(tmp_path, stored={"a"})
+    items = [StoreItem("gt", "a"), StoreItem("gt", "b")]
+    cfg = Augment(pad_to=(80, 48), crop=(64, 32), color_p=0.0, zoom_p=0.0)
+    src = StoreSource({"gt": store}, items, tmp_path, "auto")
+    ds = TrainDataset(src, cfg, seed=2)
+    for i in (0, 1):  # "a" from the shard, "b" from the PNGs: the same pixels
+        item = ds[(i, 0, 9)]
+        assert item["l1"].dtype == torch.uint8 and item["valid_d1"].dtype == torch.bool
+        batch = images_to_float({k: v[None] for k, v in item.items()})
+        m = np.ones((40, 70), bool)
+        ref = unstack(augment(stack(store.imgs, store.labels.d1, store.labels.d2, store.labels.flow, m, m, m), cfg,
+                              np.random.default_rng([2, 0, 0, 9])))
+        assert batch["l1"].dtype == torch.float32
+        for k in ("l1", "r2", "d1", "flow"):
+            assert np.array_equal(batch[k][0].numpy(), ref[k].transpose(2, 0, 1)), k
+    assert store.calls and all(c == (False, False) for c in store.calls)  # no confidences, no extras
+    with pytest.raises(KeyError):
+        StoreSource({"gt": store}, items, tmp_path, "shard").load(1)

@@ -180,15 +180,16 @@ def test_outputs_match_pre_optimisation_reference(variant, fused):
 
 
 def test_fused_gradients_and_cache_invalidation():
+    # float64: in fp32 the refinement nets' small, cancelling gradients differ by ~1 % between summation orders
     torch.manual_seed(0)
-    a, b = build_student("tiny"), build_student("tiny", corr_impl="shift")
+    a, b = build_student("tiny").double(), build_student("tiny", corr_impl="shift").double()
     b.load_state_dict(a.state_dict())
     b.fused = False
-    imgs = _ref_inputs()
+    imgs = [x.double() for x in _ref_inputs()]
     for m in (a, b):
         sum(o.square().mean() for o in m(*imgs)).backward()
     for (n, pa), pb in zip(a.named_parameters(), b.parameters(), strict=True):
-        torch.testing.assert_close(pa.grad, pb.grad, rtol=1e-4, atol=1e-6 * float(pb.grad.abs().max()) + 1e-12, msg=n)
+        assert float((pa.grad - pb.grad).norm()) <= 1e-10 * float(pb.grad.norm()), n
     with torch.inference_mode():
         before = a(*imgs)[0]
         with torch.no_grad():
@@ -196,5 +197,5 @@ def test_fused_gradients_and_cache_invalidation():
                 p.mul_(0.5)  # bumps the versions: the stacked-weight cache must not serve stale weights
         after = a(*imgs)[0]
         b.load_state_dict(a.state_dict())
-        torch.testing.assert_close(after, b(*imgs)[0], rtol=1e-4, atol=1e-6)
+        torch.testing.assert_close(after, b(*imgs)[0], rtol=1e-10, atol=1e-12)
     assert not torch.allclose(before, after)
