@@ -7,6 +7,7 @@ forever) when no worker can run the tasks. Results are handed to ``on_result`` a
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 
@@ -64,7 +65,11 @@ def _client(cfg: GenerateConfig) -> Iterator[object]:
             raise ConfigError("--device cuda: this machine has no CUDA device (use --device cpu, or --scheduler "
                               "with GPU workers)")
         n = min(n, gpus)
+    # Each worker process gets its share of the cores for its math libraries: n processes that each start a
+    # pool as wide as the machine oversubscribe it (2 OpenCV workers on 2 cores ran the teacher 1.7x slower).
+    share = str(max(1, (os.cpu_count() or 1) // max(n, 1)))
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           env={"DISTILL_WORKER_THREADS": share, "OMP_NUM_THREADS": share},
                            # A random loopback port: a fixed 8787 clashes when two runs share a host.
                            dashboard_address="127.0.0.1:0", resources={"GPU": 1} if cuda else None)
     with cluster, Client(cluster) as client:

@@ -12,7 +12,9 @@ import importlib
 import json
 import os
 import socket
+import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,10 +40,23 @@ class TaskResult:
     shard: dict | None
 
 
+def _limit_threads() -> None:
+    """Apply the engine's per-worker thread share (DISTILL_WORKER_THREADS) to OpenCV and torch."""
+    share = os.environ.get("DISTILL_WORKER_THREADS")
+    if not share:
+        return
+    import cv2
+
+    cv2.setNumThreads(int(share))
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(int(share))
+
+
 def load_teacher(name: str, kwargs: dict, device: str) -> object:
     """The worker's teacher instance: a registry name, or ``module:Class`` for a custom Teacher."""
     key = json.dumps([name, kwargs, device], sort_keys=True)
     if key not in _TEACHERS:
+        _limit_threads()
         if ":" in name:
             module, _, cls = name.partition(":")
             teacher = getattr(importlib.import_module(module), cls)(device=device, **kwargs)
@@ -108,6 +123,10 @@ def _label_batch(teacher, batch: list[tuple[SampleTask, dict]]) -> list[Labels |
     return res
 
 
+def _read_inputs(s: SampleTask) -> dict[str, np.ndarray]:
+    return {k: read_image(getattr(s, k)) for k in IMAGE_KEYS}
+
+
 def run_shard(task: ShardTask) -> TaskResult:
     """Label and write one shard; never raises for a per-sample problem."""
     t_start = time.perf_counter()
@@ -115,39 +134,46 @@ def run_shard(task: ShardTask) -> TaskResult:
     teacher = None if is_gt else load_teacher(task.provenance.teacher, dict(task.teacher_kwargs), task.device)
     rows = {s.sample_id: _base_row(task, s) for s in task.samples}
     results: dict[str, tuple[Labels, dict | None, float]] = {}
-    loaded: list[tuple[SampleTask, dict]] = []
-    for s in task.samples:
-        try:
-            imgs = {k: read_image(getattr(s, k)) for k in IMAGE_KEYS} if (task.store_images or not is_gt) else {}
-            if is_gt:
-                t0 = time.perf_counter()
-                results[s.sample_id] = (read_gt_labels(s.gt), imgs or None, time.perf_counter() - t0)
-            else:
+    read_images = task.store_images or not is_gt
+
+    def label(batch: list[tuple[SampleTask, dict]]) -> None:
+        t0 = time.perf_counter()
+        out = _label_batch(teacher, batch)
+        fault_point("teacher")
+        dt = (time.perf_counter() - t0) / len(batch)
+        for (s, imgs), lab in zip(batch, out, strict=True):
+            try:
+                if isinstance(lab, BaseException):
+                    raise lab
+                lab.validate(task.provenance.teacher)
+                results[s.sample_id] = (lab, imgs if task.store_images else None, dt)
+            except Exception as e:  # noqa: BLE001
+                rows[s.sample_id]["error"] = _err(e)
+
+    # The next samples' images decode on a thread while the teacher runs (cv2 releases the GIL), so the
+    # PNG decoding (~15 ms per full-size image) does not add to the teacher's time. Batches hold one image size.
+    pending: dict[tuple, list[tuple[SampleTask, dict]]] = {}
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        reads = [(s, pool.submit(_read_inputs, s) if read_images else None) for s in task.samples]
+        for s, fut in reads:
+            try:
+                imgs = fut.result() if fut is not None else {}
+                if is_gt:
+                    t0 = time.perf_counter()
+                    results[s.sample_id] = (read_gt_labels(s.gt), imgs or None, time.perf_counter() - t0)
+                    continue
                 shapes = {a.shape for a in imgs.values()}
                 if len(shapes) != 1:
                     raise ValueError(f"the four images differ in size: {sorted(shapes)}")
-                loaded.append((s, imgs))
-        except Exception as e:  # noqa: BLE001
-            rows[s.sample_id]["error"] = _err(e)
-    # batches of one image size, in sample order
-    by_size: dict[tuple, list[tuple[SampleTask, dict]]] = {}
-    for item in loaded:
-        by_size.setdefault(item[1]["l1"].shape, []).append(item)
-    for items in by_size.values():
-        for i in range(0, len(items), task.batch_size):
-            batch = items[i:i + task.batch_size]
-            t0 = time.perf_counter()
-            out = _label_batch(teacher, batch)
-            fault_point("teacher")
-            dt = (time.perf_counter() - t0) / len(batch)
-            for (s, imgs), lab in zip(batch, out, strict=True):
-                try:
-                    if isinstance(lab, BaseException):
-                        raise lab
-                    lab.validate(task.provenance.teacher)
-                    results[s.sample_id] = (lab, imgs if task.store_images else None, dt)
-                except Exception as e:  # noqa: BLE001
-                    rows[s.sample_id]["error"] = _err(e)
+            except Exception as e:  # noqa: BLE001
+                rows[s.sample_id]["error"] = _err(e)
+                continue
+            group = pending.setdefault(imgs["l1"].shape, [])
+            group.append((s, imgs))
+            if len(group) == task.batch_size:
+                label(pending.pop(imgs["l1"].shape))
+    for group in pending.values():
+        label(group)
     ok = [s for s in task.samples if s.sample_id in results]
     shard_row = None
     if ok:
