@@ -19,8 +19,8 @@ step "5/9 the labels: stats, integrity, and their quality against the synthetic 
 $D manifest stats "$OUT/labels/proxies"
 $D manifest verify "$OUT/labels/proxies"
 $D manifest quality "$OUT/labels/proxies"
-step "6/9 train the tiny student: Px then Gt (smoke preset; validation on the held-out sequence 3)"
-$D train --schedule px-then-gt --preset smoke --variant tiny --root "$OUT/kitti" \
+step "6/9 train the tiny student: 150 steps on the proxies, then 40 on GT (configs/demo.toml; validation on sequence 3)"
+$D train --schedule px-then-gt --preset smoke --variant tiny --config configs/demo.toml --root "$OUT/kitti" \
   --labels "$OUT/labels/proxies" --gt-labels "$OUT/labels/gt" --out "$OUT/run" --workers 0 --resume > "$OUT/train.json"
 CKPT=$(ls "$OUT"/run/stage*_*.pt | sort | tail -n 1)
 step "7/9 predict the held-out sequence in the KITTI submission layout ($CKPT)"
