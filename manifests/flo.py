@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
+from manifests.atomic import write_bytes_atomic
 from manifests.errors import DataError
 
 FLO_MAGIC = np.float32(202021.25)
@@ -39,9 +39,4 @@ def write_flo(path: str | Path, flow: np.ndarray) -> None:
     if flow.ndim != 3 or flow.shape[2] != 2:
         raise DataError(path, f".flo holds H×W×2, got shape {flow.shape}")
     h, w = flow.shape[:2]
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(FLO_MAGIC.astype("<f4").tobytes())
-        f.write(np.array([w, h], "<i4").tobytes())
-        f.write(flow.tobytes())
-    os.replace(tmp, path)
+    write_bytes_atomic(path, FLO_MAGIC.astype("<f4").tobytes() + np.array([w, h], "<i4").tobytes() + flow.tobytes())

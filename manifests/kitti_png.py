@@ -12,6 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from manifests.atomic import write_bytes_atomic
 from manifests.errors import DataError
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -41,14 +42,7 @@ def _write_png(path: str | Path, arr: np.ndarray) -> None:
     ok, enc = cv2.imencode(".png", arr)
     if not ok:
         raise DataError(path, "OpenCV could not encode the array as PNG")
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(enc.tobytes())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    write_bytes_atomic(path, enc.tobytes())
 
 
 def read_image(path: str | Path) -> np.ndarray:

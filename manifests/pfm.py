@@ -7,11 +7,11 @@ spaces (the Freiburg originals do), so every line is stripped.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
+from manifests.atomic import write_bytes_atomic
 from manifests.errors import DataError
 
 
@@ -73,8 +73,4 @@ def write_pfm(path: str | Path, arr: np.ndarray, little_endian: bool = True) -> 
     dtype = "<f4" if little_endian else ">f4"
     scale = -1.0 if little_endian else 1.0
     body = np.flipud(ch_arr).astype(dtype).tobytes()
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(f"{kind}\n{w} {h}\n{scale}\n".encode("ascii"))
-        f.write(body)
-    os.replace(tmp, path)
+    write_bytes_atomic(path, f"{kind}\n{w} {h}\n{scale}\n".encode("ascii") + body)

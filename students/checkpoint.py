@@ -14,12 +14,12 @@ Layout of the saved dict::
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from manifests.atomic import atomic_path
 from manifests.errors import ConfigError, DataError
 
 FORMAT = "distill-dwarf-checkpoint"
@@ -69,15 +69,8 @@ def save_checkpoint(
     for key in ("config", "provenance", "optimizer", "trainer_state"):
         _check_plain(blob[key], key)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
+    with atomic_path(path) as tmp:
         torch.save(blob, tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

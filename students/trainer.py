@@ -9,7 +9,6 @@ Each stage starts a fresh Adam (the official second stage is a new run restoring
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +17,7 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
+from manifests.atomic import atomic_path
 from manifests.faults import fault_point
 from students.data import StepSampler, TrainDataset, images_to_float, loader_kwargs
 from students.losses import LossConfig, masks4, targets, total_loss
@@ -61,9 +61,8 @@ def save_state(path: Path, model, optimizer, stage: int, step: int, extra: dict 
         "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
         "extra": extra or {},
     }
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
 
 
 def finished_stages(run_dir: Path) -> int:

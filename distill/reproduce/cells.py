@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from manifests.atomic import write_text_atomic
 from manifests.errors import ConfigError
 
 
@@ -81,9 +82,7 @@ def cell_key(ctx: CellContext, row: Row, seed: int) -> dict:
 
 
 def _atomic_json(path: Path, obj: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1))
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(obj, indent=1))
 
 
 def scores(result) -> dict:

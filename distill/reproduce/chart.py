@@ -3,12 +3,12 @@ one filled bar per row (our mean, with a min–max whisker over seeds) and an ou
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from distill.reproduce.table import COLS
+from manifests.atomic import atomic_path
 
 # BGR colours, one per row
 COLOURS = ((180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148), (75, 86, 140))
@@ -62,8 +62,7 @@ def write_chart(path: Path, rows: list[dict], title: str) -> Path:
     import cv2
 
     path = Path(path)
-    tmp = path.with_name(f".tmp{os.getpid()}_{path.name}")
-    if not cv2.imwrite(str(tmp), render(rows, title)):
-        raise OSError(f"{path}: cv2 could not write the chart")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), render(rows, title)):
+            raise OSError(f"{path}: cv2 could not write the chart")
     return path

@@ -20,6 +20,7 @@ from distill.reproduce.chart import write_chart
 from distill.reproduce.presets import get_preset
 from distill.reproduce.table import PAPER_TABLE2, aggregate, markdown, ranking
 from distill.reproduce.teacher import MASK_PREFIX
+from manifests.atomic import write_text_atomic
 from manifests.errors import ConfigError
 
 
@@ -152,13 +153,9 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
                     "cells_train": sum(c["seconds"]["train"] for c in cells)},
         "cells_skipped": sum(1 for c in cells if c["skipped"]), "machine": _machine(), "preset_cost": preset.cost,
     }
-    tmp = out / f".results.json.tmp{os.getpid()}"
-    tmp.write_text(json.dumps(results, indent=1, ensure_ascii=False))
-    os.replace(tmp, out / "results.json")
+    write_text_atomic(out / "results.json", json.dumps(results, indent=1, ensure_ascii=False))
     md = markdown(rows, quality, f"**{header}**")
-    tmp = out / f".table.md.tmp{os.getpid()}"
-    tmp.write_text(md)
-    os.replace(tmp, out / "table.md")
+    write_text_atomic(out / "table.md", md)
     write_chart(out / "table2.png", rows, header)
     results["markdown"] = md
     return results

@@ -15,6 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from manifests.atomic import write_text_atomic
 from manifests.errors import DataError
 from manifests.kitti_png import png_size, read_disp_png, read_flow_png, read_obj_map
 from students.metrics.counts import METRICS, Counts, devkit_accumulate, devkit_rates, format_stats_line
@@ -211,8 +212,6 @@ def write_stats(result: EvalResult, out_dir: str | Path) -> list[Path]:
     written = []
     for m in result.metrics:
         path = out_dir / f"stats_{m}.txt"
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        tmp.write_text(format_stats_line(result.rates(m)))
-        os.replace(tmp, path)
+        write_text_atomic(path, format_stats_line(result.rates(m)))
         written.append(path)
     return written
