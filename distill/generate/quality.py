@@ -7,16 +7,22 @@ Rows of source ``gt`` are skipped too (GT scored against itself says nothing).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from manifests.kitti_png import read_disp_png, read_flow_png, read_obj_map
+from manifests.labels import Labels
 from manifests.store import LabelStore
 
 _READERS = {"flow_occ": read_flow_png, "flow_noc": read_flow_png}
 
 
-def quality(labels: Path, split: str | None = None, source: str | None = None) -> dict:
-    """Pooled devkit rates per (source, metric) over every ok row with GT. Returns a JSON-able dict."""
+def quality(labels: Path, split: str | None = None, source: str | None = None,
+            transform: Callable[[str, Labels], Labels] | None = None) -> dict:
+    """Pooled devkit rates per (source, metric) over every ok row with GT. Returns a JSON-able dict.
+
+    ``transform(sample_id, labels)`` may change the labels before scoring (e.g. stricter validity masks).
+    """
     from distill.kitti import list_samples
     from students.metrics import evaluate_sample
 
@@ -36,6 +42,8 @@ def quality(labels: Path, split: str | None = None, source: str | None = None) -
         gt = {k: _READERS.get(k, read_disp_png)(p) for k, p in gt_files.items()}
         obj = read_obj_map(sample.gt["obj_map"]) if "obj_map" in sample.gt else None
         lab = store.read(r["sample_id"])
+        if transform is not None:
+            lab = transform(r["sample_id"], lab)
         pred = {}
         for comp, name in (("d1", "disp_0"), ("d2", "disp_1"), ("flow", "flow")):
             if getattr(lab, comp) is not None:

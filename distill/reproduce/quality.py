@@ -18,35 +18,11 @@ def _row(label: str, results: list[dict], scored: int) -> dict:
 
 
 def masked_quality(labels: Path, split: str = "multiview") -> dict:
-    """As distill.generate.quality.quality, with valid[c] ANDed with the ``consistent_<c>`` extras."""
-    from distill.kitti import list_samples
-    from manifests.kitti_png import read_disp_png, read_flow_png, read_obj_map
-    from manifests.store import LabelStore
+    """distill.generate.quality.quality with valid[c] ANDed with the ``consistent_<c>`` extras."""
+    from distill.generate.quality import quality
     from students.data import and_extras
-    from students.metrics import evaluate_sample
 
-    store = LabelStore(labels)
-    rows = store.table(split=split).to_pylist()
-    cache: dict = {}
-    pooled: dict = {}
-    scored = 0
-    for r in rows:
-        key = (r["kitti_root"], r["split"])
-        if key not in cache:
-            cache[key] = {s.sample_id: s for s in list_samples(r["kitti_root"], r["split"], usable_only=False)}
-        sample = cache[key].get(r["sample_id"])
-        files = {k: v for k, v in (sample.gt if sample else {}).items() if k != "obj_map"}
-        if not files:
-            continue
-        gt = {k: (read_flow_png if k.startswith("flow") else read_disp_png)(p) for k, p in files.items()}
-        obj = read_obj_map(sample.gt["obj_map"]) if "obj_map" in sample.gt else None
-        lab = and_extras(store.read(r["sample_id"]), MASK_PREFIX, r["sample_id"])
-        pred = {name: (lab.get(c), lab.valid[c]) for c, name in (("d1", "disp_0"), ("d2", "disp_1"),
-                                                                  ("flow", "flow")) if getattr(lab, c) is not None}
-        for metric, counts in evaluate_sample(gt, pred, obj).items():
-            pooled[metric] = counts if metric not in pooled else pooled[metric] + counts
-        scored += 1
-    return {"scored": scored, "results": [{"metric": m, **c.rates()} for m, c in sorted(pooled.items())]}
+    return quality(labels, split=split, transform=lambda sid, lab: and_extras(lab, MASK_PREFIX, sid))
 
 
 def proxy_quality(labels: Path, masked: bool) -> list[dict]:
@@ -57,5 +33,5 @@ def proxy_quality(labels: Path, masked: bool) -> list[dict]:
     out = [_row("proxies (label quality)", q["results"], sum(q["scored"].values()))]
     if masked:
         m = masked_quality(labels)
-        out.append(_row("proxies, masked (label quality)", m["results"], m["scored"]))
+        out.append(_row("proxies, masked (label quality)", m["results"], sum(m["scored"].values())))
     return out
