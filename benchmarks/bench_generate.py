@@ -3,7 +3,7 @@
 Input: a multiview tree at 1242×375 built from the real KITTI pairs of shared/kitti_samples/A
 (frames 00, 01, 02, ... cycle the 10/11 images), labelled by the opencv teacher. Prints JSON with machine().
 
-    .venv/bin/python benchmarks/bench_generate.py [--seqs 2 --frames 4] [--storage-only]
+    .venv/bin/python benchmarks/bench_generate.py [--seqs 4 --frames 16 --rounds 3] [--storage-only]
 """
 
 from __future__ import annotations
@@ -40,16 +40,35 @@ def build_tree(root: Path, seqs: int, frames: int) -> Path:
     return root
 
 
-def teacher_only(store: LabelStore) -> float:
-    """Seconds per sample of OpenCVTeacher.predict alone (images already decoded)."""
+def _teacher_times(paths: list[list[str]], threads: int) -> list[float]:
+    """Seconds of OpenCVTeacher.predict per sample (images decoded before the clock starts)."""
+    import cv2
+
+    cv2.setNumThreads(threads)
     teacher, times = OpenCVTeacher(), []
-    for sid in store.ids():
-        row = store.row(sid)
-        ims = [read_image(row[k])[None] for k in ("l1", "r1", "l2", "r2")]
+    for quad in paths:
+        ims = [read_image(p)[None] for p in quad]
         t0 = time.perf_counter()
         teacher.predict(*ims)
         times.append(time.perf_counter() - t0)
-    return float(np.mean(times))
+    return times
+
+
+def teacher_only(store: LabelStore, procs: int) -> float:
+    """Seconds per sample of the bare teacher over the run's samples, split across ``procs`` processes.
+
+    One process uses every core (OpenCV's default); ``procs`` > 1 gives each process its share, as the
+    generate engine does. The figure is the slowest process's sum over all samples: the wall time a
+    perfectly balanced bare-teacher run would take.
+    """
+    import multiprocessing as mp
+
+    paths = [[str(store.row(sid)[k]) for k in ("l1", "r1", "l2", "r2")] for sid in store.ids()]
+    threads = max(1, (mp.cpu_count() or 1) // procs)
+    # Fresh processes for 1 and 2 alike (this one has run clusters and holds the tree's arrays).
+    with mp.get_context("spawn").Pool(procs) as pool:
+        sums = pool.starmap(_teacher_times, [(paths[i::procs], threads) for i in range(procs)])
+    return max(float(np.sum(t)) for t in sums) / len(paths)
 
 
 def png_compare(store: LabelStore, tmp: Path, rounds: int = 5) -> dict:
@@ -113,37 +132,51 @@ def _map_bytes(store: LabelStore, ids: list[str]) -> float:
     return total / len(ids)
 
 
+def _generate_run(root: Path, labels: Path, workers: int, shard_size: int) -> dict:
+    """One fresh ``distill generate`` into ``labels``: wall and in-task times per sample."""
+    if labels.exists():
+        shutil.rmtree(labels)
+    cfg = GenerateConfig(root=root, split="multiview", teacher="opencv", out=labels, workers=workers,
+                         shard_size=shard_size)
+    t0 = time.perf_counter()
+    res = generate(cfg, quiet=True)
+    wall = time.perf_counter() - t0
+    rows = LabelStore(labels).table().to_pylist()
+    t_teacher = float(np.mean([r["seconds_teacher"] for r in rows]))
+    t_total = float(np.mean([r["seconds_total"] for r in rows]))
+    return {"workers": workers, "samples": res.done, "wall_s": wall, "wall_s_per_sample": wall / res.done,
+            "task_s_per_sample": t_total, "teacher_s_per_sample_in_task": t_teacher,
+            "task_overhead": t_total / t_teacher - 1}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seqs", type=int, default=2)
-    ap.add_argument("--frames", type=int, default=4)
+    ap.add_argument("--seqs", type=int, default=4)
+    ap.add_argument("--frames", type=int, default=16)
+    ap.add_argument("--rounds", type=int, default=3, help="alternating generate / bare-teacher rounds per worker count")
     ap.add_argument("--storage-only", action="store_true", help="skip the 1/2-worker timing runs (one in-process run)")
     args = ap.parse_args()
-    out: dict = {"bench": "generate", "size": [1242, 375], "machine": machine(), "runs": []}
+    out: dict = {"bench": "generate", "size": [1242, 375], "machine": machine(), "runs": [], "overhead": {}}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         root = build_tree(tmp / "kitti", args.seqs, args.frames)
-        for workers in ((0,) if args.storage_only else (1, 2)):
-            labels = tmp / f"labels{workers}"
-            cfg = GenerateConfig(root=root, split="multiview", teacher="opencv", out=labels, workers=workers,
-                                 shard_size=args.frames - 1)
-            t0 = time.perf_counter()
-            res = generate(cfg, quiet=True)
-            wall = time.perf_counter() - t0
-            rows = LabelStore(labels).table().to_pylist()
-            t_teacher = float(np.mean([r["seconds_teacher"] for r in rows]))
-            t_total = float(np.mean([r["seconds_total"] for r in rows]))
-            out["runs"].append({"workers": workers, "samples": res.done, "wall_s": wall,
-                                "wall_s_per_sample": wall / res.done, "task_s_per_sample": t_total,
-                                "teacher_s_per_sample_in_task": t_teacher,
-                                "task_overhead": t_total / t_teacher - 1})
-            print(json.dumps(out["runs"][-1]), file=sys.stderr, flush=True)
-        store = LabelStore(tmp / f"labels{out['runs'][0]['workers']}")
-        if not args.storage_only:
-            out["teacher_only_s_per_sample"] = teacher_only(store)
-            for r in out["runs"]:
-                r["overhead_vs_teacher_only"] = r["task_s_per_sample"] / out["teacher_only_s_per_sample"] - 1
-        out["storage"] = png_compare(store, tmp)
+        labels = tmp / "labels"
+        if args.storage_only:
+            _generate_run(root, labels, 0, args.frames - 1)
+        # Overhead = end-to-end wall per sample (cluster start, image reads, shard writes, manifest commits)
+        # over the bare teacher in as many fresh processes. This VM's speed drifts by ±10 % over minutes, so
+        # each round runs the two back to back and the figure is the median of the rounds' ratios.
+        for workers in () if args.storage_only else (1, 2):
+            for k in range(args.rounds):
+                r = _generate_run(root, labels, workers, args.frames - 1)
+                r["round"] = k
+                r["teacher_only_s_per_sample"] = teacher_only(LabelStore(labels), workers)
+                r["overhead_vs_teacher_only"] = r["wall_s_per_sample"] / r["teacher_only_s_per_sample"] - 1
+                out["runs"].append(r)
+                print(json.dumps(r), file=sys.stderr, flush=True)
+            ratios = [r["overhead_vs_teacher_only"] for r in out["runs"] if r["workers"] == workers]
+            out["overhead"][f"workers_{workers}"] = {"median": float(np.median(ratios)), "rounds": ratios}
+        out["storage"] = png_compare(LabelStore(labels), tmp)
     print(json.dumps(out, indent=1))
 
 

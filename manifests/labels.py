@@ -71,6 +71,9 @@ class Labels:
             mask = self.valid[c]
             if mask.shape != (h, w) or mask.dtype != np.bool_:
                 raise LabelError(f"{source}: valid[{c}] must be H×W bool, got {mask.shape} {mask.dtype}")
+            # Fast path: the whole map finite (and, for disparities, non-negative) needs no masked copy.
+            if np.isfinite(arr).all() and (c == "flow" or arr.size == 0 or arr.min() >= 0):
+                continue
             vals = arr[mask]
             if vals.size and not np.isfinite(vals).all():
                 bad = int((~np.isfinite(vals)).sum()) if c != "flow" else int((~np.isfinite(vals)).any(-1).sum())

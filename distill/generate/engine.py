@@ -68,12 +68,51 @@ def _client(cfg: GenerateConfig) -> Iterator[object]:
     # Each worker process gets its share of the cores for its math libraries: n processes that each start a
     # pool as wide as the machine oversubscribe it (2 OpenCV workers on 2 cores ran the teacher 1.7x slower).
     share = str(max(1, (os.cpu_count() or 1) // max(n, 1)))
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           env={"DISTILL_WORKER_THREADS": share, "OMP_NUM_THREADS": share},
-                           # A random loopback port: a fixed 8787 clashes when two runs share a host.
-                           dashboard_address="127.0.0.1:0", resources={"GPU": 1} if cuda else None)
-    with cluster, Client(cluster) as client:
+    with worker_environ(share), \
+            LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                         env={"DISTILL_WORKER_THREADS": share, "OMP_NUM_THREADS": share},
+                         # A random loopback port: a fixed 8787 clashes when two runs share a host.
+                         dashboard_address="127.0.0.1:0", resources={"GPU": 1} if cuda else None) as cluster, \
+            Client(cluster) as client:
         yield client
+
+
+# dask defaults that cost the teacher CPU on a worker that is busy with one long task (measured: the opencv
+# teacher at 1242x375 ran 20-30 % slower in a default LocalCluster worker than in a bare process, and at parity
+# with these): the statistical profiler samples every thread's stack each 10 ms under the GIL, the event-loop
+# tick runs each 20 ms, the memory and system monitors each 100/500 ms, the GIL monitor each 1 ms.
+QUIET_WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "1s",
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+@contextmanager
+def worker_environ(share: str) -> Iterator[None]:
+    """The environment and dask config of the LocalCluster's workers; this process's environment is restored.
+
+    dask's default ``pre-spawn-environ`` sets MALLOC_TRIM_THRESHOLD_=65536, which also pins glibc's mmap
+    threshold: every large array is then a fresh mmap with its page faults, and the opencv teacher ran
+    1.41x slower in a worker (1.28 s against 0.91 s per 1242x375 sample). It is unset here; the math
+    libraries get the worker's share of the cores instead of dask's 1; QUIET_WORKER_CONFIG turns down the
+    worker's background activity. The nanny writes the environment into ``os.environ`` of this process
+    before it spawns; it is restored afterwards.
+    """
+    import dask
+
+    saved = dict(os.environ)
+    env = {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": share, "MKL_NUM_THREADS": share,
+           "OPENBLAS_NUM_THREADS": share}
+    cfg = {**{f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in env.items()}, **QUIET_WORKER_CONFIG}
+    try:
+        with dask.config.set(cfg):
+            yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
 
 
 def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable[[TaskResult], None]) -> None:

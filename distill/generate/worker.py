@@ -73,15 +73,14 @@ def label_stats(labels: Labels) -> dict:
     out: dict = {"components": ",".join(labels.components())}
     for c in labels.components():
         v = labels.valid[c]
-        out[f"valid_{c}"] = float(v.mean())
-        vals = labels.get(c)[v]
-        if c == "flow":
-            for j, ax in enumerate("uv"):
-                out[f"{ax}_min"] = float(vals[:, j].min()) if vals.size else None
-                out[f"{ax}_max"] = float(vals[:, j].max()) if vals.size else None
-        else:
-            out[f"{c}_min"] = float(vals.min()) if vals.size else None
-            out[f"{c}_max"] = float(vals.max()) if vals.size else None
+        out[f"valid_{c}"] = np.count_nonzero(v) / max(v.size, 1)
+        arr = labels.get(c)
+        # per channel: a masked copy of one H×W map is ~6x faster than masking the H×W×2 flow at once
+        maps = {"u": arr[..., 0], "v": arr[..., 1]} if c == "flow" else {c: arr}
+        for name, m in maps.items():
+            vals = m[v]
+            out[f"{name}_min"] = float(vals.min()) if vals.size else None
+            out[f"{name}_max"] = float(vals.max()) if vals.size else None
     quant = {}
     for name, arr in labels.arrays().items():
         q = quant_for(name, arr)
@@ -123,8 +122,22 @@ def _label_batch(teacher, batch: list[tuple[SampleTask, dict]]) -> list[Labels |
     return res
 
 
-def _read_inputs(s: SampleTask) -> dict[str, np.ndarray]:
-    return {k: read_image(getattr(s, k)) for k in IMAGE_KEYS}
+class _ImageCache:
+    """Decoded input images of the last ``size`` paths.
+
+    Consecutive multiview samples share a frame pair (sample t reads frames t and t+1, sample t+1 reads
+    t+1 and t+2), so keeping the last sample's four images halves the PNG decoding (~15 ms per 1242×375
+    image). Used from the one prefetch thread only; the arrays are shared between samples and never written.
+    """
+
+    def __init__(self, size: int = len(IMAGE_KEYS)) -> None:
+        self.size, self.images = size, {}
+
+    def read(self, s: SampleTask) -> dict[str, np.ndarray]:
+        out = {k: self.images.get(getattr(s, k)) for k in IMAGE_KEYS}
+        out = {k: read_image(getattr(s, k)) if img is None else img for k, img in out.items()}
+        self.images = {getattr(s, k): img for k, img in out.items()}
+        return out
 
 
 def run_shard(task: ShardTask) -> TaskResult:
@@ -154,7 +167,8 @@ def run_shard(task: ShardTask) -> TaskResult:
     # PNG decoding (~15 ms per full-size image) does not add to the teacher's time. Batches hold one image size.
     pending: dict[tuple, list[tuple[SampleTask, dict]]] = {}
     with ThreadPoolExecutor(max_workers=1) as pool:
-        reads = [(s, pool.submit(_read_inputs, s) if read_images else None) for s in task.samples]
+        cache = _ImageCache()
+        reads = [(s, pool.submit(cache.read, s) if read_images else None) for s in task.samples]
         for s, fut in reads:
             try:
                 imgs = fut.result() if fut is not None else {}

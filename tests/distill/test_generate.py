@@ -169,3 +169,21 @@ def test_quality_scores_teacher_labels_against_kitti_gt(cli, kitti_a, tmp_path):
     assert {"disp_occ_0", "disp_noc_1", "flow_occ", "scene_flow_occ"} <= set(metrics)
     # the deterministic teacher is not a stereo matcher: most pixels are outliers, but the rates are real
     assert 0.5 < metrics["disp_occ_0"]["all"] <= 1.0 and metrics["disp_occ_0"]["density"] > 0.9
+
+
+def test_consecutive_samples_decode_each_frame_once(tree, monkeypatch):
+    """Sample t reads frames t, t+1; sample t+1 reuses t+1: 3 frames of a sequence = 6 decodes, not 8."""
+    import distill.generate.worker as worker
+    from distill.generate.plan import SampleTask
+
+    calls = []
+    monkeypatch.setattr(worker, "read_image", lambda p: calls.append(p) or read_image(p))
+    d = tree / "data_scene_flow_multiview" / "training"
+    cache = worker._ImageCache()
+    samples = [SampleTask(f"s{t}", "multiview", 0, t, *(str(d / c / f"000000_{t + k:02d}.png") for k in (0, 1)
+                                                        for c in ("image_2", "image_3")), gt={}, inputs="{}")
+               for t in (0, 1)]
+    first, second = (cache.read(s) for s in samples)
+    assert len(calls) == len(set(calls)) == 6
+    assert second["l1"] is first["l2"] and second["r1"] is first["r2"]
+    assert np.array_equal(second["l2"], read_image(samples[1].l2))
