@@ -211,6 +211,10 @@ class Filters:
     pack_masks: bool = True  # bool masks as np.packbits; disparity validity folded into value 0 when exact
     side_compressor: str = ""  # "" = same chain as the maps
     side_level: int = 3
+    # Input images (generate --store-images): zstd-3 shrinks KITTI images only to 0.87x and reads them 2.4x
+    # slower than fletcher32 alone (2.2 against 0.9 ms per 1242x375 image), and the loader reads 4 per sample.
+    image_compressor: str = "none"
+    image_level: int = 0
 
     @property
     def name(self) -> str:
@@ -219,10 +223,14 @@ class Filters:
         parts.append(_chain_name(self.compressor, self.level, self.shuffle))
         if self.side_compressor:
             parts.append("side:" + _chain_name(self.side_compressor, self.side_level, self.shuffle))
+        parts.append("img:" + _chain_name(self.image_compressor, self.image_level, False))
         return "+".join([*parts, "fletcher32"])
 
-    def kwargs(self, side: bool = False) -> dict:
-        """Keyword arguments for ``h5py.Group.create_dataset`` (``side``: the chain of skippable arrays)."""
+    def kwargs(self, side: bool = False, image: bool = False) -> dict:
+        """Keyword arguments for ``h5py.Group.create_dataset`` (``side``: the chain of skippable arrays;
+        ``image``: the chain of the stored input images)."""
+        if image:
+            return {"fletcher32": True, **_compressor_kwargs(self.image_compressor, self.image_level, False)}
         if side and self.side_compressor:
             return {"fletcher32": True, **_compressor_kwargs(self.side_compressor, self.side_level, self.shuffle)}
         return {"fletcher32": True, **_compressor_kwargs(self.compressor, self.level, self.shuffle)}

@@ -85,7 +85,7 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.tmp-{uuid.uuid4().hex[:12]}")
-    side_kw = filters.kwargs(side=True)  # images: skippable, like the confidences
+    image_kw = filters.kwargs(image=True)
     clipped: list[dict[str, int]] = []
     try:
         with h5py.File(tmp, "w", libver=("earliest", "v110")) as f:
@@ -97,7 +97,7 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
                 clipped.append(_write_labels(g, entry.labels, filters))
                 for key, img in (entry.images or {}).items():
                     g.create_dataset(f"img_{key}", data=np.ascontiguousarray(img, dtype=np.uint8),
-                                     chunks=img.shape, **side_kw)
+                                     chunks=img.shape, **image_kw)
                 fault_point("shard-write")
             f.flush()
         with open(tmp, "rb+") as fh:

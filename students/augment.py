@@ -129,11 +129,25 @@ def _reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
     return np.where(i >= n, period - i, i)
 
 
-def _window(start: int, size: int, n: int) -> slice | np.ndarray:
-    """Rows (or columns) start … start+size−1 of a reflect-padded axis of length n: a slice when no padding is hit."""
-    if start >= 0 and start + size <= n:
-        return slice(start, start + size)
-    return _reflect_index(np.arange(start, start + size), n)
+def _take(a: np.ndarray, y: int, h: int, x: int, w: int) -> np.ndarray:
+    """Rows y … y+h−1, columns x … x+w−1 of ``a`` as if reflect-padded (numpy 'reflect'), any H×W[×C] dtype.
+
+    Inside the image: a strided view (cv2 reads views without a copy). Over the edge: the inside part plus
+    cv2.copyMakeBorder's REFLECT_101, which is numpy's 'reflect' (edge pixel not repeated) and ~10x faster
+    than gathering through index arrays. Borders as wide as the image fall back to the index gather.
+    """
+    hh, ww = a.shape[:2]
+    top, left = max(0, -y), max(0, -x)
+    bottom, right = max(0, y + h - hh), max(0, x + w - ww)
+    if not (top or bottom or left or right):
+        return a[y:y + h, x:x + w]
+    if max(top, bottom) >= hh or max(left, right) >= ww or a.ndim > 3 or (a.ndim == 3 and a.shape[2] > 4):
+        return a[np.ix_(_reflect_index(np.arange(y, y + h), hh), _reflect_index(np.arange(x, x + w), ww))]
+    view = a[y + top:y + h - bottom, x + left:x + w - right]
+    if a.dtype == np.bool_:
+        return cv2.copyMakeBorder(view.view(np.uint8), top, bottom, left, right, cv2.BORDER_REFLECT_101).view(bool)
+    out = cv2.copyMakeBorder(view, top, bottom, left, right, cv2.BORDER_REFLECT_101)
+    return out if out.ndim == a.ndim else out[..., None]
 
 
 def _color_luts(cfg: Augment, rng: np.random.Generator) -> list[np.ndarray | None]:
@@ -199,25 +213,23 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
     s = rng.uniform(*cfg.zoom) if rng.random() < cfg.zoom_p else None
     zw = zoom_window(cfg.crop, s)
     wy, wx, wh, ww = zw if zw is not None else (0, 0, ch, cw)
-    win = (_window(y0 + wy - ph // 2, wh, h), _window(x0 + wx - pw // 2, ww, w))
-    if isinstance(win[0], np.ndarray) or isinstance(win[1], np.ndarray):
-        win = np.ix_(np.arange(h)[win[0]], np.arange(w)[win[1]])
+    win = (y0 + wy - ph // 2, wh, x0 + wx - pw // 2, ww)  # the kept window in unpadded coordinates
     out: dict[str, np.ndarray] = {}
     for k, lut in zip(IMAGES, luts, strict=True):
-        img = images[k][win]  # a strided view when no padding is hit: cv2 reads views without a copy
+        img = _take(images[k], *win)
         if lut is not None:
             img = cv2.LUT(img, lut)
         if zw is not None:
             img = cv2.resize(img, (cw, ch), interpolation=cv2.INTER_AREA)
         out[k] = np.ascontiguousarray(img.transpose(2, 0, 1))
-    masks = [m_d1[win], m_d2[win], m_flow[win]]
-    fw = flow[win]
-    planes = ((d1[win], masks[0]), (d2[win], masks[1]), (fw[..., 0], masks[2]), (fw[..., 1], masks[2]))
+    masks = [_take(m, *win) for m in (m_d1, m_d2, m_flow)]
+    u, v = cv2.split(_take(flow, *win))
+    planes = ((_take(d1, *win), masks[0]), (_take(d2, *win), masks[1]), (u, masks[2]), (v, masks[2]))
     lab = np.empty((4, ch, cw), np.float32)
     buf = lab if zw is None else np.empty((4, wh, ww), np.float32)
+    buf[:] = 0
     for i, (p, m) in enumerate(planes):  # invalid pixels → 0, as KITTI stores them (and the reference stacks them)
-        buf[i] = 0
-        np.copyto(buf[i], p, where=np.asarray(m, bool))
+        cv2.copyTo(p, np.asarray(m, bool).view(np.uint8), buf[i])  # in place; ~10x np.copyto(where=)
     if zw is None:
         valid = [np.asarray(m, bool) for m in masks]
     else:

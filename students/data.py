@@ -20,6 +20,7 @@ from torch.utils.data import Dataset, Sampler
 from manifests.errors import DataError
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image
 from manifests.labels import Labels
+from manifests.memory import keep_freed_memory
 from students.augment import IMAGES, augment_sample
 from students.stages import Augment
 
@@ -160,11 +161,13 @@ def images_to_float(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 
 def worker_init(_worker_id: int) -> None:
-    """One math thread per DataLoader worker: the workers are the parallelism, threads inside them only contend."""
+    """One math thread per DataLoader worker (the workers are the parallelism, threads inside them only contend),
+    and freed sample arrays kept in the worker's heap (manifests.memory: no page faults on every new sample)."""
     import cv2
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
+    keep_freed_memory()
 
 
 def loader_kwargs(workers: int, pin_memory: bool = False) -> dict:

@@ -26,6 +26,7 @@ from manifests.gt import read_gt_labels
 from manifests.kitti_png import read_image
 from manifests.labels import Labels
 from manifests.manifest import inside
+from manifests.memory import keep_freed_memory
 from manifests.shard import IMAGE_KEYS, ShardEntry, write_shard
 
 _TEACHERS: dict[str, object] = {}  # per worker process: built once, reused by every task
@@ -41,7 +42,9 @@ class TaskResult:
 
 
 def _limit_threads() -> None:
-    """Apply the engine's per-worker thread share (DISTILL_WORKER_THREADS) to OpenCV and torch."""
+    """Keep freed arrays in this process's heap (manifests.memory), and apply the engine's per-worker thread
+    share (DISTILL_WORKER_THREADS) to OpenCV and torch."""
+    keep_freed_memory()
     share = os.environ.get("DISTILL_WORKER_THREADS")
     if not share:
         return

@@ -210,3 +210,18 @@ def test_dataset_ships_uint8_and_the_main_process_gets_the_reference_floats(tmp_
     assert store.calls and all(c == (False, False) for c in store.calls)  # no confidences, no extras
     with pytest.raises(KeyError):
         StoreSource({"gt": store}, items, tmp_path, "shard").load(1)
+
+
+def test_take_equals_numpy_reflect_padding_for_every_dtype():
+    from students.augment import _take
+
+    rng = np.random.default_rng(3)
+    arrays = [rng.integers(0, 255, (9, 13, 3), dtype=np.uint8), rng.random((9, 13), dtype=np.float32),
+              rng.random((9, 13, 2), dtype=np.float32), rng.random((9, 13)) > 0.5]
+    pad = 6
+    for a in arrays:
+        ref = np.pad(a, ((pad, pad), (pad, pad)) + ((0, 0),) * (a.ndim - 2), mode="reflect")
+        for y, x, h, w in [(0, 0, 9, 13), (-4, -6, 9, 13), (2, 3, 13, 16), (-6, 5, 21, 7), (-6, -6, 21, 25)]:
+            got = _take(a, y, h, x, w)
+            assert got.dtype == a.dtype and got.shape == (h, w) + a.shape[2:]
+            assert np.array_equal(got, ref[y + pad:y + pad + h, x + pad:x + pad + w]), (a.dtype, y, x, h, w)
