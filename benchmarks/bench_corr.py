@@ -1,9 +1,10 @@
 """Correlation layers: forward+backward time and peak memory of each implementation vs the naive loop.
 
-    .venv/bin/python benchmarks/bench_corr.py [--threads 2] [--reps 5] [--compile]
+    .venv/bin/python benchmarks/bench_corr.py [--threads 2] [--reps 9]
 
 Shapes are DWARF's level-2 and level-3 volumes at 1280×384, batch 1 (2D: 81 shifts; 1D: 9; 3D: 9-channel input).
 Peak memory: growth of the peak RSS of a fresh process over one forward+backward (subprocess per impl).
+``compiled`` is timed after its first call (the compile, whose seconds are reported apart).
 Prints one JSON object (with benchmarks._machine.machine()).
 """
 
@@ -21,7 +22,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks._machine import machine  # noqa: E402
-from students.dwarf.corr import DEFAULT_IMPL, IMPLS, correlation  # noqa: E402
+from students.dwarf.corr import IMPLS, correlation, default_impl  # noqa: E402
 
 CASES = {  # name: (C, H, W, rx, ry)
     "2d_level2": (32, 96, 320, 4, 4),
@@ -38,14 +39,18 @@ def _fwd_bwd(fn, a, b):
     return out
 
 
-def _time(fn, a, b, reps):
-    _fwd_bwd(fn, a, b)  # warm-up
-    ts = []
-    for _ in range(reps):
-        t = time.perf_counter()
+def _time_interleaved(fns: dict, a, b, reps: int) -> dict[str, list[float]]:
+    """Seconds of each fwd+bwd, the implementations taking turns rep by rep (one warm-up each first): the
+    VM's speed drifts, and a run after another impl's allocations differs from a run after its own."""
+    for fn in fns.values():
         _fwd_bwd(fn, a, b)
-        ts.append(time.perf_counter() - t)
-    return min(ts), sorted(ts)[len(ts) // 2]
+    times: dict[str, list[float]] = {n: [] for n in fns}
+    for _ in range(reps):
+        for name, fn in fns.items():
+            t = time.perf_counter()
+            _fwd_bwd(fn, a, b)
+            times[name].append(time.perf_counter() - t)
+    return times
 
 
 def _rss_bytes() -> int:
@@ -91,8 +96,7 @@ def _peak_mem(case: str, impl: str) -> int | None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--compile", action="store_true", help="also try torch.compile of the naive loop")
+    ap.add_argument("--reps", type=int, default=9)
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -106,24 +110,19 @@ def main() -> None:
         b = torch.randn(1, c, h, w, requires_grad=True)
         row = {}
         fns = {n: (lambda x, y, n=n, r=(rx, ry): correlation(x, y, *r, n)) for n in IMPLS}
-        if args.compile:
-            t0 = time.perf_counter()
-            try:
-                comp = torch.compile(lambda x, y, r=(rx, ry): correlation(x, y, *r, "naive"))
-                _fwd_bwd(comp, a, b)
-                fns["naive+compile"] = comp
-                row["naive+compile_compile_s"] = round(time.perf_counter() - t0, 1)
-            except Exception as e:  # compile needs a C++ toolchain; record why it was skipped
-                row["naive+compile_error"] = f"{type(e).__name__}: {str(e)[:200]}"
+        t0 = time.perf_counter()
+        _fwd_bwd(fns["compiled"], a, b)
+        row["compiled_first_call_s"] = round(time.perf_counter() - t0, 1)
         ref = _fwd_bwd(fns["naive"], a, b).detach()
         ga_ref = a.grad.clone()
+        times = _time_interleaved(fns, a, b, args.reps)
         for name, fn in fns.items():
-            best, median = _time(fn, a, b, args.reps)
+            best, median = min(times[name]), sorted(times[name])[len(times[name]) // 2]
             out = _fwd_bwd(fn, a, b).detach()
             row[name] = {
                 "fwd_bwd_s_min": round(best, 5),
                 "fwd_bwd_s_median": round(median, 5),
-                "peak_rss_growth_bytes": _peak_mem(case, name) if name in IMPLS else None,
+                "peak_rss_growth_bytes": _peak_mem(case, name),
                 "max_abs_err_vs_naive": float((out - ref).abs().max()),
                 "max_abs_grad_err_vs_naive": float((a.grad - ga_ref).abs().max()),
             }
@@ -133,10 +132,12 @@ def main() -> None:
     # one level-2 volume set of the full model: two 1D, one 3D and one 2D correlation
     parts = {"1d_level2": 2, "3d_level2": 1, "2d_level2": 1}
     level2 = {n: sum(k * results[c][n]["fwd_bwd_s_min"] for c, k in parts.items()) for n in IMPLS}
+    default = {c: default_impl(results[c]["ry"]) for c in parts}
+    level2["default"] = sum(k * results[c][default[c]]["fwd_bwd_s_min"] for c, k in parts.items())
     level2_speedup = {n: round(level2["naive"] / t, 2) for n, t in level2.items()}
-    print(json.dumps({"benchmark": "corr", "level2_volume_set_s": level2,
-                      "level2_speedup_vs_naive": level2_speedup, "default_impl": DEFAULT_IMPL, "threads": args.threads,
-                      "results": results, "machine": machine()}, indent=2))
+    print(json.dumps({"benchmark": "corr", "level2_volume_set_s": level2, "level2_speedup_vs_naive": level2_speedup,
+                      "default_impl": default, "threads": args.threads, "results": results, "machine": machine()},
+                     indent=2))
 
 
 if __name__ == "__main__":

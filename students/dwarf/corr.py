@@ -13,7 +13,10 @@ Implementations (measured in benchmarks/bench_corr.py, numbers in docs/student.m
   T+2rx columns of b it can reach in ONE batched matmul for all dy and tiles (T×C @ C×(T+2rx)); the 2rx+1
   diagonals of each T×(T+2rx) block are the correlation. It does (T+2rx)/(2rx+1) times the needed FLOPs but runs
   as a handful of ops instead of 2-3 per displacement; autograd differentiates it (no custom backward).
-The default (``DEFAULT_IMPL``) is the fastest forward+backward measured on this CPU.
+- ``compiled``: the naive loop through ``torch.compile`` (one fused kernel per (rx, ry); the first call compiles,
+  ~7 s for the 1D layer on the dev VM; needs the compile backend: a C++ compiler on CPU, Triton on CUDA).
+The eager default (:func:`default_impl`) is the fastest forward+backward measured on this CPU: ``shift`` for the
+1D layer (9 shifts: a handful of ops per shift beats the band's 4.4x FLOPs and copies), ``band`` for 2D and 3D.
 """
 
 from __future__ import annotations
@@ -21,8 +24,15 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-IMPLS = ("naive", "shift", "unfold", "band")
-DEFAULT_IMPL = "band"
+IMPLS = ("naive", "shift", "unfold", "band", "compiled")
+DEFAULT_IMPL = "band"  # 2D and 3D; the 1D layer uses DEFAULT_IMPL_1D
+DEFAULT_IMPL_1D = "shift"
+_COMPILED: dict[tuple[int, int], object] = {}
+
+
+def default_impl(ry: int) -> str:
+    """The eager implementation used when none is asked for: DEFAULT_IMPL_1D when ry == 0, else DEFAULT_IMPL."""
+    return DEFAULT_IMPL_1D if ry == 0 else DEFAULT_IMPL
 BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
 BAND_TILE_2D = 8  # 2D tiles of 8×8 pixels against (8+2ry)×(8+2rx) windows
 
@@ -33,13 +43,15 @@ def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | 
     Args:
         a, b: B×C×H×W feature maps (same shape).
         rx, ry: horizontal / vertical search radius (ry=0 gives DWARF's symmetric 1D search).
-        impl: one of IMPLS; None = DEFAULT_IMPL.
+        impl: one of IMPLS; None = :func:`default_impl`.
     Returns:
         B×(2rx+1)(2ry+1)×H×W.
     """
     if a.shape != b.shape:
         raise ValueError(f"correlation inputs differ in shape: {tuple(a.shape)} vs {tuple(b.shape)}")
-    impl = impl or DEFAULT_IMPL
+    impl = impl or default_impl(ry)
+    if impl == "compiled":
+        return _corr_compiled(a, b, rx, ry)
     if impl == "naive":
         return _corr_naive(a, b, rx, ry)
     if impl == "shift":
@@ -95,6 +107,17 @@ def _corr_naive(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Ten
         for dx in range(2 * rx + 1):
             outs.append((a * bp[:, :, dy : dy + h, dx : dx + w]).mean(1, keepdim=True))
     return torch.cat(outs, 1)
+
+
+def _corr_compiled(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Tensor:
+    fn = _COMPILED.get((rx, ry))
+    if fn is None:
+        fn = _COMPILED[(rx, ry)] = torch.compile(lambda x, y: _corr_naive(x, y, rx, ry), dynamic=False)
+    try:
+        return fn(a, b)
+    except Exception as e:  # noqa: BLE001  (dynamo/inductor raise many types; the message says what failed)
+        raise RuntimeError(f"correlation impl 'compiled' failed in torch.compile ({type(e).__name__}: "
+                           f"{str(e)[:300]}); use an eager impl (shift, band)") from e
 
 
 class _ShiftCorr(torch.autograd.Function):

@@ -5,7 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from students.dwarf.corr import IMPLS, corr1d, corr2d, corr3d, correlation
+from students.dwarf.corr import IMPLS, corr1d, corr2d, corr3d, correlation, default_impl
+
+EAGER = tuple(i for i in IMPLS if i != "compiled")
 
 
 def _reference(a, b, rx, ry):
@@ -20,7 +22,7 @@ def _reference(a, b, rx, ry):
     return out
 
 
-@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("impl", EAGER)
 @pytest.mark.parametrize("rx,ry", [(4, 0), (4, 4), (2, 1)])
 def test_values_match_reference(impl, rx, ry):
     g = torch.Generator().manual_seed(0)
@@ -40,7 +42,7 @@ def test_channel_layout_dy_outer():
     assert corr1d(a, torch.roll(a, -3, -1))[0, :, 4, 4].argmax().item() == 4 - 3
 
 
-@pytest.mark.parametrize("impl", IMPLS)
+@pytest.mark.parametrize("impl", EAGER)
 def test_gradcheck(impl):
     g = torch.Generator().manual_seed(1)
     a = torch.randn(1, 2, 4, 5, generator=g, dtype=torch.float64, requires_grad=True)
@@ -67,3 +69,18 @@ def test_corr3d_depth_shift(rz):
     assert torch.autograd.gradcheck(lambda x, y: corr3d(x, y, radius=1, rz=rz), small)
     with pytest.raises(ValueError):
         corr3d(c1, c2, rz=-1)
+
+
+def test_compiled_kernel_matches_reference_and_gradchecks():
+    """One torch.compile per (rx, ry): the 1D layer's values, and a small 2D layer's values and gradients."""
+    g = torch.Generator().manual_seed(4)
+    a = torch.randn(1, 3, 5, 7, generator=g, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(1, 3, 5, 7, generator=g, dtype=torch.float64, requires_grad=True)
+    for rx, ry in ((4, 0), (2, 1)):
+        torch.testing.assert_close(correlation(a, b, rx, ry, "compiled"), _reference(a.detach(), b.detach(), rx, ry),
+                                   rtol=1e-12, atol=1e-12)
+    assert torch.autograd.gradcheck(lambda x, y: correlation(x, y, 2, 1, "compiled"), (a, b))
+
+
+def test_default_is_shift_for_1d_and_band_otherwise():
+    assert default_impl(0) == "shift" and default_impl(4) == "band"
