@@ -86,7 +86,7 @@ def png_compare(store: LabelStore, tmp: Path, rounds: int = 5) -> dict:
     for k, sid in enumerate(ids):
         lab = store.read(sid)
         d = tmp / f"png{k}"
-        d.mkdir()
+        d.mkdir(parents=True)
         write_disp_png(d / "d1.png", lab.d1, lab.valid["d1"])
         write_disp_png(d / "d2.png", lab.d2, lab.valid["d2"])
         write_flow_png(d / "flow.png", lab.flow, lab.valid["flow"])
@@ -177,6 +177,12 @@ def main() -> None:
             ratios = [r["overhead_vs_teacher_only"] for r in out["runs"] if r["workers"] == workers]
             out["overhead"][f"workers_{workers}"] = {"median": float(np.median(ratios)), "rounds": ratios}
         out["storage"] = png_compare(LabelStore(labels), tmp)
+        # The same comparison with freed memory kept in the heap (manifests.memory), as the training loader's
+        # workers run: both readers then reuse their arrays' pages instead of faulting them in on every read.
+        from manifests.memory import keep_freed_memory
+
+        if keep_freed_memory():
+            out["storage_kept_heap"] = png_compare(LabelStore(labels), tmp / "kept")
     print(json.dumps(out, indent=1))
 
 

@@ -14,6 +14,8 @@ images, C×H×W outputs (its differences to the reference are bounded and tested
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import cv2
 import numpy as np
 
@@ -186,7 +188,7 @@ def zoom_window(crop: tuple[int, int], s: float | None) -> tuple[int, int, int, 
 
 
 def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_flow, cfg: Augment,
-                   rng: np.random.Generator) -> dict[str, np.ndarray]:
+                   rng: np.random.Generator, out: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """The chain of :func:`augment` (same rng draws, same parameters), computed on the kept window only.
 
     In: H×W×3 uint8 images, H×W float32 d1/d2 (px), H×W×2 flow (px), H×W bool masks. Out (C×h×w, (w, h) =
@@ -199,7 +201,8 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
     process). Differences to :func:`augment` (tested): images are rounded to uint8 after colour and after
     zoom (≤ 1/255), and the zoom window is whole pixels (scale off by < 1 px over the crop; disparities and
     flow are multiplied by the window's actual ratios, so labels and images stay consistent). Masks are
-    valid where the AREA-zoomed mask is > 0, as the official code.
+    valid where the AREA-zoomed mask is > 0, as the official code. ``out`` (the same keys and shapes, e.g. one
+    sample's slot of a batch) is written in place instead of allocating (:meth:`TrainDataset.__getitems__`).
     """
     h, w = images["l1"].shape[:2]
     ph, pw = max(cfg.pad_to[1] - h, 0), max(cfg.pad_to[0] - w, 0)
@@ -214,33 +217,43 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
     zw = zoom_window(cfg.crop, s)
     wy, wx, wh, ww = zw if zw is not None else (0, 0, ch, cw)
     win = (y0 + wy - ph // 2, wh, x0 + wx - pw // 2, ww)  # the kept window in unpadded coordinates
-    out: dict[str, np.ndarray] = {}
+    dst = dict(out) if out is not None else empty_sample(cfg.crop)
     for k, lut in zip(IMAGES, luts, strict=True):
         img = _take(images[k], *win)
         if lut is not None:
             img = cv2.LUT(img, lut)
         if zw is not None:
             img = cv2.resize(img, (cw, ch), interpolation=cv2.INTER_AREA)
-        out[k] = np.ascontiguousarray(img.transpose(2, 0, 1))
+        np.copyto(dst[k], img.transpose(2, 0, 1))
     masks = [_take(m, *win) for m in (m_d1, m_d2, m_flow)]
     u, v = cv2.split(_take(flow, *win))
     planes = ((_take(d1, *win), masks[0]), (_take(d2, *win), masks[1]), (u, masks[2]), (v, masks[2]))
-    lab = np.empty((4, ch, cw), np.float32)
-    buf = lab if zw is None else np.empty((4, wh, ww), np.float32)
-    buf[:] = 0
+    lab = [dst["d1"][0], dst["d2"][0], dst["flow"][0], dst["flow"][1]]  # h×w planes, written in place
+    buf = lab if zw is None else list(np.empty((4, wh, ww), np.float32))
     for i, (p, m) in enumerate(planes):  # invalid pixels → 0, as KITTI stores them (and the reference stacks them)
+        buf[i][...] = 0
         cv2.copyTo(p, np.asarray(m, bool).view(np.uint8), buf[i])  # in place; ~10x np.copyto(where=)
     if zw is None:
-        valid = [np.asarray(m, bool) for m in masks]
+        valid = masks
     else:
-        for i in range(4):  # one plane at a time, written in place: C×h×w without a transpose
+        for i in range(4):
             cv2.resize(buf[i], (cw, ch), dst=lab[i], interpolation=cv2.INTER_AREA)
         # AREA-zoomed masks are fractional; the official code counts every non-zero pixel as valid
         zm = cv2.resize(np.dstack(masks).astype(np.float32), (cw, ch), interpolation=cv2.INTER_AREA) > 0
         valid = [zm[..., 0], zm[..., 1], zm[..., 2]]
-        lab[0:3] *= np.float32(cw / ww)
+        for i in range(3):
+            lab[i] *= np.float32(cw / ww)
         lab[3] *= np.float32(ch / wh)
-    out.update(d1=lab[0:1], d2=lab[1:2], flow=lab[2:4])
-    for c, v in zip(("d1", "d2", "flow"), valid, strict=True):
-        out[f"valid_{c}"] = np.ascontiguousarray(v)[None]
+    for c, m in zip(("d1", "d2", "flow"), valid, strict=True):
+        dst[f"valid_{c}"][0] = m
+    return dst
+
+
+def empty_sample(crop: tuple[int, int]) -> dict[str, np.ndarray]:
+    """Uninitialised outputs of :func:`augment_sample` for a (W, H) crop (C×H×W each)."""
+    cw, ch = crop
+    out = {k: np.empty((3, ch, cw), np.uint8) for k in IMAGES}
+    out.update(d1=np.empty((1, ch, cw), np.float32), d2=np.empty((1, ch, cw), np.float32),
+               flow=np.empty((2, ch, cw), np.float32))
+    out.update({f"valid_{c}": np.empty((1, ch, cw), np.bool_) for c in ("d1", "d2", "flow")})
     return out

@@ -9,19 +9,20 @@ and ranks of a DistributedDataParallel run see disjoint slices of the same globa
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset, Sampler
+from torch.utils.data import Dataset, Sampler, default_collate, get_worker_info
 
 from manifests.errors import DataError
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image
 from manifests.labels import Labels
 from manifests.memory import keep_freed_memory
-from students.augment import IMAGES, augment_sample
+from students.augment import IMAGES, augment_sample, empty_sample
 from students.stages import Augment
 
 
@@ -137,6 +138,23 @@ class TrainDataset(Dataset):
         return len(self.source)
 
     def __getitem__(self, key) -> dict[str, torch.Tensor]:
+        return {k: torch.from_numpy(v) for k, v in self._sample(key).items()}
+
+    def __getitems__(self, keys: Sequence) -> dict[str, torch.Tensor]:
+        """A whole batch (what a DataLoader fetches with auto-collation; :func:`collate` passes it through).
+
+        Each sample is augmented straight into its slot of the batch tensors, which a DataLoader worker
+        allocates in shared memory: no per-sample arrays and no collate copy (measured: docs/training.md).
+        Values are exactly those of stacking :meth:`__getitem__` over ``keys`` (a test).
+        """
+        slot = empty_sample(self.cfg.crop)
+        batch = {k: _batch_empty((len(keys), *v.shape), v.dtype) for k, v in slot.items()}
+        arrays = {k: t.numpy() for k, t in batch.items()}
+        for i, key in enumerate(keys):
+            self._sample(key, {k: a[i] for k, a in arrays.items()})
+        return batch
+
+    def _sample(self, key, out: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         index, epoch, q = key if isinstance(key, tuple) else (int(key), 0, int(key))
         imgs, labels = self.source.load(index)
         shape = imgs["l1"].shape[:2]
@@ -144,8 +162,23 @@ class TrainDataset(Dataset):
         d2, m2 = _component(labels, "d2", shape)
         fl, mf = _component(labels, "flow", shape)
         rng = np.random.default_rng([self.seed, self.salt, int(epoch), int(q)])
-        parts = augment_sample(imgs, d1, d2, fl, m1, m2, mf, self.cfg, rng)  # C×H×W arrays of the crop
-        return {k: torch.from_numpy(v) for k, v in parts.items()}
+        return augment_sample(imgs, d1, d2, fl, m1, m2, mf, self.cfg, rng, out)  # C×H×W arrays of the crop
+
+
+def _batch_empty(shape: tuple[int, ...], dtype: np.dtype) -> torch.Tensor:
+    """An uninitialised tensor; in a DataLoader worker allocated in shared memory, as default_collate does
+    (a worker's batch travels to the main process as a shared-memory handle, not a copy)."""
+    tdtype = torch.from_numpy(np.empty(0, dtype)).dtype
+    if get_worker_info() is None:
+        return torch.empty(shape, dtype=tdtype)
+    elem = torch.empty(0, dtype=tdtype)
+    storage = elem._typed_storage()._new_shared(math.prod(shape), device=elem.device)
+    return elem.new(storage).resize_(*shape)
+
+
+def collate(batch):
+    """DataLoader collate_fn: a batch that :meth:`TrainDataset.__getitems__` built as it is, else default_collate."""
+    return batch if isinstance(batch, dict) else default_collate(batch)
 
 
 def images_to_float(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -177,9 +210,9 @@ def loader_kwargs(workers: int, pin_memory: bool = False) -> dict:
     iterated exactly once (the sampler spans the whole stage), so persisting would only keep processes alive.
     """
     if workers <= 0:
-        return {"num_workers": 0, "pin_memory": pin_memory}
+        return {"num_workers": 0, "pin_memory": pin_memory, "collate_fn": collate}
     return {"num_workers": workers, "pin_memory": pin_memory, "prefetch_factor": 4, "persistent_workers": False,
-            "worker_init_fn": worker_init}
+            "worker_init_fn": worker_init, "collate_fn": collate}
 
 
 def permutation(n: int, seed: int, salt: int, epoch: int) -> np.ndarray:

@@ -15,8 +15,9 @@ Implementations (measured in benchmarks/bench_corr.py, numbers in docs/student.m
   as a handful of ops instead of 2-3 per displacement; autograd differentiates it (no custom backward).
 - ``compiled``: the naive loop through ``torch.compile`` (one fused kernel per (rx, ry); the first call compiles,
   ~7 s for the 1D layer on the dev VM; needs the compile backend: a C++ compiler on CPU, Triton on CUDA).
-The eager default (:func:`default_impl`) is the fastest forward+backward measured on this CPU: ``shift`` for the
-1D layer (9 shifts: a handful of ops per shift beats the band's 4.4x FLOPs and copies), ``band`` for 2D and 3D.
+The eager default (:func:`default_impl`) is the fastest forward+backward measured on this CPU: ``band``, except
+``shift`` for the 1D layer on NCHW inputs (9 shifts: a handful of ops per shift beats the band's 4.4x FLOPs and its
+permute copy; on the model's channels_last features the band needs no copy and wins).
 """
 
 from __future__ import annotations
@@ -25,14 +26,17 @@ import torch
 import torch.nn.functional as F
 
 IMPLS = ("naive", "shift", "unfold", "band", "compiled")
-DEFAULT_IMPL = "band"  # 2D and 3D; the 1D layer uses DEFAULT_IMPL_1D
-DEFAULT_IMPL_1D = "shift"
+DEFAULT_IMPL = "band"  # every layer on channels_last inputs; 2D and 3D on NCHW
+DEFAULT_IMPL_1D = "shift"  # the 1D layer on NCHW inputs
 _COMPILED: dict[tuple[int, int], object] = {}
 
 
-def default_impl(ry: int) -> str:
-    """The eager implementation used when none is asked for: DEFAULT_IMPL_1D when ry == 0, else DEFAULT_IMPL."""
-    return DEFAULT_IMPL_1D if ry == 0 else DEFAULT_IMPL
+def default_impl(ry: int, channels_last: bool = False) -> str:
+    """The eager implementation used when none is asked for: DEFAULT_IMPL, except DEFAULT_IMPL_1D for the 1D
+    layer (ry == 0) on NCHW-contiguous inputs. On channels_last inputs (the model's layout) ``band`` needs no
+    permute copy and the full model ran faster with it (benchmarks/bench_corr_in_model.py: fp32 forward at
+    1280×384, 2.65 s with band against 3.14 s with shift for the 1D layers)."""
+    return DEFAULT_IMPL_1D if ry == 0 and not channels_last else DEFAULT_IMPL
 BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
 BAND_TILE_2D = 8  # 2D tiles of 8×8 pixels against (8+2ry)×(8+2rx) windows
 
@@ -49,7 +53,9 @@ def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | 
     """
     if a.shape != b.shape:
         raise ValueError(f"correlation inputs differ in shape: {tuple(a.shape)} vs {tuple(b.shape)}")
-    impl = impl or default_impl(ry)
+    if impl is None:
+        channels_last = a.shape[1] > 1 and a.is_contiguous(memory_format=torch.channels_last)
+        impl = default_impl(ry, channels_last)
     if impl == "compiled":
         return _corr_compiled(a, b, rx, ry)
     if impl == "naive":

@@ -82,5 +82,6 @@ def test_compiled_kernel_matches_reference_and_gradchecks():
     assert torch.autograd.gradcheck(lambda x, y: correlation(x, y, 2, 1, "compiled"), (a, b))
 
 
-def test_default_is_shift_for_1d_and_band_otherwise():
+def test_default_is_shift_for_nchw_1d_and_band_otherwise():
     assert default_impl(0) == "shift" and default_impl(4) == "band"
+    assert default_impl(0, channels_last=True) == "band" == default_impl(4, channels_last=True)

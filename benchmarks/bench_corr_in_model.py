@@ -1,0 +1,66 @@
+"""The student's fp32 forward with the 1D correlation on each implementation, interleaved (same weights).
+
+    .venv/bin/python benchmarks/bench_corr_in_model.py [--variant full] [--size 384x1280] [--reps 4]
+                                                      [--impls band,shift] [--nchw]
+
+Why: bench_corr.py times the layers on NCHW tensors, the model runs on channels_last features, and which 1D
+implementation is faster differs between the two. Prints one JSON object with benchmarks._machine.machine().
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import students.dwarf.model as model_mod  # noqa: E402
+from benchmarks._machine import machine  # noqa: E402
+from students.dwarf import build_student  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--variant", default="full")
+    ap.add_argument("--size", default="384x1280", help="H x W")
+    ap.add_argument("--reps", type=int, default=4)
+    ap.add_argument("--impls", default="band,shift")
+    ap.add_argument("--nchw", action="store_true", help="NCHW model and inputs instead of channels_last")
+    args = ap.parse_args()
+    h, w = (int(v) for v in args.size.lower().split("x"))
+    fmt = torch.contiguous_format if args.nchw else torch.channels_last
+    model = build_student(args.variant).eval().to(memory_format=fmt)
+    g = torch.Generator().manual_seed(0)
+    imgs = [torch.rand(1, 3, h, w, generator=g).contiguous(memory_format=fmt) for _ in range(4)]
+    impls = args.impls.split(",")
+    times: dict[str, list[float]] = {i: [] for i in impls}
+    with torch.inference_mode():
+        for rep in range(args.reps + 1):  # the first round is the warm-up
+            for impl in impls:
+                t = time.perf_counter()
+                _one(model, imgs, impl)
+                if rep:
+                    times[impl].append(time.perf_counter() - t)
+    print(json.dumps({"benchmark": "corr_in_model", "variant": args.variant, "size": [h, w],
+                      "layout": "nchw" if args.nchw else "channels_last",
+                      "fp32_forward_s_min": {i: round(min(t), 4) for i, t in times.items()},
+                      "fp32_forward_s": {i: [round(x, 4) for x in t] for i, t in times.items()},
+                      "machine": machine()}, indent=1))
+
+
+def _one(model, imgs, impl_1d: str) -> None:
+    """Forward with the model's 1D layers forced to ``impl_1d`` (2D/3D on their defaults)."""
+    orig = model_mod.corr1d
+    model_mod.corr1d = lambda a, b, radius=4, impl=None: orig(a, b, radius, impl or impl_1d)
+    try:
+        model(*imgs)
+    finally:
+        model_mod.corr1d = orig
+
+
+if __name__ == "__main__":
+    main()
