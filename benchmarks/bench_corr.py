@@ -2,7 +2,8 @@
 
     .venv/bin/python benchmarks/bench_corr.py [--threads 2] [--reps 9]
 
-Shapes are DWARF's level-2 and level-3 volumes at 1280×384, batch 1 (2D: 81 shifts; 1D: 9; 3D: 9-channel input).
+Shapes are DWARF's level-2 and level-3 volumes at 1280×384, batch 1 (2D: 81 shifts; 1D: 9; 3D: 9-channel input),
+on NCHW inputs and (``_cl``) on channels_last ones, the model's layout; the naive loop runs on the same inputs.
 Peak memory: growth of the peak RSS of a fresh process over one forward+backward (subprocess per impl).
 ``compiled`` is timed after its first call (the compile, whose seconds are reported apart).
 Prints one JSON object (with benchmarks._machine.machine()).
@@ -24,12 +25,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks._machine import machine  # noqa: E402
 from students.dwarf.corr import IMPLS, correlation, default_impl  # noqa: E402
 
-CASES = {  # name: (C, H, W, rx, ry)
-    "2d_level2": (32, 96, 320, 4, 4),
-    "1d_level2": (32, 96, 320, 4, 0),
-    "3d_level2": (9, 96, 320, 4, 4),
-    "2d_level3": (64, 48, 160, 4, 4),
+CASES = {  # name: (C, H, W, rx, ry, channels_last)
+    "2d_level2": (32, 96, 320, 4, 4, False),
+    "1d_level2": (32, 96, 320, 4, 0, False),
+    "3d_level2": (9, 96, 320, 4, 4, False),
+    "2d_level3": (64, 48, 160, 4, 4, False),
+    # the model's layout (its features are channels_last; the official TF code is NHWC too)
+    "2d_level2_cl": (32, 96, 320, 4, 4, True),
+    "1d_level2_cl": (32, 96, 320, 4, 0, True),
+    "3d_level2_cl": (9, 96, 320, 4, 4, True),
 }
+
+
+def _inputs(c: int, h: int, w: int, channels_last: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+    return tuple(torch.randn(1, c, h, w).contiguous(memory_format=fmt).requires_grad_() for _ in range(2))
 
 
 def _fwd_bwd(fn, a, b):
@@ -69,10 +79,9 @@ def _hwm_bytes() -> int:
 
 def _child_peak(case: str, impl: str) -> None:
     """In a fresh process: peak RSS growth (bytes) of one forward+backward, printed on stdout."""
-    c, h, w, rx, ry = CASES[case]
+    c, h, w, rx, ry, cl = CASES[case]
     torch.set_num_threads(1)
-    a = torch.randn(1, c, h, w, requires_grad=True)
-    b = torch.randn(1, c, h, w, requires_grad=True)
+    a, b = _inputs(c, h, w, cl)
     small = (torch.randn(1, c, 8, 8, requires_grad=True), torch.randn(1, c, 8, 8, requires_grad=True))
     _fwd_bwd(lambda x, y: correlation(x, y, rx, ry, impl), *small)  # runtime start-up is not the layer's memory
     with open("/proc/self/clear_refs", "w") as f:  # "5" resets the peak-RSS counter (Linux >= 4.0)
@@ -105,9 +114,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     results = {}
-    for case, (c, h, w, rx, ry) in CASES.items():
-        a = torch.randn(1, c, h, w, requires_grad=True)
-        b = torch.randn(1, c, h, w, requires_grad=True)
+    for case, (c, h, w, rx, ry, cl) in CASES.items():
+        a, b = _inputs(c, h, w, cl)
         row = {}
         fns = {n: (lambda x, y, n=n, r=(rx, ry): correlation(x, y, *r, n)) for n in IMPLS}
         t0 = time.perf_counter()
@@ -128,13 +136,17 @@ def main() -> None:
             }
         for name in fns:
             row[name]["speedup_vs_naive"] = round(row["naive"]["fwd_bwd_s_min"] / row[name]["fwd_bwd_s_min"], 2)
-        results[case] = {"shape": [1, c, h, w], "rx": rx, "ry": ry, **row}
+        results[case] = {"shape": [1, c, h, w], "rx": rx, "ry": ry, "channels_last": cl, **row}
     # one level-2 volume set of the full model: two 1D, one 3D and one 2D correlation
-    parts = {"1d_level2": 2, "3d_level2": 1, "2d_level2": 1}
-    level2 = {n: sum(k * results[c][n]["fwd_bwd_s_min"] for c, k in parts.items()) for n in IMPLS}
-    default = {c: default_impl(results[c]["ry"]) for c in parts}
-    level2["default"] = sum(k * results[c][default[c]]["fwd_bwd_s_min"] for c, k in parts.items())
-    level2_speedup = {n: round(level2["naive"] / t, 2) for n, t in level2.items()}
+    # one level-2 volume set of the full model: two 1D, one 3D and one 2D correlation, per layout
+    level2, level2_speedup, default = {}, {}, {}
+    for layout, sfx in (("nchw", ""), ("channels_last", "_cl")):
+        parts = {f"1d_level2{sfx}": 2, f"3d_level2{sfx}": 1, f"2d_level2{sfx}": 1}
+        t = {n: sum(k * results[c][n]["fwd_bwd_s_min"] for c, k in parts.items()) for n in IMPLS}
+        default[layout] = {c: default_impl(results[c]["ry"], results[c]["channels_last"]) for c in parts}
+        t["default"] = sum(k * results[c][default[layout][c]]["fwd_bwd_s_min"] for c, k in parts.items())
+        level2[layout] = t
+        level2_speedup[layout] = {n: round(t["naive"] / v, 2) for n, v in t.items()}
     print(json.dumps({"benchmark": "corr", "level2_volume_set_s": level2, "level2_speedup_vs_naive": level2_speedup,
                       "default_impl": default, "threads": args.threads, "results": results, "machine": machine()},
                      indent=2))
