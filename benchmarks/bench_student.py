@@ -1,10 +1,11 @@
 """DWARF forward latency, FLOPs and achieved FLOP/s vs this machine's matmul throughput; bf16 error vs fp32.
 
-    .venv/bin/python benchmarks/bench_student.py [--variants full,baseline] [--size 384x1280] [--reps 3]
+    .venv/bin/python benchmarks/bench_student.py [--variants full,baseline] [--size 384x1280] [--reps 5]
         [--threads N] [--no-channels-last] [--compare-layouts] [--compare-impl]
         [--device cuda [--compile] [--cuda-graphs]]
 
-Per variant: batch 1, torch.inference_mode, fp32 and bf16 autocast (fp16 too on CUDA), min/median latency,
+Per variant: batch 1, torch.inference_mode, fp32 and bf16 autocast (fp16 too on CUDA), min/median latency (all
+variants and precisions, and the matmul reference, timed in turns rep by rep),
 FLOPs (students.dwarf.info: FlopCounterMode convs + analytic correlations), achieved FLOP/s and its ratio to a
 large torch.matmul measured here in the same dtype, and the relative error ||bf16 − fp32|| / ||fp32|| of the
 refined level-2 output. Prints one JSON object with benchmarks._machine.machine().
@@ -84,40 +85,65 @@ def _runner(model, imgs, precision: str, device: str, compile_: bool, graphs: bo
     return lambda: fn(*imgs)
 
 
-def bench_variant(variant, size, precisions, reps, device, channels_last, compile_, graphs, mm) -> dict:
+def prepare(variant, size, precisions, device, channels_last, compile_, graphs) -> dict:
+    """Model, inputs and one warmed-up runner per precision (the warm-up output kept for the bf16 error)."""
     torch.manual_seed(0)
     model = build_student(variant).eval().to(device)
     fmt = torch.channels_last if channels_last else torch.contiguous_format
     model = model.to(memory_format=fmt)
     g = torch.Generator().manual_seed(1)
     imgs = [torch.rand(1, 3, *size, generator=g).to(device).contiguous(memory_format=fmt) for _ in range(4)]
-    info = student_info(variant, size)
-    flops = info["flops_total"]
-    row = {"params": info["params"], "flops": flops, "flops_counted": info["flops_counted"]}
-    ref = None
+    prep = {"info": student_info(variant, size), "runs": {}, "outs": {}, "setup": {}}
     with torch.inference_mode():
         for prec in precisions:
             t0 = time.perf_counter()
             run = _runner(model, imgs, prec, device, compile_, graphs)
-            out = run().float().clone()  # warm-up (and compile / capture)
+            prep["outs"][prec] = run().float().clone()  # warm-up (and compile / capture)
             _sync(device)
-            setup = time.perf_counter() - t0
-            ts = []
-            for _ in range(reps):
-                t = time.perf_counter()
-                run()
-                _sync(device)
-                ts.append(time.perf_counter() - t)
-            best, med = min(ts), sorted(ts)[len(ts) // 2]
-            r = {"latency_s_min": round(best, 5), "latency_s_median": round(med, 5), "warmup_s": round(setup, 2),
-                 "achieved_flops": round(flops / best), "fraction_of_matmul": round(flops / best / mm[prec], 3)}
-            if ref is None:
-                ref = out
-            else:
-                r["rel_err_vs_fp32"] = float((out - ref).norm() / ref.norm())
-                r["speedup_vs_fp32"] = round(row["fp32"]["latency_s_min"] / best, 2)
-            row[prec] = r
+            prep["setup"][prec] = round(time.perf_counter() - t0, 2)
+            prep["runs"][prec] = run
+    return prep
+
+
+def time_once(run, device: str) -> float:
+    with torch.inference_mode():
+        t = time.perf_counter()
+        run()
+        _sync(device)
+        return time.perf_counter() - t
+
+
+def summarise(prep: dict, times: dict[str, list[float]], mm: dict[str, float]) -> dict:
+    """The JSON row of one variant: latency per precision, achieved FLOP/s vs matmul, bf16 error and speed-up."""
+    info = prep["info"]
+    flops = info["flops_total"]
+    row = {"params": info["params"], "flops": flops, "flops_counted": info["flops_counted"]}
+    ref = prep["outs"][next(iter(prep["outs"]))]
+    for prec, ts in times.items():
+        best, med = min(ts), sorted(ts)[len(ts) // 2]
+        r = {"latency_s_min": round(best, 5), "latency_s_median": round(med, 5), "warmup_s": prep["setup"][prec],
+             "achieved_flops": round(flops / best), "fraction_of_matmul": round(flops / best / mm[prec], 3)}
+        if "fp32" in row:
+            out = prep["outs"][prec]
+            r["rel_err_vs_fp32"] = float((out - ref).norm() / ref.norm())
+            r["speedup_vs_fp32"] = round(row["fp32"]["latency_s_min"] / best, 2)
+        row[prec] = r
     return row
+
+
+def bench_variants(variants, size, precisions, reps, device, channels_last, compile_, graphs) -> tuple[dict, dict]:
+    """Every (variant, precision) and the matmul rates, timed in turns rep by rep: this VM's speed drifts by
+    10-40 % over minutes, so timing one variant after the other compared different machines."""
+    preps = {v: prepare(v, size, precisions, device, channels_last, compile_, graphs) for v in variants}
+    times = {v: {p: [] for p in precisions} for v in variants}
+    mm_best = {p: 0.0 for p in precisions}
+    for _ in range(reps):
+        for p in precisions:
+            mm_best[p] = max(mm_best[p], matmul_flops(DTYPES[p], device, reps=2))
+        for v in variants:
+            for p in precisions:
+                times[v][p].append(time_once(preps[v]["runs"][p], device))
+    return {v: summarise(preps[v], times[v], mm_best) for v in variants}, mm_best
 
 
 def compare_impl(variant, size, reps, channels_last) -> dict:
@@ -150,7 +176,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--variants", default="full,dense-3dcorr,dense,baseline,tiny")
     ap.add_argument("--size", default="384x1280")
-    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0 = leave torch's default)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--no-channels-last", action="store_true")
@@ -163,24 +189,23 @@ def main() -> None:
         torch.set_num_threads(args.threads)
     h, w = (int(v) for v in args.size.split("x"))
     precisions = ["fp32", "bf16"] + (["fp16"] if args.device.startswith("cuda") else [])
-    mm = {p: matmul_flops(DTYPES[p], args.device) for p in precisions}
     variants = args.variants.split(",")
-    res = {}
     load0 = os.getloadavg()
     impl_cmp = {}
     if args.compare_impl:
         for v in variants:
             impl_cmp[v] = compare_impl(v, (h, w), args.reps, not args.no_channels_last)
             print(f"{v} before/after: {json.dumps(impl_cmp[v])}", file=sys.stderr, flush=True)
+    res, mm = bench_variants(variants, (h, w), precisions, args.reps, args.device, not args.no_channels_last,
+                             args.compile, args.cuda_graphs)
     for v in variants:
-        res[v] = bench_variant(v, (h, w), precisions, args.reps, args.device, not args.no_channels_last,
-                               args.compile, args.cuda_graphs, mm)
         print(f"{v}: {json.dumps(res[v])}", file=sys.stderr, flush=True)
     layouts = None
     if args.compare_layouts:
+        other, _ = bench_variants(variants[:1], (h, w), precisions, args.reps, args.device, args.no_channels_last,
+                                  args.compile, args.cuda_graphs)
         layouts = {"variant": variants[0], "channels_last": not args.no_channels_last,
-                   "other_layout": bench_variant(variants[0], (h, w), precisions, args.reps, args.device,
-                                                 args.no_channels_last, args.compile, args.cuda_graphs, mm)}
+                   "other_layout": other[variants[0]]}
     print(json.dumps({"benchmark": "student", "size": [h, w], "batch": 1, "device": args.device,
                       "channels_last": not args.no_channels_last, "compile": args.compile,
                       "cuda_graphs": args.cuda_graphs, "matmul_flops": {k: round(v) for k, v in mm.items()},
