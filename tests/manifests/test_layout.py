@@ -23,7 +23,9 @@ def test_predictors_are_exact_inverses_with_wraparound(mode):
     rng = np.random.default_rng(7)
     cases = [rng.integers(0, 65536, (2, 31, 45), dtype=np.uint16),  # worst case: every residual wraps
              np.array([[0, 65535, 0], [65535, 0, 65535]], np.uint16), np.full((1, 9), 65535, np.uint16),
-             np.zeros((6, 1), np.uint16)]
+             np.zeros((6, 1), np.uint16),
+             # row counts around the blocked integration's block sizes (sqrt(H) blocks plus a tail)
+             *(rng.integers(0, 65536, shape, dtype=np.uint16) for shape in ((375, 40, 2), (17, 5), (100, 3), (3, 7)))]
     for a in cases:
         r = predict(a, mode)
         assert r.dtype == np.uint16 and r.shape == a.shape
