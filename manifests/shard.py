@@ -164,7 +164,18 @@ def read_labels(f: h5py.File, index: int, sample_id: str | None = None, componen
     ``components`` (subset of d1, d2, flow; None = all stored) limits what is read and decoded, with their
     masks and, if ``confidence``, their confidences; ``extras`` adds the extras. Nothing else is touched.
     """
+    return _labels_of(f, _group(f, index, sample_id), index, components, confidence, extras)
+
+
+def read_sample(f: h5py.File, index: int, sample_id: str | None = None, components: Sequence[str] | None = None,
+                confidence: bool = True, extras: bool = True) -> tuple[Labels, dict[str, np.ndarray] | None]:
+    """:func:`read_labels` and :func:`read_images` of one sample through one group lookup; images None where the
+    shard holds none (a training loader reads both for every sample)."""
     g = _group(f, index, sample_id)
+    return _labels_of(f, g, index, components, confidence, extras), (_images_of(g) if "img_l1" in g else None)
+
+
+def _labels_of(f: h5py.File, g: h5py.Group, index: int, components, confidence: bool, extras: bool) -> Labels:
     where = f"sample {index} ({g.attrs.get('sample_id')})"
     try:
         metas = json.loads(g.attrs["arrays"])
@@ -195,7 +206,19 @@ def read_images(f: h5py.File, index: int, sample_id: str | None = None) -> dict[
     g = _group(f, index, sample_id)
     if "img_l1" not in g:
         raise KeyError(f"{f.filename}: shard holds no images (generate without --store-images)")
-    return {k: g[f"img_{k}"][()] for k in IMAGE_KEYS}
+    return _images_of(g)
+
+
+def _images_of(g: h5py.Group) -> dict[str, np.ndarray]:
+    out = {}
+    for k in IMAGE_KEYS:  # the low-level read of _read_dataset: ~0.3 ms less per image than g[name][()]
+        dsid = h5py.h5d.open(g.id, f"img_{k}".encode())
+        out[k] = np.empty(dsid.shape, dtype=dsid.dtype)
+        try:
+            dsid.read(h5py.h5s.ALL, h5py.h5s.ALL, out[k])
+        except OSError as e:  # fletcher32 mismatch or a damaged chunk
+            raise DataError(g.file.filename, f"sample {g.attrs.get('sample_id')}: image {k} is corrupt: {e}") from e
+    return out
 
 
 def verify_shard(path: str | Path) -> tuple[list[str], list[str]]:

@@ -18,7 +18,7 @@ import pyarrow.compute as pc
 from manifests.errors import DataError
 from manifests.labels import Labels
 from manifests.manifest import Manifest, inside
-from manifests.shard import open_shard, read_images, read_labels
+from manifests.shard import open_shard, read_images, read_labels, read_sample
 
 
 class LabelStore:
@@ -37,11 +37,12 @@ class LabelStore:
         self._index = {sid: i for i, sid in enumerate(ids)}
         self._files: dict[str, object] = {}
         self._pid = os.getpid()
+        self._where: dict[str, tuple] | None = None  # sample_id -> (status, shard, shard_index, error), lazily
 
-    # -- pickling: the path and tables travel, the open files do not
+    # -- pickling: the path and tables travel, the open files (and the lookup dict) do not
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        state["_files"] = {}
+        state["_files"], state["_where"] = {}, None
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -89,10 +90,17 @@ class LabelStore:
         return f
 
     def _locate(self, sample_id: str) -> tuple[object, int]:
-        row = self.row(sample_id)
-        if row["status"] != "ok" or not row["shard"]:
-            raise KeyError(f"{sample_id} has no labels (status {row['status']}: {row['error']})")
-        return self._file(row["shard"]), int(row["shard_index"])
+        # A dict of the four columns this needs, built once per process: a full row() is ~0.35 ms of pyarrow
+        # per call, and a training loader locates every sample twice (labels, images).
+        if self._where is None:
+            cols = [self._samples.column(c).to_pylist() for c in ("status", "shard", "shard_index", "error")]
+            self._where = dict(zip(self._samples.column("sample_id").to_pylist(), zip(*cols, strict=True), strict=True))
+        if sample_id not in self._where:
+            raise KeyError(f"{sample_id} is not in {self.root}")
+        status, shard, index, error = self._where[sample_id]
+        if status != "ok" or not shard:
+            raise KeyError(f"{sample_id} has no labels (status {status}: {error})")
+        return self._file(shard), int(index)
 
     def read(self, sample_id: str, components: Sequence[str] | None = None, confidence: bool = True,
              extras: bool = True) -> Labels:
@@ -103,6 +111,12 @@ class LabelStore:
         """
         f, k = self._locate(sample_id)
         return read_labels(f, k, sample_id, components, confidence, extras)  # type: ignore[arg-type]
+
+    def read_sample(self, sample_id: str, components: Sequence[str] | None = None, confidence: bool = True,
+                    extras: bool = True) -> tuple[Labels, dict[str, np.ndarray] | None]:
+        """:meth:`read` and :meth:`read_images` in one lookup; the images are None where none are stored."""
+        f, k = self._locate(sample_id)
+        return read_sample(f, k, sample_id, components, confidence, extras)  # type: ignore[arg-type]
 
     def read_images(self, sample_id: str) -> dict[str, np.ndarray]:
         """l1/r1/l2/r2 H×W×3 uint8 RGB if stored (generate --store-images), else KeyError."""

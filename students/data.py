@@ -61,15 +61,16 @@ class StoreSource:
         store = self.stores[item.store]
         masked = bool(self.valid_with) and item.store == "proxy"
         # only what the loss needs: values and masks (+ the extras that mask them); no confidences
-        labels = store.read(item.sample_id, confidence=False, extras=masked)
+        if self.images == "kitti":
+            labels, imgs = store.read(item.sample_id, confidence=False, extras=masked), None
+        else:  # labels and stored images through one lookup
+            labels, imgs = store.read_sample(item.sample_id, confidence=False, extras=masked)
+            if imgs is None and self.images == "shard":
+                raise KeyError(f"{item.sample_id}: its shard holds no images (generate without --store-images)")
         if masked:
             labels = and_extras(labels, self.valid_with, item.sample_id)
-        if self.images != "kitti":
-            try:
-                return store.read_images(item.sample_id), labels
-            except KeyError:
-                if self.images == "shard":
-                    raise
+        if imgs is not None:
+            return imgs, labels
         row = store.row(item.sample_id)
         base = Path(self.root) if self.root is not None else Path(row.get("kitti_root") or ".")
         imgs = {}

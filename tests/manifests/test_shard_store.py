@@ -14,7 +14,7 @@ from manifests.errors import DataError
 from manifests.labels import Labels
 from manifests.lock import LabelsLock, LockedError
 from manifests.manifest import Manifest, inside
-from manifests.shard import ShardEntry, open_shard, read_images, read_labels, verify_shard, write_shard
+from manifests.shard import ShardEntry, open_shard, read_images, read_labels, read_sample, verify_shard, write_shard
 
 
 def _labels(seed: int, h: int = 24, w: int = 40) -> Labels:
@@ -61,8 +61,18 @@ def test_shard_round_trip_within_precision(tmp_path):
             assert back.extras["noc_d1"].dtype == np.bool_
             assert np.array_equal(back.extras["noc_d1"], lab.extras["noc_d1"])
         assert read_images(f, 2)["l2"][0, 0, 0] == 2
+        both, ims = read_sample(f, 1, "id1", components=("d1", "flow"), confidence=False)
+        alone = read_labels(f, 1, "id1", components=("d1", "flow"), confidence=False)
+        assert both.components() == alone.components() == ("d1", "flow") and not both.confidence
+        assert np.array_equal(both.d1, alone.d1) and np.array_equal(both.flow, alone.flow)
+        assert ims.keys() == imgs.keys() and all(np.array_equal(ims[k], imgs[k]) for k in imgs)
         with pytest.raises(DataError, match="manifest says"):
             read_labels(f, 0, "other")
+    write_shard(tmp_path / "b.h5", [ShardEntry("x", labs[0])])
+    with open_shard(tmp_path / "b.h5") as f:
+        assert read_sample(f, 0, "x")[1] is None  # no stored images: None, not an error
+        with pytest.raises(KeyError, match="holds no images"):
+            read_images(f, 0)
 
 
 def test_flipped_byte_is_caught_by_fletcher32(tmp_path):
@@ -79,6 +89,24 @@ def test_flipped_byte_is_caught_by_fletcher32(tmp_path):
     assert ids == ["x"] and problems and "sample 0" in problems[0]
     with open_shard(p) as f, pytest.raises(DataError, match="corrupt"):
         read_labels(f, 0)
+
+
+def test_flipped_byte_in_a_stored_image_is_a_data_error(tmp_path):
+    p = tmp_path / "a.h5"
+    imgs = {k: np.full((24, 40, 3), 7, np.uint8) for k in ("l1", "r1", "l2", "r2")}
+    write_shard(p, [ShardEntry("x", _labels(0), imgs)])
+    with h5py.File(p, "r") as f:
+        off = f["s/0/img_r2"].id.get_chunk_info(0).byte_offset + 100
+    with open(p, "r+b") as fh:
+        fh.seek(off)
+        b = fh.read(1)
+        fh.seek(off)
+        fh.write(bytes([b[0] ^ 0xFF]))
+    with open_shard(p) as f:
+        with pytest.raises(DataError, match="image r2 is corrupt"):
+            read_images(f, 0)
+        with pytest.raises(DataError, match="image r2 is corrupt"):
+            read_sample(f, 0)
 
 
 def test_manifest_rejects_paths_outside_and_other_versions(tmp_path):

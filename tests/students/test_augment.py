@@ -156,7 +156,7 @@ def test_fast_augment_is_deterministic_and_keeps_the_colour_distribution():
 
 
 class _FakeStore:
-    """read / read_images / row like manifests.store.LabelStore; images only for the ids in ``stored``."""
+    """read / read_images / read_sample / row like manifests.store.LabelStore; images only for the ids in ``stored``."""
 
     def __init__(self, tmp_path, stored):
         from manifests.kitti_png import write_image
@@ -179,6 +179,10 @@ class _FakeStore:
         if sid not in self.stored:
             raise KeyError(f"{sid}: shard holds no images")
         return {k: v.copy() for k, v in self.imgs.items()}
+
+    def read_sample(self, sid, components=None, confidence=True, extras=True):
+        imgs = {k: v.copy() for k, v in self.imgs.items()} if sid in self.stored else None
+        return self.read(sid, components, confidence, extras), imgs
 
     def row(self, sid):
         return {k: f"{k}.png" for k in ("l1", "r1", "l2", "r2")}
