@@ -75,16 +75,21 @@ def test_shard_round_trip_within_precision(tmp_path):
             read_images(f, 0)
 
 
-def test_flipped_byte_is_caught_by_fletcher32(tmp_path):
-    p = tmp_path / "a.h5"
-    write_shard(p, [ShardEntry("x", _labels(0))])
-    with h5py.File(p, "r") as f:
-        off = f["s/0/d1"].id.get_chunk_info(0).byte_offset + 10
-    with open(p, "r+b") as fh:
+def _flip_byte(path, dataset: str, offset: int) -> None:
+    """Invert one byte ``offset`` bytes into the stored chunk of ``dataset`` (a bit rot the checksums must catch)."""
+    with h5py.File(path, "r") as f:
+        off = f[dataset].id.get_chunk_info(0).byte_offset + offset
+    with open(path, "r+b") as fh:
         fh.seek(off)
         b = fh.read(1)
         fh.seek(off)
         fh.write(bytes([b[0] ^ 0xFF]))
+
+
+def test_flipped_byte_is_caught_by_fletcher32(tmp_path):
+    p = tmp_path / "a.h5"
+    write_shard(p, [ShardEntry("x", _labels(0))])
+    _flip_byte(p, "s/0/d1", 10)
     ids, problems = verify_shard(p)
     assert ids == ["x"] and problems and "sample 0" in problems[0]
     with open_shard(p) as f, pytest.raises(DataError, match="corrupt"):
@@ -95,13 +100,7 @@ def test_flipped_byte_in_a_stored_image_is_a_data_error(tmp_path):
     p = tmp_path / "a.h5"
     imgs = {k: np.full((24, 40, 3), 7, np.uint8) for k in ("l1", "r1", "l2", "r2")}
     write_shard(p, [ShardEntry("x", _labels(0), imgs)])
-    with h5py.File(p, "r") as f:
-        off = f["s/0/img_r2"].id.get_chunk_info(0).byte_offset + 100
-    with open(p, "r+b") as fh:
-        fh.seek(off)
-        b = fh.read(1)
-        fh.seek(off)
-        fh.write(bytes([b[0] ^ 0xFF]))
+    _flip_byte(p, "s/0/img_r2", 100)
     with open_shard(p) as f:
         with pytest.raises(DataError, match="image r2 is corrupt"):
             read_images(f, 0)
