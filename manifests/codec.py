@@ -135,6 +135,7 @@ def _integrate_rows_(z: np.ndarray) -> np.ndarray:
     h = z.shape[0]
     b = max(1, math.isqrt(h))
     nb = h // b
+    start = 1
     if nb > 1:
         blocks = z[: nb * b].reshape(nb, b, *z.shape[1:])
         for i in range(1, b):
@@ -142,9 +143,7 @@ def _integrate_rows_(z: np.ndarray) -> np.ndarray:
         for k in range(1, nb):
             np.add(blocks[k], blocks[k - 1, -1], out=blocks[k])
         start = nb * b
-    else:
-        start = 1
-    for i in range(max(start, 1), h):
+    for i in range(start, h):
         np.add(z[i], z[i - 1], out=z[i])
     return z
 

@@ -77,10 +77,10 @@ def _client(cfg: GenerateConfig) -> Iterator[object]:
         yield client
 
 
-# dask defaults that cost the teacher CPU on a worker that is busy with one long task (measured: the opencv
-# teacher at 1242x375 ran 20-30 % slower in a default LocalCluster worker than in a bare process, and at parity
-# with these): the statistical profiler samples every thread's stack each 10 ms under the GIL, the event-loop
-# tick runs each 20 ms, the memory and system monitors each 100/500 ms, the GIL monitor each 1 ms.
+# dask defaults that cost the teacher CPU on a worker that is busy with one long task: the statistical profiler
+# samples every thread's stack each 10 ms under the GIL, the event-loop tick runs each 20 ms, the memory and
+# system monitors each 100/500 ms, the GIL monitor each 1 ms. benchmarks/bench_dask_worker.py times the opencv
+# teacher in a bare process and in a worker with dask's defaults and with these (docs/generation.md).
 QUIET_WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",

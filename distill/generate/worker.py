@@ -126,15 +126,15 @@ def _label_batch(teacher, batch: list[tuple[SampleTask, dict]]) -> list[Labels |
 
 
 class _ImageCache:
-    """Decoded input images of the last ``size`` paths.
+    """Decoded input images of the last sample read.
 
     Consecutive multiview samples share a frame pair (sample t reads frames t and t+1, sample t+1 reads
     t+1 and t+2), so keeping the last sample's four images halves the PNG decoding (~15 ms per 1242×375
     image). Used from the one prefetch thread only; the arrays are shared between samples and never written.
     """
 
-    def __init__(self, size: int = len(IMAGE_KEYS)) -> None:
-        self.size, self.images = size, {}
+    def __init__(self) -> None:
+        self.images: dict[str, np.ndarray] = {}  # path -> image
 
     def read(self, s: SampleTask) -> dict[str, np.ndarray]:
         out = {k: self.images.get(getattr(s, k)) for k in IMAGE_KEYS}

@@ -28,6 +28,8 @@ import torch.nn.functional as F
 IMPLS = ("naive", "shift", "unfold", "band", "compiled")
 DEFAULT_IMPL = "band"  # every layer on channels_last inputs; 2D and 3D on NCHW
 DEFAULT_IMPL_1D = "shift"  # the 1D layer on NCHW inputs
+BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
+BAND_TILE_2D = 8  # 2D tiles of 8×8 pixels against (8+2ry)×(8+2rx) windows
 _COMPILED: dict[tuple[int, int], object] = {}
 
 
@@ -37,8 +39,6 @@ def default_impl(ry: int, channels_last: bool = False) -> str:
     permute copy and the full model ran faster with it (benchmarks/bench_corr_in_model.py: fp32 forward at
     1280×384, 2.65 s with band against 3.14 s with shift for the 1D layers)."""
     return DEFAULT_IMPL_1D if ry == 0 and not channels_last else DEFAULT_IMPL
-BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
-BAND_TILE_2D = 8  # 2D tiles of 8×8 pixels against (8+2ry)×(8+2rx) windows
 
 
 def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | None = None) -> torch.Tensor:
