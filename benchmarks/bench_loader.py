@@ -7,8 +7,10 @@ Labels: ``distill generate --split training --teacher gt`` of ROOT (default: the
 ../shared/kitti_samples/A, 1242×375), once plain and once with ``--store-images``, into DIR/plain and DIR/images
 (a temp folder unless --labels; an existing DIR is reused). Each source then runs the ablation augmentation
 (reflect-pad 1280×384, crop 896×320, colour, zoom) through students.data.TrainDataset + StepSampler + DataLoader
-(students.data.loader_kwargs when it exists) and delivers float32 [0, 1] images in the main process, as the
-trainer does (students.data.images_to_float when the dataset ships uint8); the first 3 batches are warm-up.
+(students.data.batches, the trainer's loader, when it exists) and delivers float32 [0, 1] images in the main
+process, as the trainer does (students.data.images_to_float when the dataset ships uint8), in a process that
+keeps freed memory as ``distill train`` does; the first 3 batches are warm-up. ``--images shard`` times one
+source only (A/B runs of two checkouts on the same labels).
 Also times one sample in-process (no workers). Sources alternate ``--repeats`` times; the load average is
 recorded around every run (the machine is shared). Prints one JSON object.
 """
@@ -63,12 +65,15 @@ def measure(labels: Path, root: Path, images: str, workers: int, batches: int, b
 
     ds = _dataset(labels, root, images)
     sampler = data.StepSampler(len(ds), batch, WARMUP + batches, seed=0)
-    if hasattr(data, "loader_kwargs"):
-        kw = data.loader_kwargs(workers)
-    else:
-        kw = {"num_workers": workers, "prefetch_factor": 4 if workers else None}
     load0 = os.getloadavg()[0]
-    it = iter(DataLoader(ds, batch_sampler=sampler, **kw))
+    if hasattr(data, "batches"):  # the trainer's loader (pooled batch slots)
+        it = iter(data.batches(ds, sampler, workers))
+    else:
+        if hasattr(data, "loader_kwargs"):
+            kw = data.loader_kwargs(workers)
+        else:
+            kw = {"num_workers": workers, "prefetch_factor": 4 if workers else None}
+        it = iter(DataLoader(ds, batch_sampler=sampler, **kw))
     for _ in range(WARMUP):
         b = _to_float(next(it))
     t0 = time.perf_counter()
@@ -109,19 +114,26 @@ def main() -> None:
     ap.add_argument("--batches", type=int, default=30)
     ap.add_argument("--batch", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--images", default="kitti,shard", help="sources to time, comma-separated")
     args = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # workers are processes; no thread oversubscription inside them
+    try:  # as distill.train_run does for a training process
+        from manifests.memory import keep_freed_memory
+
+        keep_freed_memory()
+    except ImportError:  # an older checkout (A/B runs)
+        pass
     with tempfile.TemporaryDirectory() as tmp:
         base = args.labels or Path(tmp)
         plain, with_images = base / "plain", base / "images"
         _generate(args.root, plain, False)
         _generate(args.root, with_images, True)
-        runs = []
-        for _ in range(args.repeats):
-            runs += [measure(plain, args.root, "kitti", args.workers, args.batches, args.batch),
-                     measure(with_images, args.root, "shard", args.workers, args.batches, args.batch)]
-        single = [in_process(plain, args.root, "kitti"), in_process(with_images, args.root, "shard")]
-    best = {s: max(r["samples_per_s"] for r in runs if r["images"] == s) for s in ("kitti", "shard")}
+        sources = [s for s in ("kitti", "shard") if s in args.images.split(",")]
+        labels = {"kitti": plain, "shard": with_images}
+        runs = [measure(labels[s], args.root, s, args.workers, args.batches, args.batch)
+                for _ in range(args.repeats) for s in sources]
+        single = [in_process(labels[s], args.root, s) for s in sources]
+    best = {s: max(r["samples_per_s"] for r in runs if r["images"] == s) for s in sources}
     print(json.dumps({"benchmark": "loader", "crop": [896, 320], "pad_to": [1280, 384], "workers": args.workers,
                       "batch": args.batch, "root": str(args.root), "runs": runs, "in_process": single,
                       "best_samples_per_s": best, "faster": max(best, key=best.get), "goal_samples_per_s": 60,

@@ -9,6 +9,7 @@ from pathlib import Path
 import torch
 
 from distill.train import Plan, check_run_dir, write_run_config
+from manifests.memory import keep_freed_memory
 from students.data import StoreSource, TrainDataset
 from students.trainer import Hooks, finished_stages, train
 from students.validate import ValSample, evaluate_model
@@ -105,6 +106,9 @@ def _panels(writer, step: int, batch: dict, preds: list) -> None:
 def run(plan: Plan, log=None) -> dict:
     """Train the plan; ``log(str)`` receives progress lines (stderr in the CLI). Returns the trainer's result."""
     log = log or (lambda s: print(s, file=sys.stderr))
+    # a training process allocates the same batch and activation tensors every step: keep their pages mapped
+    # (on CPU the batch's float images alone are ~3,400 page faults per sample otherwise; benchmarks/bench_loader)
+    keep_freed_memory()
     device, rank = _init_distributed(plan.request.device)
     out = Path(plan.request.out)
     if rank == 0:

@@ -224,7 +224,7 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
             img = cv2.LUT(img, lut)
         if zw is not None:
             img = cv2.resize(img, (cw, ch), interpolation=cv2.INTER_AREA)
-        np.copyto(dst[k], img.transpose(2, 0, 1))
+        _split_into(img, dst[k])
     masks = [_take(m, *win) for m in (m_d1, m_d2, m_flow)]
     u, v = cv2.split(_take(flow, *win))
     planes = ((_take(d1, *win), masks[0]), (_take(d2, *win), masks[1]), (u, masks[2]), (v, masks[2]))
@@ -247,6 +247,15 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
     for c, m in zip(("d1", "d2", "flow"), valid, strict=True):
         dst[f"valid_{c}"][0] = m
     return dst
+
+
+def _split_into(img: np.ndarray, out: np.ndarray) -> None:
+    """H×W×3 → the 3×H×W ``out``: cv2.split writes the planes in place, ~3x faster than a transposed copy."""
+    planes = list(out)
+    got = cv2.split(img, planes)
+    for p, g in zip(planes, got, strict=True):
+        if g.ctypes.data != p.ctypes.data:  # cv2 allocated instead (e.g. a non-contiguous plane): copy
+            np.copyto(p, g)
 
 
 def empty_sample(crop: tuple[int, int]) -> dict[str, np.ndarray]:

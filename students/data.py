@@ -9,20 +9,22 @@ and ranks of a DistributedDataParallel run see disjoint slices of the same globa
 
 from __future__ import annotations
 
-import math
+import copy
 from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset, Sampler, default_collate, get_worker_info
+from torch.utils.data import DataLoader, Dataset, Sampler, default_collate
 
 from manifests.errors import DataError
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image
 from manifests.labels import Labels
 from manifests.memory import keep_freed_memory
 from students.augment import IMAGES, augment_sample, empty_sample
+from students.batch_pool import new_batch, new_flags, pooled
 from students.stages import Augment
 
 
@@ -134,6 +136,7 @@ class TrainDataset(Dataset):
 
     def __init__(self, source, augment_cfg: Augment, seed: int = 0, salt: int = 0, train: bool = True) -> None:
         self.source, self.cfg, self.seed, self.salt, self.train = source, augment_cfg, int(seed), int(salt), train
+        self.pool: torch.Tensor | None = None  # shared batch-slot flags (students.batch_pool); set by batches()
 
     def __len__(self) -> int:
         return len(self.source)
@@ -145,12 +148,14 @@ class TrainDataset(Dataset):
         """A whole batch (what a DataLoader fetches with auto-collation; :func:`collate` passes it through).
 
         Each sample is augmented straight into its slot of the batch tensors, which a DataLoader worker
-        allocates in shared memory: no per-sample arrays and no collate copy (measured: docs/training.md).
+        allocates in shared memory (reused across batches when :attr:`pool` is set, see :func:`batches`): no
+        per-sample arrays and no collate copy (measured: docs/training.md).
         Values are exactly those of stacking :meth:`__getitem__` over ``keys`` (a test).
         """
         slot = empty_sample(self.cfg.crop)
-        batch = {k: _batch_empty((len(keys), *v.shape), v.dtype) for k, v in slot.items()}
-        arrays = {k: t.numpy() for k, t in batch.items()}
+        layout = [(k, (len(keys), *v.shape), torch.from_numpy(v[:0]).dtype) for k, v in slot.items()]
+        batch = new_batch(layout, self.pool)
+        arrays = {k: batch[k].numpy() for k in slot}
         for i, key in enumerate(keys):
             self._sample(key, {k: a[i] for k, a in arrays.items()})
         return batch
@@ -166,17 +171,6 @@ class TrainDataset(Dataset):
         return augment_sample(imgs, d1, d2, fl, m1, m2, mf, self.cfg, rng, out)  # C×H×W arrays of the crop
 
 
-def _batch_empty(shape: tuple[int, ...], dtype: np.dtype) -> torch.Tensor:
-    """An uninitialised tensor; in a DataLoader worker allocated in shared memory, as default_collate does
-    (a worker's batch travels to the main process as a shared-memory handle, not a copy)."""
-    tdtype = torch.from_numpy(np.empty(0, dtype)).dtype
-    if get_worker_info() is None:
-        return torch.empty(shape, dtype=tdtype)
-    elem = torch.empty(0, dtype=tdtype)
-    storage = elem._typed_storage()._new_shared(math.prod(shape), device=elem.device)
-    return elem.new(storage).resize_(*shape)
-
-
 def collate(batch):
     """DataLoader collate_fn: a batch that :meth:`TrainDataset.__getitems__` built as it is, else default_collate."""
     return batch if isinstance(batch, dict) else default_collate(batch)
@@ -190,7 +184,7 @@ def images_to_float(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     out = dict(batch)
     for k in IMAGES:
         if k in out and out[k].dtype == torch.uint8:
-            out[k] = out[k].float().mul_(1 / 255)
+            out[k] = torch.mul(out[k], 1 / 255)  # one pass to float32 (.float().mul_() makes two)
     return out
 
 
@@ -204,16 +198,52 @@ def worker_init(_worker_id: int) -> None:
     keep_freed_memory()
 
 
+PREFETCH = 4  # batches in flight per DataLoader worker
+
+
 def loader_kwargs(workers: int, pin_memory: bool = False) -> dict:
     """The DataLoader settings of every training loader (measured: docs/training.md, benchmarks/bench_loader.py).
 
     prefetch 4 batches per worker; one math thread per worker; no persistent workers: a training loader is
     iterated exactly once (the sampler spans the whole stage), so persisting would only keep processes alive.
+    :func:`batches` is the loader built from them; a DataLoader built directly must start its workers
+    (``iter``) inside :func:`cv2_pool_off`.
     """
     if workers <= 0:
         return {"num_workers": 0, "pin_memory": pin_memory, "collate_fn": collate}
-    return {"num_workers": workers, "pin_memory": pin_memory, "prefetch_factor": 4, "persistent_workers": False,
+    return {"num_workers": workers, "pin_memory": pin_memory, "prefetch_factor": PREFETCH, "persistent_workers": False,
             "worker_init_fn": worker_init, "collate_fn": collate}
+
+
+def batches(ds: TrainDataset, sampler: Sampler, workers: int, pin_memory: bool = False) -> Iterator[dict]:
+    """The batches of ``sampler`` from a DataLoader with :func:`loader_kwargs`, the workers reusing shared-memory
+    batch slots (students.batch_pool: prefetch + 3 per worker, each rewritten only once this process has
+    dropped every tensor of its last batch). Iterate it like the DataLoader."""
+    pooled_ds = copy.copy(ds)  # the caller's dataset is left as it is
+    pooled_ds.pool = new_flags(workers, PREFETCH + 3)
+    loader = DataLoader(pooled_ds, batch_sampler=sampler, **loader_kwargs(workers, pin_memory))
+    with cv2_pool_off():
+        it = iter(loader)  # forks the workers
+    yield from pooled(it, pooled_ds.pool)
+
+
+@contextmanager
+def cv2_pool_off() -> Iterator[None]:
+    """OpenCV's thread pool off in this process for the duration (forking DataLoader workers inside it).
+
+    The pool does not survive fork: a forked worker that touches it (worker_init's cv2.setNumThreads, or any
+    parallel cv2 call) waits forever on its parent's threads (in pthread_cond_destroy; reproduced by
+    tests/students/test_data.py). A process that has run e.g. an in-process validation pass has a live pool,
+    so the workers are forked while it is off, and this process gets its threads back afterwards.
+    """
+    import cv2
+
+    n = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(n)
 
 
 def permutation(n: int, seed: int, salt: int, epoch: int) -> np.ndarray:

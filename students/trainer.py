@@ -9,17 +9,16 @@ Each stage starts a fresh Adam (the official second stage is a new run restoring
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 import torch.distributed as dist
-from torch.utils.data import DataLoader
 
 from manifests.atomic import atomic_path
 from manifests.faults import fault_point
-from students.data import StepSampler, TrainDataset, images_to_float, loader_kwargs
+from students.data import StepSampler, TrainDataset, batches, images_to_float
 from students.losses import LossConfig, masks4, targets, total_loss
 from students.schedules import lr_at
 from students.stages import Stage
@@ -82,10 +81,10 @@ def _to(batch: dict, device) -> dict:
     return images_to_float({k: v.to(device, non_blocking=True) for k, v in batch.items()})  # uint8 images -> [0, 1]
 
 
-def _loader(ds: TrainDataset, stage: Stage, seed: int, salt: int, start: int, workers: int) -> DataLoader:
+def _loader(ds: TrainDataset, stage: Stage, seed: int, salt: int, start: int, workers: int) -> Iterator[dict]:
     rank, world = rank_world()
     sampler = StepSampler(len(ds), stage.batch, stage.steps, seed, salt, start, rank, world)
-    return DataLoader(ds, batch_sampler=sampler, **loader_kwargs(workers, pin_memory=torch.cuda.is_available()))
+    return batches(ds, sampler, workers, pin_memory=torch.cuda.is_available())
 
 
 def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[[int, Stage], TrainDataset],
