@@ -17,6 +17,24 @@ import torch.nn.functional as F
 from torch import nn
 
 
+def _cl(x: torch.Tensor) -> bool:
+    return x.dim() == 4 and x.is_contiguous(memory_format=torch.channels_last)
+
+
+def _act(acc: torch.Tensor, like_cl: bool) -> torch.Tensor:
+    """LeakyReLU(0.1) of a consumer's summed output, channels_last when the estimator runs in it.
+
+    In channels_last a consumer's channel block of the accumulator is strided, and an elementwise op on it
+    returns NCHW (the next conv then runs on NCHW, 1.2-1.5x slower) or, written into a channels_last ``out``,
+    takes a slow strided path. On the block viewed as N×H×W×k the op sees rows of k contiguous channels and
+    returns a dense N×H×W×k, i.e. channels_last once permuted back: 0.97 ms against 3.3 ms for a 128-channel
+    block at 96×320 (dev VM). Differentiable, so training takes the same path.
+    """
+    if not like_cl:
+        return F.leaky_relu(acc, 0.1)
+    return F.leaky_relu(acc.permute(0, 2, 3, 1), 0.1).permute(0, 3, 1, 2)
+
+
 def _conv(layer: nn.Module) -> nn.Conv2d:
     return layer[0] if isinstance(layer, nn.Sequential) else layer
 
@@ -39,12 +57,12 @@ def _stacked(est: nn.Module, key, rs, build, like: torch.Tensor):
     params = [p for c, _, _ in rs for p in (c.conv.weight, c.conv.bias)]
     # under CPU autocast the cast copy is cached too (autocast would re-cast the stacked weights on every call)
     cast = torch.get_autocast_dtype("cpu") if like.device.type == "cpu" and torch.is_autocast_enabled("cpu") else None
-    stamp = tuple((p.data_ptr(), p._version) for p in params) + (like.device, like.is_contiguous(), cast)
+    stamp = tuple((p.data_ptr(), p._version) for p in params) + (like.device, _cl(like), cast)
     cache = est.__dict__.setdefault("_fused_cache", {})
     hit = cache.get(key)
     if hit is None or hit[0] != stamp:
         w, b = build()
-        fmt = torch.contiguous_format if like.is_contiguous() else torch.channels_last
+        fmt = torch.channels_last if _cl(like) else torch.contiguous_format
         if cast is not None:
             w, b = w.to(cast), b.to(cast)
         hit = (stamp, (w.contiguous(memory_format=fmt), b.contiguous()))
@@ -111,6 +129,7 @@ def fused_estimator(est: nn.Module, x0: torch.Tensor, names: tuple[str, ...], ex
         for s, off, w in c.parts:
             readers.setdefault(s, []).append((c, off, w))
 
+    cl = _cl(x0) and not x0.is_contiguous()  # the model's layout (a 1×C×1×1 map is both)
     values = {"x0": x0}
     glob = list(consumers.values())
     offsets, o = {}, 0
@@ -129,7 +148,7 @@ def fused_estimator(est: nn.Module, x0: torch.Tensor, names: tuple[str, ...], ex
             c = consumers[s]
             if block:
                 c.acc = acc[:, offsets[id(c)] : offsets[id(c)] + c.conv.out_channels]
-            values[s] = F.leaky_relu(c.acc, 0.1)
+            values[s] = _act(c.acc, cl)
         rs = readers.get(s, [])
         if not rs:
             continue

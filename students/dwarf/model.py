@@ -73,7 +73,9 @@ class DWARF(nn.Module):
         b, _, h, w = l1.shape
         if h % 64 or w % 64:
             raise ValueError(f"DWARF needs H and W divisible by 64, got {h}×{w} (use predict(), which pads)")
-        feats = self.encoder(torch.cat((l1, r1, l2, r2), 0))  # one pass, shared weights
+        # one pass, shared weights; channels_last throughout: oneDNN's 3x3 convs run 1.2-1.5x faster on it than
+        # on NCHW (docs/student.md), and the band correlation needs no permute copy
+        feats = self.encoder(torch.cat((l1, r1, l2, r2), 0).contiguous(memory_format=torch.channels_last))
         pyr = {k: feats[k].split(b, 0) for k in LEVELS}
         outs: list[torch.Tensor] = []
         up = None
@@ -87,7 +89,11 @@ class DWARF(nn.Module):
                 fr1 = warp_horizontal(fr1, m[:, 0:1])
                 fl2 = warp_backward(fl2, m[:, 2:4])
                 fr2 = warp_backward(fr2, m[:, 2:4] + F.pad(m[:, 1:2], (0, 0, 0, 0, 0, 1)))
-                x = torch.cat((self.volume(f1, fr1, fl2, fr2), f1, sf_up, feat_up), 1)
+                # the 4-channel upsampled maps come out of transposed convs on strided slices (NCHW): made
+                # channels_last so that the concatenation (and the whole estimator) stays channels_last
+                cl = torch.channels_last
+                x = torch.cat((self.volume(f1, fr1, fl2, fr2), f1, sf_up.contiguous(memory_format=cl),
+                               feat_up.contiguous(memory_format=cl)), 1)
             refine = k == 2 and self.refiners is not None
             extra = {n: r.first for n, r in self.refiners.items()} if refine else None
             sf, firsts, up = self.estimators[str(k)](x, extra, fused=self.fused)

@@ -22,7 +22,11 @@ def _sample(feat: torch.Tensor, x: torch.Tensor, y: torch.Tensor, padding: str) 
     gx = x * (2.0 / max(w - 1, 1)) - 1.0
     gy = y * (2.0 / max(h - 1, 1)) - 1.0
     grid = torch.stack((gx, gy), -1)
-    return F.grid_sample(feat, grid, mode="bilinear", padding_mode=padding, align_corners=True)
+    out = F.grid_sample(feat, grid, mode="bilinear", padding_mode=padding, align_corners=True)
+    if feat.dim() == 4 and not feat.is_contiguous() and feat.is_contiguous(memory_format=torch.channels_last):
+        # grid_sample returns NCHW; the model runs channels_last (students.dwarf.model), keep it so
+        out = out.contiguous(memory_format=torch.channels_last)
+    return out
 
 
 def warp_horizontal(feat: torch.Tensor, disp: torch.Tensor) -> torch.Tensor:

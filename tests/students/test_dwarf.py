@@ -199,3 +199,26 @@ def test_fused_gradients_and_cache_invalidation():
         b.load_state_dict(a.state_dict())
         torch.testing.assert_close(after, b(*imgs)[0], rtol=1e-10, atol=1e-12)
     assert not torch.allclose(before, after)
+
+
+@pytest.mark.parametrize("variant", ["tiny", "baseline"])
+def test_every_conv_runs_channels_last_on_nchw_inputs(variant, monkeypatch):
+    # oneDNN's 3x3 convs run 1.2-1.5x faster on channels_last (docs/student.md): the model converts its input
+    # once, and warps, upsampled maps and fused activations must not fall back to NCHW on the way
+    import torch.nn.functional as F
+
+    seen = []
+    real = F.conv2d
+
+    def spy(x, *args, **kwargs):
+        seen.append(x.is_contiguous(memory_format=torch.channels_last) and (x.shape[1] == 1 or not x.is_contiguous()))
+        return real(x, *args, **kwargs)
+
+    monkeypatch.setattr(F, "conv2d", spy)
+    torch.manual_seed(0)
+    model = build_student(variant).eval()
+    imgs = [torch.rand(1, 3, 128, 192) for _ in range(4)]
+    with torch.inference_mode():
+        outs = model(*imgs)
+    assert len(seen) > 20 and all(seen)
+    assert all(o.is_contiguous(memory_format=torch.channels_last) for o in outs)
