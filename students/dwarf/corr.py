@@ -9,6 +9,10 @@ Implementations (measured in benchmarks/bench_corr.py, numbers in docs/student.m
 - ``shift``: the same loop inside a custom autograd Function: forward and backward accumulate in place
   into preallocated buffers and keep only the two inputs for backward (no per-displacement graph).
 - ``unfold``: channels-last, per dy a strided window over x and one batched matmul for all 2rx+1 dx.
+- ``grouped``: a depthwise (groups = C) conv of b with one one-hot kernel per displacement makes every shifted
+  copy of b at once (C·K channels), then one broadcast multiply with a and a channel mean. The grouped conv is
+  only a way to materialise the shifts (what ``unfold`` does with views): it moves C·K·H·W values and was the
+  slowest eager variant measured.
 - ``band`` (default): channels-last, the row is cut into tiles of T columns and each tile of a meets the
   T+2rx columns of b it can reach in ONE batched matmul for all dy and tiles (T×C @ C×(T+2rx)); the 2rx+1
   diagonals of each T×(T+2rx) block are the correlation. It does (T+2rx)/(2rx+1) times the needed FLOPs but runs
@@ -25,7 +29,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-IMPLS = ("naive", "shift", "unfold", "band", "compiled")
+IMPLS = ("naive", "shift", "unfold", "grouped", "band", "compiled")
 DEFAULT_IMPL = "band"  # every layer on channels_last inputs; 2D and 3D on NCHW
 DEFAULT_IMPL_1D = "shift"  # the 1D layer on NCHW inputs
 BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
@@ -66,6 +70,8 @@ def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | 
         return _corr_unfold(a, b, rx, ry)
     if impl == "band":
         return _corr_band(a, b, rx, ry)
+    if impl == "grouped":
+        return _corr_grouped(a, b, rx, ry)
     raise ValueError(f"unknown correlation impl {impl!r}; expected one of {IMPLS}")
 
 
@@ -195,6 +201,25 @@ def _corr_unfold(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Te
         outs.append(torch.matmul(al, win).squeeze(-2))  # B×H×W×kx
     out = torch.cat(outs, -1) if len(outs) > 1 else outs[0]
     return out.permute(0, 3, 1, 2).div(c).contiguous()
+
+
+def _shift_bank(c: int, rx: int, ry: int, like: torch.Tensor) -> torch.Tensor:
+    """(C·K)×1×(2ry+1)×(2rx+1) one-hot kernels: with groups=C and padding (ry, rx), output channel c·K + k of the
+    conv is b_c(y + dy, x + dx) for displacement k = (dy+ry)(2rx+1) + dx+rx (conv2d is a cross-correlation)."""
+    kx, ky = 2 * rx + 1, 2 * ry + 1
+    k = kx * ky
+    w = torch.zeros(k, 1, ky, kx, dtype=like.dtype, device=like.device)
+    i = torch.arange(k, device=like.device)
+    w[i, 0, i // kx, i % kx] = 1
+    return w.repeat(c, 1, 1, 1)
+
+
+def _corr_grouped(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Tensor:
+    """Every shifted b from one grouped conv (B×C·K×H×W), then mean_c a·shifted: B×K×H×W."""
+    n, c, h, w = a.shape
+    k = (2 * rx + 1) * (2 * ry + 1)
+    shifted = F.conv2d(b, _shift_bank(c, rx, ry, b), padding=(ry, rx), groups=c).reshape(n, c, k, h, w)
+    return (a.unsqueeze(2) * shifted).mean(1)
 
 
 def _tiles(n: int, tile: int) -> tuple[int, int]:
