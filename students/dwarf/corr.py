@@ -34,6 +34,10 @@ DEFAULT_IMPL = "band"  # every layer on channels_last inputs; 2D and 3D on NCHW
 DEFAULT_IMPL_1D = "shift"  # the 1D layer on NCHW inputs
 BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
 BAND_TILE_2D = 8  # 2D tiles of 8×8 pixels against (8+2ry)×(8+2rx) windows
+# below 16 channels (the 3D layer's 9) the GEMMs are too shallow to pay for the 3.2x wasted FLOPs of 8×8 tiles:
+# 4×4 tiles (1.8x) ran the 9-channel level-2 volume 22.2 vs 25.2 ms fwd+bwd (channels_last, interleaved, dev VM);
+# at 16 channels the two were even, at 32 8×8 won
+BAND_TILE_2D_FEW_CHANNELS, FEW_CHANNELS = 4, 16
 _COMPILED: dict[tuple[int, int], object] = {}
 
 
@@ -233,15 +237,20 @@ def _corr_band(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Tens
 
     a is cut into ty×tx pixel tiles; each tile meets the (ty+2ry)×(tx+2rx) window of zero-padded b around it in
     one GEMM (ty·tx × C @ C × window); the correlation is the "diagonal" m[(iy, ix), (iy+dy, ix+dx)], read with
-    one strided view. 2D: 8×8 tiles (16×16 windows, 3.2× the needed FLOPs at r=4); 1D: 1×32 (40/9 = 4.4×).
+    one strided view. 2D: 8×8 tiles (16×16 windows, 3.2× the needed FLOPs at r=4), 4×4 below 16 channels;
+    1D: 1×32 (40/9 = 4.4×).
     """
     n, c, h, w = a.shape
-    ty_max, tx_max = (1, BAND_TILE) if ry == 0 else (BAND_TILE_2D, BAND_TILE_2D)
+    t2 = BAND_TILE_2D_FEW_CHANNELS if c < FEW_CHANNELS else BAND_TILE_2D
+    ty_max, tx_max = (1, BAND_TILE) if ry == 0 else (t2, t2)
     nby, ty = _tiles(h, ty_max)
     nbx, tx = _tiles(w, tx_max)
     hp, wp, ky, kx = nby * ty, nbx * tx, 2 * ry + 1, 2 * rx + 1
     wy, wx = ty + 2 * ry, tx + 2 * rx  # window size
-    al = F.pad(a.permute(0, 2, 3, 1), (0, 0, 0, wp - w, 0, hp - h))  # B×hp×wp×C
+    # the channel mean's 1/C goes on whichever is smaller, a (C channels) or the output (K): 2D/3D scale a
+    # (3D level 2 fwd+bwd 26.1 -> 19.5 ms, interleaved, dev VM), 1D (K = 9 < C) the output
+    pre = ky * kx > c
+    al = F.pad(a.permute(0, 2, 3, 1) * (1.0 / c) if pre else a.permute(0, 2, 3, 1), (0, 0, 0, wp - w, 0, hp - h))
     tiles = al.reshape(n, nby, ty, nbx, tx, c).permute(0, 1, 3, 2, 4, 5).reshape(-1, ty * tx, c)
     bl = F.pad(b.permute(0, 2, 3, 1), (0, 0, rx, rx + wp - w, ry, ry + hp - h))  # zeros outside the image
     win = bl.unfold(1, wy, ty).unfold(2, wx, tx)  # B×nby×nbx×C×wy×wx (a view)
@@ -250,7 +259,11 @@ def _corr_band(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Tens
     cols = wy * wx
     band = _StridedGather.apply(m, (m.shape[0], ty, tx, ky, kx), (ty * tx * cols, tx * cols + wx, cols + 1, wx, 1))
     out = band.reshape(n, nby, nbx, ty, tx, ky * kx).permute(0, 1, 3, 2, 4, 5).reshape(n, hp, wp, ky * kx)
-    return out[:, :h, :w].permute(0, 3, 1, 2).div(c)
+    if not pre:
+        return out[:, :h, :w].permute(0, 3, 1, 2).div(c)
+    if (hp, wp) != (h, w):  # cut the tile padding off as a dense channels_last tensor
+        out = out[:, :h, :w].contiguous()
+    return out.permute(0, 3, 1, 2)
 
 
 class _StridedGather(torch.autograd.Function):

@@ -31,6 +31,14 @@ def test_values_match_reference(impl, rx, ry):
     torch.testing.assert_close(correlation(a, b, rx, ry, impl), _reference(a, b, rx, ry), rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("c", [9, 16])  # both band tilings: 4×4 below 16 channels, 8×8 from 16
+def test_band_tiles_cover_the_image(c):
+    g = torch.Generator().manual_seed(4)
+    a = torch.randn(1, c, 13, 19, generator=g, dtype=torch.float64)  # not multiples of either tile
+    b = torch.randn(1, c, 13, 19, generator=g, dtype=torch.float64)
+    torch.testing.assert_close(correlation(a, b, 2, 2, "band"), _reference(a, b, 2, 2), rtol=1e-12, atol=1e-12)
+
+
 def test_channel_layout_dy_outer():
     # b = a shifted right by 2 px and down by 1: the peak is at dy=+1, dx=+2 -> index (1+4)*9 + (2+4) = 51.
     # seeded and 32 channels: with 8 unseeded channels a random cross term could beat mean(a²) (a flaky test)

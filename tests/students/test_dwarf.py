@@ -217,7 +217,7 @@ def test_every_conv_runs_channels_last_on_nchw_inputs(variant, monkeypatch):
     monkeypatch.setattr(F, "conv2d", spy)
     torch.manual_seed(0)
     model = build_student(variant).eval()
-    imgs = [torch.rand(1, 3, 128, 192) for _ in range(4)]
+    imgs = [torch.rand(1, 3, 128, 1280) for _ in range(4)]  # level 6 is 2×20: the band's 7-wide tiles pad it
     with torch.inference_mode():
         outs = model(*imgs)
     assert len(seen) > 20 and all(seen)
