@@ -1,6 +1,6 @@
 """Training-loader throughput: augmented 896×320 samples/s with N DataLoader workers, images from PNGs vs shards.
 
-    .venv/bin/python benchmarks/bench_loader.py [--root KITTI] [--labels DIR] [--workers 2] [--batches 30]
+    .venv/bin/python benchmarks/bench_loader.py [--root KITTI] [--labels DIR] [--workers 2] [--batches 120]
                                                 [--batch 4] [--repeats 1]
 
 Labels: ``distill generate --split training --teacher gt`` of ROOT (default: the real KITTI samples in
@@ -111,7 +111,7 @@ def main() -> None:
     ap.add_argument("--root", type=Path, default=REPO.parent / "shared" / "kitti_samples" / "A")
     ap.add_argument("--labels", type=Path, default=None, help="folder for (or with) the generated labels")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--batches", type=int, default=30)
+    ap.add_argument("--batches", type=int, default=120)  # 480 samples: 30-batch runs moved by ±15 %
     ap.add_argument("--batch", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--images", default="kitti,shard", help="sources to time, comma-separated")
