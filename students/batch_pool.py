@@ -39,7 +39,8 @@ def new_flags(workers: int, per_worker: int) -> torch.Tensor | None:
 
 
 def _nbytes(shape: tuple[int, ...], dtype: torch.dtype) -> int:
-    return math.prod(shape) * torch.empty(0, dtype=dtype).element_size()
+    """Bytes a tensor of ``shape`` takes in a slot, rounded up to ALIGN."""
+    return -(-math.prod(shape) * torch.empty(0, dtype=dtype).element_size() // ALIGN) * ALIGN
 
 
 def _views(storage: torch.UntypedStorage, layout: Layout) -> dict[str, torch.Tensor]:
@@ -47,12 +48,12 @@ def _views(storage: torch.UntypedStorage, layout: Layout) -> dict[str, torch.Ten
     for key, shape, dtype in layout:
         item = torch.empty(0, dtype=dtype).element_size()
         out[key] = torch.empty(0, dtype=dtype).set_(storage, offset // item, shape)
-        offset += -(-_nbytes(shape, dtype) // ALIGN) * ALIGN
+        offset += _nbytes(shape, dtype)
     return out
 
 
 def _shared(layout: Layout) -> torch.UntypedStorage:
-    return torch.UntypedStorage._new_shared(sum(-(-_nbytes(s, d) // ALIGN) * ALIGN for _, s, d in layout))
+    return torch.UntypedStorage._new_shared(sum(_nbytes(s, d) for _, s, d in layout))
 
 
 def new_batch(layout: Layout, flags: torch.Tensor | None) -> dict[str, torch.Tensor]:

@@ -259,11 +259,8 @@ def _corr_band(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Tens
     cols = wy * wx
     band = _StridedGather.apply(m, (m.shape[0], ty, tx, ky, kx), (ty * tx * cols, tx * cols + wx, cols + 1, wx, 1))
     out = band.reshape(n, nby, nbx, ty, tx, ky * kx).permute(0, 1, 3, 2, 4, 5).reshape(n, hp, wp, ky * kx)
-    if not pre:
-        return out[:, :h, :w].permute(0, 3, 1, 2).div(c)
-    if (hp, wp) != (h, w):  # cut the tile padding off as a dense channels_last tensor
-        out = out[:, :h, :w].contiguous()
-    return out.permute(0, 3, 1, 2)
+    out = out[:, :h, :w].permute(0, 3, 1, 2)
+    return out if pre else out.div(c)
 
 
 class _StridedGather(torch.autograd.Function):

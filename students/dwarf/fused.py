@@ -21,20 +21,6 @@ def _cl(x: torch.Tensor) -> bool:
     return x.dim() == 4 and x.is_contiguous(memory_format=torch.channels_last)
 
 
-def _act(acc: torch.Tensor, like_cl: bool) -> torch.Tensor:
-    """LeakyReLU(0.1) of a consumer's summed output, channels_last when the estimator runs in it.
-
-    In channels_last a consumer's channel block of the accumulator is strided, and an elementwise op on it
-    returns NCHW (the next conv then runs on NCHW, 1.2-1.5x slower) or, written into a channels_last ``out``,
-    takes a slow strided path. On the block viewed as N×H×W×k the op sees rows of k contiguous channels and
-    returns a dense N×H×W×k, i.e. channels_last once permuted back: 0.97 ms against 3.3 ms for a 128-channel
-    block at 96×320 (dev VM). Differentiable, so training takes the same path.
-    """
-    if not like_cl:
-        return F.leaky_relu(acc, 0.1)
-    return F.leaky_relu(acc.permute(0, 2, 3, 1), 0.1).permute(0, 3, 1, 2)
-
-
 def _conv(layer: nn.Module) -> nn.Conv2d:
     return layer[0] if isinstance(layer, nn.Sequential) else layer
 
@@ -129,7 +115,6 @@ def fused_estimator(est: nn.Module, x0: torch.Tensor, names: tuple[str, ...], ex
         for s, off, w in c.parts:
             readers.setdefault(s, []).append((c, off, w))
 
-    cl = _cl(x0) and not x0.is_contiguous()  # the model's layout (a 1×C×1×1 map is both)
     values = {"x0": x0}
     glob = list(consumers.values())
     offsets, o = {}, 0
@@ -148,7 +133,7 @@ def fused_estimator(est: nn.Module, x0: torch.Tensor, names: tuple[str, ...], ex
             c = consumers[s]
             if block:
                 c.acc = acc[:, offsets[id(c)] : offsets[id(c)] + c.conv.out_channels]
-            values[s] = _act(c.acc, cl)
+            values[s] = F.leaky_relu(c.acc, 0.1)  # on a channels_last block: a dense channels_last result
         rs = readers.get(s, [])
         if not rs:
             continue

@@ -204,7 +204,7 @@ def test_fused_gradients_and_cache_invalidation():
 @pytest.mark.parametrize("variant", ["tiny", "baseline"])
 def test_every_conv_runs_channels_last_on_nchw_inputs(variant, monkeypatch):
     # oneDNN's 3x3 convs run 1.2-1.5x faster on channels_last (docs/student.md): the model converts its input
-    # once, and warps, upsampled maps and fused activations must not fall back to NCHW on the way
+    # once, and warps, upsampled maps and the fused estimator must not fall back to NCHW on the way
     import torch.nn.functional as F
 
     seen = []
