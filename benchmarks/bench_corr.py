@@ -5,6 +5,8 @@
 Shapes are DWARF's level-2 and level-3 volumes at 1280×384, batch 1 (2D: 81 shifts; 1D: 9; 3D: 9-channel input),
 on NCHW inputs and (``_cl``) on channels_last ones, the model's layout; the naive loop runs on the same inputs.
 Peak memory: growth of the peak RSS of a fresh process over one forward+backward (subprocess per impl).
+Timing runs with glibc keeping freed memory (manifests.memory, as in ``distill train``) and the order of the
+implementations rotating rep by rep.
 ``compiled`` is timed after its first call (the compile, whose seconds are reported apart).
 Prints one JSON object (with benchmarks._machine.machine()).
 """
@@ -23,6 +25,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks._machine import machine  # noqa: E402
+from manifests.memory import keep_freed_memory  # noqa: E402
 from students.dwarf.corr import IMPLS, correlation, default_impl  # noqa: E402
 
 CASES = {  # name: (C, H, W, rx, ry, channels_last)
@@ -51,12 +54,16 @@ def _fwd_bwd(fn, a, b):
 
 def _time_interleaved(fns: dict, a, b, reps: int) -> dict[str, list[float]]:
     """Seconds of each fwd+bwd, the implementations taking turns rep by rep (one warm-up each first): the
-    VM's speed drifts, and a run after another impl's allocations differs from a run after its own."""
+    VM's speed drifts. The order rotates every rep: in a fixed order the impl after ``grouped`` (which frees
+    1.2 GiB) always paid fresh page faults, and ``band`` measured 31 ms where the same code run one slot later
+    measured 21 ms (2d_level3, session 4)."""
     for fn in fns.values():
         _fwd_bwd(fn, a, b)
     times: dict[str, list[float]] = {n: [] for n in fns}
-    for _ in range(reps):
-        for name, fn in fns.items():
+    names = list(fns)
+    for rep in range(reps):
+        for name in names[rep % len(names):] + names[: rep % len(names)]:
+            fn = fns[name]
             t = time.perf_counter()
             _fwd_bwd(fn, a, b)
             times[name].append(time.perf_counter() - t)
@@ -112,6 +119,7 @@ def main() -> None:
         _child_peak(*args.child)
         return
     torch.set_num_threads(args.threads)
+    keep_freed_memory()  # as `distill train` does: steady-state allocations, not the OS's page faults
     torch.manual_seed(0)
     results = {}
     for case, (c, h, w, rx, ry, cl) in CASES.items():
@@ -137,7 +145,6 @@ def main() -> None:
         for name in fns:
             row[name]["speedup_vs_naive"] = round(row["naive"]["fwd_bwd_s_min"] / row[name]["fwd_bwd_s_min"], 2)
         results[case] = {"shape": [1, c, h, w], "rx": rx, "ry": ry, "channels_last": cl, **row}
-    # one level-2 volume set of the full model: two 1D, one 3D and one 2D correlation
     # one level-2 volume set of the full model: two 1D, one 3D and one 2D correlation, per layout
     level2, level2_speedup, default = {}, {}, {}
     for layout, sfx in (("nchw", ""), ("channels_last", "_cl")):

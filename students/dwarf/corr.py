@@ -17,11 +17,12 @@ Implementations (measured in benchmarks/bench_corr.py, numbers in docs/student.m
   T+2rx columns of b it can reach in ONE batched matmul for all dy and tiles (T×C @ C×(T+2rx)); the 2rx+1
   diagonals of each T×(T+2rx) block are the correlation. It does (T+2rx)/(2rx+1) times the needed FLOPs but runs
   as a handful of ops instead of 2-3 per displacement; autograd differentiates it (no custom backward).
+- ``rows``: the 1D layer on NCHW inputs as banded GEMMs over the flattened rows, no copy of a or b
+  (students/dwarf/corr_rows.py); 2D/3D layers, and planes no tile width fits, run ``band``.
 - ``compiled``: the naive loop through ``torch.compile`` (one fused kernel per (rx, ry); the first call compiles,
   ~7 s for the 1D layer on the dev VM; needs the compile backend: a C++ compiler on CPU, Triton on CUDA).
 The eager default (:func:`default_impl`) is the fastest forward+backward measured on this CPU: ``band``, except
-``shift`` for the 1D layer on NCHW inputs (9 shifts: a handful of ops per shift beats the band's 4.4x FLOPs and its
-permute copy; on the model's channels_last features the band needs no copy and wins).
+``rows`` for the 1D layer on NCHW inputs (``band`` would need a channels_last copy of both inputs there).
 """
 
 from __future__ import annotations
@@ -29,9 +30,11 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-IMPLS = ("naive", "shift", "unfold", "grouped", "band", "compiled")
+from students.dwarf.corr_rows import corr1d_rows, row_tile
+
+IMPLS = ("naive", "shift", "unfold", "grouped", "band", "rows", "compiled")
 DEFAULT_IMPL = "band"  # every layer on channels_last inputs; 2D and 3D on NCHW
-DEFAULT_IMPL_1D = "shift"  # the 1D layer on NCHW inputs
+DEFAULT_IMPL_1D = "rows"  # the 1D layer on NCHW inputs
 BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
 BAND_TILE_2D = 8  # 2D tiles of 8×8 pixels against (8+2ry)×(8+2rx) windows
 # below 16 channels (the 3D layer's 9) the GEMMs are too shallow to pay for the 3.2x wasted FLOPs of 8×8 tiles:
@@ -73,6 +76,10 @@ def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | 
     if impl == "unfold":
         return _corr_unfold(a, b, rx, ry)
     if impl == "band":
+        return _corr_band(a, b, rx, ry)
+    if impl == "rows":
+        if ry == 0 and row_tile(a.shape[-2], a.shape[-1], rx) is not None:
+            return corr1d_rows(a, b, rx)
         return _corr_band(a, b, rx, ry)
     if impl == "grouped":
         return _corr_grouped(a, b, rx, ry)

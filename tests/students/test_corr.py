@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from students.dwarf.corr import IMPLS, corr1d, corr2d, corr3d, correlation, default_impl
+from students.dwarf.corr_rows import corr1d_rows, row_tile
 
 EAGER = tuple(i for i in IMPLS if i != "compiled")
 
@@ -37,6 +38,28 @@ def test_band_tiles_cover_the_image(c):
     a = torch.randn(1, c, 13, 19, generator=g, dtype=torch.float64)  # not multiples of either tile
     b = torch.randn(1, c, 13, 19, generator=g, dtype=torch.float64)
     torch.testing.assert_close(correlation(a, b, 2, 2, "band"), _reference(a, b, 2, 2), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("n,c,h,w,r", [(2, 3, 4, 8, 4), (1, 5, 3, 16, 2), (3, 2, 6, 10, 3)])
+def test_rows_matches_reference_and_gradchecks(n, c, h, w, r):
+    """The flat-row tiling: row ends inside tiles (masked), the padded first/last tiles, batch > 1."""
+    assert row_tile(h, w, r) is not None  # these shapes take the tiled path, not the band fallback
+    g = torch.Generator().manual_seed(5)
+    a = torch.randn(n, c, h, w, generator=g, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(n, c, h, w, generator=g, dtype=torch.float64, requires_grad=True)
+    torch.testing.assert_close(corr1d_rows(a, b, r), _reference(a.detach(), b.detach(), r, 0), rtol=1e-12, atol=1e-12)
+    assert torch.autograd.gradcheck(lambda x, y: corr1d_rows(x, y, r), (a, b))
+    # one side only, and a non-contiguous input (a channel slice): the other gradient is not computed
+    wide = torch.randn(n, c + 2, h, w, generator=g, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda y: corr1d_rows(wide[:, 1:-1], y, r), (b,))
+
+
+def test_rows_falls_back_when_no_tile_fits():
+    assert row_tile(5, 7, 4) is None and row_tile(2, 8, 4) == 4  # 35 has no listed divisor; 16 = 4 tiles of 4
+    a, b = torch.randn(2, 1, 3, 5, 7, dtype=torch.float64).unbind(0)
+    with pytest.raises(ValueError, match="no row tile fits"):
+        corr1d_rows(a, b, 4)
+    torch.testing.assert_close(correlation(a, b, 4, 0, "rows"), _reference(a, b, 4, 0), rtol=1e-12, atol=1e-12)
 
 
 def test_channel_layout_dy_outer():
@@ -90,6 +113,6 @@ def test_compiled_kernel_matches_reference_and_gradchecks():
     assert torch.autograd.gradcheck(lambda x, y: correlation(x, y, 2, 1, "compiled"), (a, b))
 
 
-def test_default_is_shift_for_nchw_1d_and_band_otherwise():
-    assert default_impl(0) == "shift" and default_impl(4) == "band"
+def test_default_is_rows_for_nchw_1d_and_band_otherwise():
+    assert default_impl(0) == "rows" and default_impl(4) == "band"
     assert default_impl(0, channels_last=True) == "band" == default_impl(4, channels_last=True)
