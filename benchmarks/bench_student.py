@@ -1,8 +1,8 @@
 """DWARF forward latency, FLOPs and achieved FLOP/s vs this machine's matmul throughput; bf16 error vs fp32.
 
     .venv/bin/python benchmarks/bench_student.py [--variants full,baseline] [--size 384x1280] [--reps 5]
-        [--threads N] [--no-channels-last] [--compare-layouts] [--compare-impl]
-        [--device cuda [--compile] [--cuda-graphs]]
+        [--threads N] [--no-channels-last] [--compare-layouts] [--compare-impl] [--precisions fp32,bf16]
+        [--device cuda] [--compile [MODE]] [--cuda-graphs]
 
 Per variant: batch 1, torch.inference_mode, fp32 and bf16 autocast (fp16 too on CUDA), min/median latency (all
 variants and precisions, and the matmul reference, timed in turns rep by rep),
@@ -55,7 +55,7 @@ def matmul_flops(dtype: torch.dtype, device: str, n: int = 2048, reps: int = 5) 
     return 2 * n**3 / best
 
 
-def _runner(model, imgs, precision: str, device: str, compile_: bool, graphs: bool):
+def _runner(model, imgs, precision: str, device: str, compile_: str | None, graphs: bool):
     """A zero-argument callable returning the level-2 output (fp32)."""
     kind = "cuda" if device.startswith("cuda") else "cpu"
 
@@ -65,7 +65,7 @@ def _runner(model, imgs, precision: str, device: str, compile_: bool, graphs: bo
         with torch.autocast(kind, dtype=DTYPES[precision]):
             return model(*x)[0]
 
-    fn = torch.compile(fwd, mode="max-autotune-no-cudagraphs") if compile_ else fwd
+    fn = torch.compile(fwd, mode=None if compile_ == "default" else compile_) if compile_ else fwd
     if graphs and kind == "cuda":
         s = torch.cuda.Stream()
         s.wait_stream(torch.cuda.current_stream())
@@ -182,13 +182,23 @@ def main() -> None:
     ap.add_argument("--no-channels-last", action="store_true")
     ap.add_argument("--compare-layouts", action="store_true", help="also run the first variant in NCHW")
     ap.add_argument("--compare-impl", action="store_true", help="also time the pre-optimisation path, interleaved")
-    ap.add_argument("--compile", action="store_true", help="torch.compile the forward")
+    ap.add_argument("--compile", nargs="?", const="default", default=None,
+                    help="torch.compile the forward; optional mode (default, max-autotune-no-cudagraphs, ...). "
+                         "max-autotune took minutes on the CPU for tiny at 128x256, so the default mode is plain")
     ap.add_argument("--cuda-graphs", action="store_true", help="capture the forward in a CUDA graph")
+    ap.add_argument("--precisions", default=None,
+                    help="comma list of fp32, bf16, fp16 (default fp32,bf16, and fp16 on CUDA); with --compile "
+                         "each one is a separate compile")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     h, w = (int(v) for v in args.size.split("x"))
     precisions = ["fp32", "bf16"] + (["fp16"] if args.device.startswith("cuda") else [])
+    if args.precisions:
+        precisions = args.precisions.split(",")
+        bad = set(precisions) - set(DTYPES)
+        if bad:
+            ap.error(f"unknown precisions {sorted(bad)}; expected some of {sorted(DTYPES)}")
     variants = args.variants.split(",")
     load0 = os.getloadavg()
     impl_cmp = {}

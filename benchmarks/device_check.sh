@@ -22,6 +22,6 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT
 "$PY" -c "import torch; print(torch.__version__, torch.cuda.is_available(), torch.cuda.get_device_name(0))" \
     | tee -a "$OUT/gpu.txt" || { echo "no torch with CUDA for $PY" | tee -a "$OUT/gpu.txt"; exit 2; }
 step student_fwd 200 "$PY" benchmarks/bench_student.py --device cuda --variants full,baseline,tiny --cuda-graphs
-step student_fwd_compile 140 "$PY" benchmarks/bench_student.py --device cuda --variants full --compile --cuda-graphs
+step student_fwd_compile 140 "$PY" benchmarks/bench_student.py --device cuda --variants full --compile --cuda-graphs --precisions bf16
 step train_step 100 "$PY" benchmarks/bench_train.py --device cuda --steps 5 --warmup 2
 step teachers 80 "$PY" benchmarks/bench_teachers.py --device cuda

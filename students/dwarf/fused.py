@@ -35,10 +35,13 @@ def fusable(est: nn.Module, extra: dict[str, nn.Conv2d] | None = None) -> bool:
 
 
 def _stacked(est: nn.Module, key, rs, build, like: torch.Tensor):
-    """The stacked (weight, bias) of one source's conv. Without autograd they are cached on est (keyed by the
-    parameters' versions, so an optimizer step or load_state_dict invalidates them): building them is a strided
-    copy of the weights that costs as much as a small conv on every call."""
-    if torch.is_grad_enabled():
+    """The stacked (weight, bias) of one source's conv. Without autograd (and outside torch.compile) they are
+    cached on est (keyed by the parameters' versions, so an optimizer step or load_state_dict invalidates them):
+    building them is a strided copy of the weights that costs as much as a small conv on every call."""
+    # under torch.compile the cache's data-pointer comparison broke the graph at every estimator: 148 graphs for
+    # tiny instead of 2, recompiles up to dynamo's limit, and a compiled bf16 forward at 128x256 of 0.090 s against
+    # 0.045 s with the cache bypassed (dev VM; tests/students/test_compile.py). The compiled graph stacks itself
+    if torch.is_grad_enabled() or torch.compiler.is_compiling():
         return build()
     params = [p for c, _, _ in rs for p in (c.conv.weight, c.conv.bias)]
     # under CPU autocast the cast copy is cached too (autocast would re-cast the stacked weights on every call)
