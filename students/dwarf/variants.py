@@ -10,6 +10,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from manifests.errors import ConfigError
+from students.dwarf.corr import IMPLS
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,9 @@ class DwarfConfig:
             raise ConfigError(f"radius must be >= 1 and rz >= 0, got radius={self.radius} rz={self.rz}")
         if len(self.refine_channels) != len(self.refine_dilations):
             raise ConfigError("refine_channels and refine_dilations must have the same length")
+        if self.corr_impl is not None and self.corr_impl not in IMPLS:
+            # here, not at the first forward: a checkpoint's config or a typo fails when the model is built
+            raise ConfigError(f"unknown correlation impl {self.corr_impl!r}; expected one of {IMPLS} or None")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -68,6 +68,9 @@ def test_unknown_variant_and_field():
         build_student("huge")
     with pytest.raises(ConfigError, match="unknown DWARF config fields"):
         build_student("tiny", widht=3)
+    with pytest.raises(ConfigError, match="unknown correlation impl 'row'"):
+        build_student("tiny", corr_impl="row")
+    assert build_student("tiny", corr_impl="rows").config.corr_impl == "rows"
     assert set(VARIANTS) == {"full", "dense-3dcorr", "dense", "baseline", "tiny"}
 
 
