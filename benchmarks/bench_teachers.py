@@ -95,6 +95,8 @@ def main(argv: list[str] | None = None) -> None:
     for name in names:
         print(f"bench {name} on {args.device}", file=sys.stderr, flush=True)
         results.append(bench(name, args.device, args.batch, args.repeats, imgs))
+        # each result on stderr as it comes: a run stopped at its time limit (device_check.sh) keeps what it had
+        print(json.dumps(results[-1]), file=sys.stderr, flush=True)
     out = {"benchmark": "bench_teachers", "size": [W, H], "requested_device": args.device, "machine": machine()}
     print(json.dumps({**out, "results": results}, indent=1))
 

@@ -72,7 +72,11 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     w, h = (int(v) for v in args.size.lower().split("x"))
-    runs = [step_seconds(v, w, h, args.batch, args.steps, args.warmup, args.device) for v in args.variants.split(",")]
+    runs = []
+    for v in args.variants.split(","):
+        runs.append(step_seconds(v, w, h, args.batch, args.steps, args.warmup, args.device))
+        # on stderr as it comes: a run stopped at its time limit (device_check.sh) keeps the variants it finished
+        print(json.dumps(runs[-1]), file=sys.stderr, flush=True)
     print(json.dumps({"benchmark": "train_step", "size": [w, h], "batch": args.batch, "device": args.device,
                       "runs": runs, "machine": machine()}, indent=1))
 
