@@ -67,22 +67,37 @@ def _runner(model, imgs, precision: str, device: str, compile_: str | None, grap
 
     fn = torch.compile(fwd, mode=None if compile_ == "default" else compile_) if compile_ else fwd
     if graphs and kind == "cuda":
-        s = torch.cuda.Stream()
-        s.wait_stream(torch.cuda.current_stream())
-        with torch.cuda.stream(s):
-            for _ in range(3):
-                fn(*imgs)
-        torch.cuda.current_stream().wait_stream(s)
-        g = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(g):
-            static_out = fn(*imgs)
-
-        def replay():
-            g.replay()
-            return static_out
-
-        return replay
+        try:
+            return _captured(fn, imgs)
+        except Exception as e:  # noqa: BLE001  (any capture failure: time the eager path and say why)
+            # the GPU is lent for minutes: a failed capture must still leave an eager figure behind
+            print(f"CUDA graph capture failed ({type(e).__name__}: {str(e)[:300]}); timing without it",
+                  file=sys.stderr, flush=True)
+            if torch.cuda.is_available():
+                torch.cuda.synchronize()
+            run = lambda: fn(*imgs)  # noqa: E731
+            run.graph_error = f"{type(e).__name__}: {str(e)[:300]}"
+            return run
     return lambda: fn(*imgs)
+
+
+def _captured(fn, imgs):
+    """fn(*imgs) captured in a CUDA graph after 3 warm-up calls on a side stream; returns the replay callable."""
+    s = torch.cuda.Stream()
+    s.wait_stream(torch.cuda.current_stream())
+    with torch.cuda.stream(s):
+        for _ in range(3):
+            fn(*imgs)
+    torch.cuda.current_stream().wait_stream(s)
+    g = torch.cuda.CUDAGraph()
+    with torch.cuda.graph(g):
+        static_out = fn(*imgs)
+
+    def replay():
+        g.replay()
+        return static_out
+
+    return replay
 
 
 def prepare(variant, size, precisions, device, channels_last, compile_, graphs) -> dict:
@@ -102,6 +117,8 @@ def prepare(variant, size, precisions, device, channels_last, compile_, graphs) 
             _sync(device)
             prep["setup"][prec] = round(time.perf_counter() - t0, 2)
             prep["runs"][prec] = run
+            if getattr(run, "graph_error", None):
+                prep.setdefault("graph_errors", {})[prec] = run.graph_error
     return prep
 
 
@@ -118,6 +135,8 @@ def summarise(prep: dict, times: dict[str, list[float]], mm: dict[str, float]) -
     info = prep["info"]
     flops = info["flops_total"]
     row = {"params": info["params"], "flops": flops, "flops_counted": info["flops_counted"]}
+    if prep.get("graph_errors"):
+        row["cuda_graph_errors"] = prep["graph_errors"]  # those precisions were timed without a graph
     ref = prep["outs"][next(iter(prep["outs"]))]
     for prec, ts in times.items():
         best, med = min(ts), sorted(ts)[len(ts) // 2]

@@ -5,10 +5,13 @@ lease is 15 minutes; a missing import found there costs a whole try."""
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import subprocess
 import sys
 from pathlib import Path
+
+import torch
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks" / "device_check.sh"
@@ -46,3 +49,19 @@ def test_benchmarks_import_with_the_device_packages():
     code = _BLOCK.format(missing=NOT_ON_DEVICE, repo=str(REPO), paths=paths)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
+
+
+def test_a_failed_cuda_graph_capture_still_leaves_an_eager_figure(monkeypatch):
+    spec = importlib.util.spec_from_file_location("bench_student", REPO / "benchmarks" / "bench_student.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+
+    def fail(fn, imgs):
+        raise RuntimeError("operation not permitted when stream is capturing")
+
+    monkeypatch.setattr(bench, "_captured", fail)
+    model = lambda *x: [sum(x)]  # noqa: E731  (stands in for DWARF: returns the pyramid, finest first)
+    imgs = [torch.full((1, 1, 2, 2), float(i)) for i in range(4)]
+    run = bench._runner(model, imgs, "fp32", "cuda", None, graphs=True)
+    assert "not permitted when stream is capturing" in run.graph_error
+    assert torch.equal(run(), torch.full((1, 1, 2, 2), 6.0))
