@@ -18,7 +18,8 @@ Implementations (measured in benchmarks/bench_corr.py, numbers in docs/student.m
   diagonals of each T×(T+2rx) block are the correlation. It does (T+2rx)/(2rx+1) times the needed FLOPs but runs
   as a handful of ops instead of 2-3 per displacement; autograd differentiates it (no custom backward).
 - ``rows``: the 1D layer on NCHW inputs as banded GEMMs over the flattened rows, no copy of a or b
-  (students/dwarf/corr_rows.py); 2D/3D layers, and planes no tile width fits, run ``band``.
+  (students/dwarf/corr_rows.py); 2D/3D layers run ``band``, and 1D planes no tile width fits run ``shift`` (on
+  NCHW the faster of the two: 2.35x against 1.51x the naive loop, session 4).
 - ``compiled``: the naive loop through ``torch.compile`` (one fused kernel per (rx, ry); the first call compiles,
   ~7 s for the 1D layer on the dev VM; needs the compile backend: a C++ compiler on CPU, Triton on CUDA).
 The eager default (:func:`default_impl`) is the fastest forward+backward measured on this CPU: ``band``, except
@@ -78,9 +79,10 @@ def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | 
     if impl == "band":
         return _corr_band(a, b, rx, ry)
     if impl == "rows":
-        if ry == 0 and row_tile(a.shape[-2], a.shape[-1], rx) is not None:
-            return corr1d_rows(a, b, rx)
-        return _corr_band(a, b, rx, ry)
+        if ry > 0:
+            return _corr_band(a, b, rx, ry)
+        tile = row_tile(a.shape[-2], a.shape[-1], rx)
+        return _ShiftCorr.apply(a, b, rx, ry) if tile is None else corr1d_rows(a, b, rx, tile)
     if impl == "grouped":
         return _corr_grouped(a, b, rx, ry)
     raise ValueError(f"unknown correlation impl {impl!r}; expected one of {IMPLS}")

@@ -32,13 +32,14 @@ def row_tile(h: int, w: int, r: int) -> int | None:
     return None
 
 
-def corr1d_rows(a: torch.Tensor, b: torch.Tensor, r: int) -> torch.Tensor:
+def corr1d_rows(a: torch.Tensor, b: torch.Tensor, r: int, tile: int | None = None) -> torch.Tensor:
     """``out[:, d + r] = mean_c a(y, x) * b(y, x + d)`` for d in −r..r, zero padded: B×(2r+1)×H×W (contiguous).
 
-    Raises ValueError when no tile width fits the plane (:func:`row_tile`); callers fall back to another impl.
+    tile: the tile width, :func:`row_tile` when None (callers that already asked pass it). Raises ValueError when
+    no tile width fits the plane; callers fall back to another impl.
     """
     n, c, h, w = a.shape
-    t = row_tile(h, w, r)
+    t = tile if tile is not None else row_tile(h, w, r)
     if t is None:
         raise ValueError(f"no row tile fits an {h}×{w} plane at radius {r}")
     return _RowBand.apply(a.contiguous(), b.contiguous(), r, t)
@@ -94,7 +95,7 @@ class _RowBand(torch.autograd.Function):
         torch.mul(go, mask, out=gm[:, :, r : r + p].view(n, k, h, w))
         gmf = gm.flip(1)
         af, bf = a.view(n, c, p), b.view(n, c, p)
-        edges = {0: _edge_windows(bf, t, r), 1: _edge_windows(af, t, r)}
+        edges = {side: _edge_windows(x, t, r) for side, x in enumerate((bf, af)) if ctx.needs_input_grad[side]}
         grads = (a.new_empty(n, c, p), a.new_empty(n, c, p))
         band = a.new_zeros(g, wt, t)
         band_view = (g, t, k), (wt * t, t + 1, t)  # band[tile, i + j, i] for j in 0..2r
