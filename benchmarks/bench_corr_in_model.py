@@ -1,7 +1,8 @@
-"""The student's fp32 forward with the 1D correlation on each implementation, interleaved (same weights).
+"""The student's fp32 forward with the 1D correlation (or, --all-layers, every correlation) on each
+implementation, interleaved (same weights).
 
     .venv/bin/python benchmarks/bench_corr_in_model.py [--variant full] [--size 384x1280] [--reps 4]
-                                                      [--impls band,shift] [--nchw]
+                                                      [--impls band,shift] [--nchw] [--all-layers]
 
 Why: bench_corr.py times the layers on NCHW tensors, the model runs on channels_last features, and which 1D
 implementation is faster differs between the two. Prints one JSON object with benchmarks._machine.machine().
@@ -10,6 +11,7 @@ implementation is faster differs between the two. Prints one JSON object with be
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import sys
 import time
@@ -30,6 +32,7 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=4)
     ap.add_argument("--impls", default="band,shift")
     ap.add_argument("--nchw", action="store_true", help="NCHW model and inputs instead of channels_last")
+    ap.add_argument("--all-layers", action="store_true", help="force the 2D and 3D layers too (default: 1D only)")
     args = ap.parse_args()
     h, w = (int(v) for v in args.size.lower().split("x"))
     fmt = torch.contiguous_format if args.nchw else torch.channels_last
@@ -42,24 +45,41 @@ def main() -> None:
         for rep in range(args.reps + 1):  # the first round is the warm-up
             for impl in impls:
                 t = time.perf_counter()
-                _one(model, imgs, impl)
+                _one(model, imgs, impl, args.all_layers)
                 if rep:
                     times[impl].append(time.perf_counter() - t)
     print(json.dumps({"benchmark": "corr_in_model", "variant": args.variant, "size": [h, w],
                       "layout": "nchw" if args.nchw else "channels_last",
+                      "layers": "all" if args.all_layers else "1d",
                       "fp32_forward_s_min": {i: round(min(t), 4) for i, t in times.items()},
                       "fp32_forward_s": {i: [round(x, 4) for x in t] for i, t in times.items()},
                       "machine": machine()}, indent=1))
 
 
-def _one(model, imgs, impl_1d: str) -> None:
-    """Forward with the model's 1D layers forced to ``impl_1d`` (2D/3D on their defaults)."""
-    orig = model_mod.corr1d
-    model_mod.corr1d = lambda a, b, radius=4, impl=None: orig(a, b, radius, impl or impl_1d)
+def _one(model, imgs, impl: str, all_layers: bool = False) -> None:
+    """Forward with the model's 1D layers (all_layers: every correlation) forced to ``impl``, others on their
+    defaults. The model calls corr1d/corr2d/corr3d by name from its module, so patching those reroutes it."""
+    names = ("corr1d", "corr2d", "corr3d") if all_layers else ("corr1d",)
+    orig = {n: getattr(model_mod, n) for n in names}
+    for n, fn in orig.items():
+        setattr(model_mod, n, _forcing(fn, impl))
     try:
         model(*imgs)
     finally:
-        model_mod.corr1d = orig
+        for n, fn in orig.items():
+            setattr(model_mod, n, fn)
+
+
+def _forcing(fn, impl: str):
+    """fn with its ``impl`` argument (positional or keyword) set to ``impl`` wherever the caller left it None."""
+    sig = inspect.signature(fn)
+
+    def call(*args, **kwargs):
+        bound = sig.bind(*args, **kwargs)
+        bound.arguments["impl"] = bound.arguments.get("impl") or impl
+        return fn(*bound.args, **bound.kwargs)
+
+    return call
 
 
 if __name__ == "__main__":

@@ -22,6 +22,11 @@ Implementations (measured in benchmarks/bench_corr.py, numbers in docs/student.m
   NCHW the faster of the two: 2.35x against 1.51x the naive loop, session 4).
 - ``compiled``: the naive loop through ``torch.compile`` (one fused kernel per (rx, ry); the first call compiles,
   ~7 s for the 1D layer on the dev VM; needs the compile backend: a C++ compiler on CPU, Triton on CUDA).
+- ``kernel``: a hand-written C kernel (students/dwarf/corr_kernel.c, OpenMP over output rows, every product
+  computed once), built with the system C compiler at first use (~1 s, cached) and called through ctypes; CPU only,
+  opt-in. The fastest forward+backward on NCHW inputs (5.3-10.5x the naive loop, session 5); in the model's
+  channels_last layout it pays two layout copies and the full forward did not change measurably, so it is not a
+  default (a default that needs a compiler at run time is a failure mode the eager ones do not have).
 The eager default (:func:`default_impl`) is the fastest forward+backward measured on this CPU: ``band``, except
 ``rows`` for the 1D layer on NCHW inputs (``band`` would need a channels_last copy of both inputs there).
 """
@@ -31,9 +36,10 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from students.dwarf.corr_kernel import corr_kernel
 from students.dwarf.corr_rows import corr1d_rows, row_tile
 
-IMPLS = ("naive", "shift", "unfold", "grouped", "band", "rows", "compiled")
+IMPLS = ("naive", "shift", "unfold", "grouped", "band", "rows", "compiled", "kernel")
 DEFAULT_IMPL = "band"  # every layer on channels_last inputs; 2D and 3D on NCHW
 DEFAULT_IMPL_1D = "rows"  # the 1D layer on NCHW inputs
 BAND_TILE = 32  # 1D tile width: GEMMs of 32×C @ C×(32+2rx); larger = bigger GEMMs but more wasted FLOPs
@@ -85,6 +91,8 @@ def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | 
         return _ShiftCorr.apply(a, b, rx, ry) if tile is None else corr1d_rows(a, b, rx, tile)
     if impl == "grouped":
         return _corr_grouped(a, b, rx, ry)
+    if impl == "kernel":
+        return corr_kernel(a, b, rx, ry)
     raise ValueError(f"unknown correlation impl {impl!r}; expected one of {IMPLS}")
 
 
