@@ -83,16 +83,20 @@ def build(cache_dir: Path | None = None) -> Path:
     lib = out_dir / f"corr_kernel_{key}.so"
     if lib.exists():
         return lib
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out_dir, prefix=".build-") as tmp:
-        objs = []
-        for real, sfx in (("float", "_f32"), ("double", "_f64")):
-            obj = str(Path(tmp) / f"corr{sfx}.o")
-            _run([*cc, *CFLAGS, f"-DREAL={real}", f"-DSFX={sfx}", "-c", str(SOURCE), "-o", obj])
-            objs.append(obj)
-        part = Path(tmp) / lib.name
-        _run([*cc, "-shared", "-fopenmp", *objs, "-o", str(part)])
-        os.replace(part, lib)  # atomic: concurrent builders (test workers) each rename a complete file
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=out_dir, prefix=".build-") as tmp:
+            objs = []
+            for real, sfx in (("float", "_f32"), ("double", "_f64")):
+                obj = str(Path(tmp) / f"corr{sfx}.o")
+                _run([*cc, *CFLAGS, f"-DREAL={real}", f"-DSFX={sfx}", "-c", str(SOURCE), "-o", obj])
+                objs.append(obj)
+            part = Path(tmp) / lib.name
+            _run([*cc, "-shared", "-fopenmp", *objs, "-o", str(part)])
+            os.replace(part, lib)  # atomic: concurrent builders (test workers) each rename a complete file
+    except OSError as e:
+        raise KernelBuildError(f"correlation impl 'kernel': cannot build into {out_dir} ({e}); "
+                               "set DISTILL_KERNEL_CACHE to a writable directory") from e
     return lib
 
 

@@ -72,6 +72,10 @@ def test_build_is_cached_and_keyed(tmp_path, monkeypatch):
 
 
 def test_build_failures_are_clear(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(ck.KernelBuildError, match="a-file.*DISTILL_KERNEL_CACHE"):  # cache dir not creatable
+        ck.build(blocker / "cache")
     monkeypatch.setenv("CC", "no-such-compiler-xyz")
     with pytest.raises(ck.KernelBuildError, match="no-such-compiler-xyz"):
         ck.build(tmp_path)
