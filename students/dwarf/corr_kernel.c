@@ -8,8 +8,9 @@
  *   bwd_b:  gb[n,c,y,x]  = s * sum_k g[n,k,y-dy,x-dx] * a[n,c,y-dy,x-dx]
  *
  * Every function is parallel over output rows (n, y) and writes only its own rows, so threads never share a
- * cache line of output. Within a row the inner loops run over x (unit stride) into a row accumulator that stays
- * in L1 (W <= BLOCK values), which the compiler vectorises; the mean's 1/C is the factor s, applied once.
+ * cache line of output. Within a row the inner loops run over x (unit stride), which the compiler vectorises,
+ * into an accumulator that stays in L1: a BLOCK-value buffer in the forward, the gradient row itself (W values)
+ * in the two backward functions. The mean's 1/C is the factor s, applied once per output value.
  * Why a kernel at all: the eager implementations either make 2-3 passes over the inputs per displacement
  * (shift, naive) or multiply windows that are mostly wasted FLOPs (band); here each product is computed once.
  */
@@ -24,8 +25,9 @@
 #define FN(name) CAT(name, SFX)
 #define BLOCK 256 /* x values per accumulator block: 1 KiB (float), well inside L1 */
 
-static inline long FN(lo)(long d) { return d < 0 ? -d : 0; }         /* first x with 0 <= x + d */
-static inline long FN(hi)(long d, long w) { return d > 0 ? w - d : w; } /* one past the last x with x + d < w */
+/* static: each element type is its own object file, so these need no suffix */
+static inline long lo(long d) { return d < 0 ? -d : 0; }         /* first x with 0 <= x + d */
+static inline long hi(long d, long w) { return d > 0 ? w - d : w; } /* one past the last x with x + d < w */
 
 void FN(corr_fwd)(const REAL *restrict a, const REAL *restrict b, REAL *restrict out, long n, long c, long h,
                   long w, long rx, long ry, double s, int nt) {
@@ -42,8 +44,8 @@ void FN(corr_fwd)(const REAL *restrict a, const REAL *restrict b, REAL *restrict
                 REAL *restrict o = oi + ((dy + ry) * kx + dx + rx) * plane;
                 memset(o, 0, (size_t)w * sizeof(REAL));
                 if (yb < 0 || yb >= h) continue;
-                const long x1 = FN(hi)(dx, w);
-                for (long x0 = FN(lo)(dx); x0 < x1; x0 += BLOCK) {
+                const long x1 = hi(dx, w);
+                for (long x0 = lo(dx); x0 < x1; x0 += BLOCK) {
                     const long m = x1 - x0 < BLOCK ? x1 - x0 : BLOCK;
                     REAL acc[BLOCK];
                     for (long j = 0; j < m; ++j) acc[j] = 0;
@@ -77,8 +79,8 @@ void FN(corr_bwd_a)(const REAL *restrict g, const REAL *restrict b, REAL *restri
                 for (long dx = -rx; dx <= rx; ++dx) {
                     const REAL *restrict gk = gi + ((dy + ry) * kx + dx + rx) * plane;
                     const REAL *restrict bs = bc + dx;
-                    const long x1 = FN(hi)(dx, w);
-                    for (long x = FN(lo)(dx); x < x1; ++x) o[x] += gk[x] * bs[x];
+                    const long x1 = hi(dx, w);
+                    for (long x = lo(dx); x < x1; ++x) o[x] += gk[x] * bs[x];
                 }
             }
             for (long x = 0; x < w; ++x) o[x] *= (REAL)s;
@@ -105,8 +107,8 @@ void FN(corr_bwd_b)(const REAL *restrict g, const REAL *restrict a, REAL *restri
                     /* x of a = xb - dx: gb[xb] += g[k, y, xb-dx] * a[y, xb-dx] over 0 <= xb-dx < w */
                     const REAL *restrict gk = gi + ((dy + ry) * kx + dx + rx) * plane + y * w - dx;
                     const REAL *restrict as = ac - dx;
-                    const long x0 = dx > 0 ? dx : 0, x1 = dx < 0 ? w + dx : w;
-                    for (long x = x0; x < x1; ++x) o[x] += gk[x] * as[x];
+                    const long x1 = hi(-dx, w); /* 0 <= xb - dx < w */
+                    for (long x = lo(-dx); x < x1; ++x) o[x] += gk[x] * as[x];
                 }
             }
             for (long x = 0; x < w; ++x) o[x] *= (REAL)s;
