@@ -26,7 +26,7 @@ from benchmarks._machine import machine  # noqa: E402
 from manifests.kitti_png import read_disp_png, read_flow_png, write_disp_png, write_flow_png  # noqa: E402
 from students.metrics import evaluate_dirs, interpolate_disparity  # noqa: E402
 
-SAMPLES = Path(os.environ.get("DISTILL_SHARED", Path(__file__).resolve().parents[2] / "shared")) / "kitti_samples/A"
+SAMPLES = Path(__file__).resolve().parents[1] / "tests" / "data" / "kitti_samples" / "A"
 GT_FOLDERS = ("disp_noc_0", "disp_occ_0", "disp_noc_1", "disp_occ_1", "flow_noc", "flow_occ")
 
 
@@ -36,7 +36,7 @@ def build(root: Path, n: int, seed: int = 0) -> tuple[Path, Path]:
     src = [2, 3]
     base = {
         s: {
-            "disp_0": read_disp_png(SAMPLES / f"predictions/sliverk_disp_res_0/disp_0/{s:06d}_10.png"),
+            "disp_0": read_disp_png(SAMPLES / f"eval_case/pred/disp_0/{s:06d}_10.png"),
             "disp_1": read_disp_png(SAMPLES / f"training/disp_occ_1/{s:06d}_10.png"),
             "flow": read_flow_png(SAMPLES / f"training/flow_occ/{s:06d}_10.png"),
         }

@@ -1,4 +1,4 @@
-"""Shared fixtures: an in-process CLI runner and the paths of the real samples in ../shared."""
+"""Shared fixtures: an in-process CLI runner and the paths of the real samples in tests/data (see its README)."""
 
 from __future__ import annotations
 
@@ -16,9 +16,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("DISTILL_SHARED", REPO.parent / "shared"))
-KITTI_A = SHARED / "kitti_samples" / "A"
-SCENEFLOW = SHARED / "sceneflow_samples"
+DATA = REPO / "tests" / "data"  # every file the suite reads lives in the repository
+KITTI_A = DATA / "kitti_samples" / "A"
+SCENEFLOW = DATA / "sceneflow_samples"
+TF_BUNDLE = DATA / "tf_bundle"
+NETDEF_VARIABLES = DATA / "netdef_variables"
 FULL = os.environ.get("DISTILL_FULL") == "1"  # long forms of @slow tests
 
 
@@ -57,15 +59,13 @@ def cli():
 
 @pytest.fixture(scope="session")
 def kitti_a() -> Path:
-    if not KITTI_A.is_dir():
-        pytest.skip(f"real KITTI samples not found at {KITTI_A}")
+    """The real KITTI 2015 samples (2 sequences, every GT folder, the devkit eval case)."""
     return KITTI_A
 
 
 @pytest.fixture(scope="session")
 def sceneflow_samples() -> Path:
-    if not SCENEFLOW.is_dir():
-        pytest.skip(f"FlyingThings3D samples not found at {SCENEFLOW}")
+    """The real FlyingThings3D samples (cropped PFM disparities and PNG frames)."""
     return SCENEFLOW
 
 

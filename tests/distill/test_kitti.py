@@ -23,7 +23,7 @@ def test_discover_real_samples(kitti_a):
         assert s.l1.name == f"{s.seq:06d}_10.png" and s.l2.name == f"{s.seq:06d}_11.png"
         assert s.r1.parent.name == "image_3" and s.calib.name == f"{s.seq:06d}.txt"
     assert d.problems == ()
-    assert any("eval_case/" in line for line in d.info) and any("predictions/" in line for line in d.info)
+    assert any("eval_case/" in line for line in d.info)  # a folder beside training/ is reported, not scanned
 
 
 def test_cli_splits_json_on_real_samples(cli, kitti_a):

@@ -34,14 +34,14 @@ def _kind(path: Path) -> str:
     return "obj_map"
 
 
-KITTI_PNGS = sorted(KITTI_A.rglob("*.png")) if KITTI_A.is_dir() else []
-PFMS = sorted(SCENEFLOW.rglob("*.pfm")) if SCENEFLOW.is_dir() else []
+KITTI_PNGS = sorted(KITTI_A.rglob("*.png"))
+PFMS = sorted(SCENEFLOW.rglob("*.pfm"))
+PFM_SHAPE = (128, 192)  # H, W: the samples are 192×128 crops of 960×540 frames (tests/data/README.md)
 
 
 def test_samples_present():
-    if not KITTI_A.is_dir() or not SCENEFLOW.is_dir():
-        pytest.skip("shared samples not present")
-    assert len(KITTI_PNGS) == 30 and len(PFMS) == 6
+    # 8 images, 12 GT maps, 2 synthetic obj_maps and 6 predicted maps; 4 FlyingThings3D disparities
+    assert len(KITTI_PNGS) == 28 and len(PFMS) == 4
 
 
 def _raw(path: Path) -> np.ndarray:
@@ -116,14 +116,12 @@ def _recompute(path: Path, printed: str) -> str:
 
 
 def test_stats_table_parsed():
-    if not KITTI_A.is_dir():
-        pytest.skip("shared samples not present")
     rows = _stats_rows()
-    assert len(rows) == 32  # 30 files + the two obj_map rows of the second table
+    assert len(rows) == 30  # 28 files + the two obj_map rows of the second table
     assert {r[0] for r in rows} == {f"A/{p.relative_to(KITTI_A)}" for p in KITTI_PNGS}
 
 
-@pytest.mark.parametrize("row", _stats_rows() if KITTI_A.is_dir() else [], ids=lambda r: r[0] + r[4][:9])
+@pytest.mark.parametrize("row", _stats_rows(), ids=lambda r: r[0] + r[4][:9])
 def test_decoded_stats_equal_stats_md(row):
     rel, w, h, dtype, printed = row
     path = KITTI_A.parent / rel
@@ -256,7 +254,7 @@ def _independent_pfm(path: Path) -> np.ndarray:
 @pytest.mark.parametrize("path", PFMS, ids=lambda p: str(p.relative_to(SCENEFLOW)))
 def test_real_pfm_round_trip(path, tmp_path):
     a = read_pfm(path)
-    assert a.shape == (540, 960) and a.dtype == np.float32 and np.isfinite(a).all()
+    assert a.shape == PFM_SHAPE and a.dtype == np.float32 and np.isfinite(a).all()
     assert np.array_equal(a, _independent_pfm(path))
     # FlyingThings3D full release: positive disparity; the DispNet subset (CamLiFlow): negative (specs §5.4).
     assert (a < 0).all() if "camliflow" in str(path) else (a > 0).all()

@@ -7,9 +7,8 @@ import pytest
 
 from teachers.netdef import names
 from teachers.netdef.importer import build_stack
-from tests.conftest import SHARED
+from tests.conftest import NETDEF_VARIABLES as VARS
 
-VARS = SHARED / "specs" / "netdef_variables"
 COUNTS = {"netdef-dispnet-css": (116_058_783, 126), "netdef-flownet-css": (117_010_618, 126),
           "netdef-occ-fill": (38_760_621, 48)}
 
@@ -21,7 +20,6 @@ def test_parameter_counts(teacher):
     assert (sum(p.numel() for p in params), len(params)) == COUNTS[teacher]
 
 
-@pytest.mark.skipif(not VARS.is_dir(), reason="specs/netdef_variables not found")
 @pytest.mark.parametrize("teacher", sorted(COUNTS))
 def test_names_and_shapes_map_both_directions(teacher):
     tf_vars = names.read_variables(VARS / names.NETS[teacher][1])

@@ -1,4 +1,4 @@
-"""The TF-free bundle reader/writer against checkpoints TensorFlow 1.11 wrote (shared/fixtures/tf_bundle)."""
+"""The TF-free bundle reader/writer against checkpoints TensorFlow 1.11 wrote (tests/data/tf_bundle)."""
 
 from __future__ import annotations
 
@@ -14,13 +14,10 @@ from teachers.tfbundle import BundleReader, read_bundle, write_bundle
 from teachers.tfbundle.crc import crc32c, crc32c_py, mask, unmask
 from teachers.tfbundle.proto import decode_entry, encode_entry
 from teachers.tfbundle.sstable import build_table, read_table
-from tests.conftest import SHARED
+from tests.conftest import TF_BUNDLE as FIX
 
-FIX = SHARED / "fixtures" / "tf_bundle"
 TINY = FIX / "netdef_tiny" / "snapshot-200000"
 MANY = FIX / "many_keys" / "ckpt"
-
-needs_fixtures = pytest.mark.skipif(not FIX.is_dir(), reason="tf_bundle fixtures not found")
 
 
 def test_crc32c_vectors():
@@ -32,7 +29,6 @@ def test_crc32c_vectors():
     assert crc32c(data[100:], crc32c(data[:100])) == crc32c_py(data)
 
 
-@needs_fixtures
 def test_tiny_every_tensor_matches_sha256_and_values():
     manifest = json.loads((FIX / "netdef_tiny" / "manifest.json").read_text())
     r = BundleReader(TINY)
@@ -56,7 +52,6 @@ def test_tiny_every_tensor_matches_sha256_and_values():
     assert r.get("beta1_power") == np.float32(0.80999994)  # Adam after one step in TF 1.11
 
 
-@needs_fixtures
 def test_many_keys_multiblock_index():
     r = BundleReader(MANY)
     names = r.names()
@@ -67,7 +62,6 @@ def test_many_keys_multiblock_index():
     np.testing.assert_array_equal([values[n] for n in names], np.arange(9000, dtype=np.float32))
 
 
-@needs_fixtures
 @pytest.mark.parametrize("prefix", [TINY, MANY])
 def test_table_writer_is_byte_identical_to_tensorflow(prefix):
     index = prefix.with_name(prefix.name + ".index")
@@ -94,7 +88,6 @@ def test_writer_roundtrip(tmp_path):
         np.testing.assert_array_equal(got, v)
 
 
-@needs_fixtures
 def test_corruption_is_reported_with_the_file(tmp_path):
     for f in TINY.parent.glob("snapshot-200000.*"):
         shutil.copy(f, tmp_path / f.name)
