@@ -66,6 +66,28 @@ def inside(labels_dir: str | Path, rel: str) -> Path:
     return p
 
 
+def label_set_problem(labels_dir: str | Path) -> str | None:
+    """Why ``labels_dir`` is not a labels folder written by ``distill generate`` (None when it is one).
+
+    A folder counts once its manifest holds something: a CURRENT pointer, a compacted table or a fragment.
+    Whether those files are intact is :meth:`Manifest.read`'s concern (DataError naming the file).
+    """
+    p = Path(labels_dir)
+    if not p.exists():
+        return "does not exist"
+    if not p.is_dir():
+        return "is a file, not a labels folder"
+    kitti = any((p / d).is_dir() for d in ("data_scene_flow", "data_scene_flow_multiview", "training", "testing"))
+    what = "a KITTI tree" if kitti else "a folder"
+    m = p / "manifest"
+    if not m.is_dir():
+        return f"is {what}, not a labels folder (no manifest/; distill generate writes one)"
+    if not ((m / "CURRENT").exists() or any(m.glob("samples-*.parquet"))
+            or any((m / "fragments").glob("*.samples.parquet"))):
+        return "is not a labels folder yet: its manifest/ holds no committed samples"
+    return None
+
+
 def _write_table(table: pa.Table, path: Path) -> None:
     meta = dict(table.schema.metadata or {})
     meta[_META_KEY] = str(SCHEMA_VERSION).encode()
@@ -124,6 +146,7 @@ class Manifest:
     def _current(self) -> int | None:
         cur = self.dir / "CURRENT"
         if not cur.is_file():
+            self._check_lost_current(cur)
             return None
         try:
             info = json.loads(cur.read_text())
@@ -135,6 +158,26 @@ class Manifest:
             raise DataError(cur, f"manifest schema version {version} is not {SCHEMA_VERSION}; "
                                  "this version of distill cannot read it")
         return gen
+
+    def _check_lost_current(self, cur: Path) -> None:
+        """DataError when CURRENT is gone but a compacted table holds samples no fragment has.
+
+        Compaction writes its tables from the fragments before it writes CURRENT, so a crash in between
+        leaves tables whose ids are all still in fragments: that state reads as the fragments alone. A
+        table holding other ids was committed, and only a deleted CURRENT makes it unreachable.
+        """
+        tables = sorted(self.dir.glob("samples-*.parquet"))
+        if not tables:
+            return
+        frag_ids: set[str] = set()
+        for frag in self.frag_dir.glob("*.samples.parquet"):
+            frag_ids.update(_read_table(frag, SAMPLE_SCHEMA).column("sample_id").to_pylist())
+        for t in tables:
+            lost = set(_read_table(t, SAMPLE_SCHEMA).column("sample_id").to_pylist()) - frag_ids
+            if lost:
+                raise DataError(cur, f"is missing, but {t.name} holds {len(lost)} committed samples: the "
+                                     f"manifest's commit point was deleted (distill manifest repair "
+                                     f"{self.root} restores it)")
 
     def read(self) -> tuple[pa.Table, pa.Table]:
         """(samples, shards): the committed state, one row per sample id, shards referenced by some row."""

@@ -32,9 +32,11 @@ def show_cmd(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """List manifest rows, filtered by split, sequence range, source and status."""
+    from distill.commands._checks import labels_dir
     from distill.generate.inspect import SHOW_COLUMNS, show
     from distill.kitti import parse_sequences
 
+    labels_dir(labels)
     rows = show(labels, split, parse_sequences(sequences) if sequences else None, source, status)
     if as_json:
         typer.echo(json.dumps(rows, indent=1, default=str))
@@ -45,9 +47,10 @@ def show_cmd(
 @manifest_app.command("stats")
 def stats_cmd(labels: Path = typer.Argument(...), as_json: bool = typer.Option(False, "--json")) -> None:
     """Counts per split and source, bytes, valid fractions, value ranges, throughput."""
+    from distill.commands._checks import labels_dir
     from distill.generate.inspect import stats
 
-    s = stats(labels)
+    s = stats(labels_dir(labels))
     if as_json:
         typer.echo(json.dumps(s, indent=1))
         return
@@ -61,10 +64,11 @@ def stats_cmd(labels: Path = typer.Argument(...), as_json: bool = typer.Option(F
 @manifest_app.command("verify")
 def verify_cmd(labels: Path = typer.Argument(...), as_json: bool = typer.Option(False, "--json")) -> None:
     """Check shards (presence, sha256, chunk checksums), read every row back, no orphans/duplicates."""
+    from distill.commands._checks import labels_dir
     from distill.errors import EXIT_FAILURE
     from distill.generate.inspect import verify
 
-    v = verify(labels)
+    v = verify(labels_dir(labels))
     if as_json:
         typer.echo(json.dumps(v, indent=1))
     else:
@@ -84,9 +88,10 @@ def quality_cmd(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Devkit outlier rates of the labels against GT, wherever the sample has GT."""
+    from distill.commands._checks import labels_dir
     from distill.generate.quality import quality
 
-    q = quality(labels, split, source)
+    q = quality(labels_dir(labels), split, source)
     if as_json:
         typer.echo(json.dumps(q, indent=1))
         return

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from manifests.errors import DataError
-from manifests.manifest import Manifest, inside
+from manifests.manifest import Manifest, inside, label_set_problem
 from manifests.shard import open_shard, read_labels, sha256_file, verify_shard
 from manifests.store import LabelStore
 
@@ -61,6 +61,9 @@ def verify(labels: Path, read_back: bool = True) -> dict:
     """Every shard present with its sha256 and intact chunks, every ok row readable, no orphans or duplicates."""
     labels = Path(labels)
     problems: list[str] = []
+    if not labels.is_dir():  # a typo must not verify as an empty, healthy label set
+        return {"labels": str(labels), "ok": False, "problems": [f"{labels}: {label_set_problem(labels)}"],
+                "shards": 0, "samples": 0}
     try:
         samples, shards = Manifest(labels).read()
     except DataError as e:

@@ -120,3 +120,10 @@ def test_checkpoint_of_another_variant(cli, tmp_path):
     assert r.code == 2 and str(ck) in r.stderr and "variant 'tiny'" in r.stderr, r.stderr
     assert ck.read_bytes() == before and not out.exists()
     record("bad_inputs")
+
+
+def test_lost_current(cli, labelled):
+    """A deleted manifest/CURRENT is reported as that (not as orphan shards), and a resume does not relabel."""
+    root, out = labelled
+    (out / "manifest" / "CURRENT").unlink()
+    _refused_everywhere(cli, root, out, "CURRENT", "is missing")
