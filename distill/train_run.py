@@ -10,6 +10,7 @@ import torch
 
 from distill.train import Plan, check_run_dir, write_run_config
 from manifests.memory import keep_freed_memory
+from students.curves import CURVE, append_curve, read_curve
 from students.data import StoreSource, TrainDataset
 from students.trainer import Hooks, finished_stages, train
 from students.validate import ValSample, evaluate_model
@@ -103,6 +104,17 @@ def _panels(writer, step: int, batch: dict, preds: list) -> None:
     writer.add_image("d1/pred", disp_to_color(out["d1"][0, 0].numpy(), None, max_disp=dmax), step, dataformats="HWC")
 
 
+def _summary_writer(path: Path, log):
+    """TensorBoard's SummaryWriter, or None (with one line saying so) when tensorboard is not installed."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        log("tensorboard is not installed: no tb/ scalars (validation is still written to val.jsonl); "
+            "pip install tensorboard to get them")
+        return None
+    return SummaryWriter(str(path))
+
+
 def run(plan: Plan, log=None) -> dict:
     """Train the plan; ``log(str)`` receives progress lines (stderr in the CLI). Returns the trainer's result."""
     log = log or (lambda s: print(s, file=sys.stderr))
@@ -120,18 +132,15 @@ def run(plan: Plan, log=None) -> dict:
     model = build_model(plan)  # before run.json: a wrong --init is refused without touching --out
     if rank == 0:
         write_run_config(plan)
-    writer = None
-    if rank == 0:
-        from torch.utils.tensorboard import SummaryWriter
-
-        writer = SummaryWriter(str(out / "tb"))
+    writer = _summary_writer(out / "tb", log) if rank == 0 else None
     vals, cache = val_samples(plan), {}
     offsets = [sum(s.steps for s in plan.stages[:i]) for i in range(len(plan.stages))]
 
     def on_step(si, step, logs):
         g = offsets[si] + step
-        for k, v in logs.items():
-            writer.add_scalar(f"train/{k}", v, g)
+        if writer is not None:
+            for k, v in logs.items():
+                writer.add_scalar(f"train/{k}", v, g)
         log(f"stage {si} {plan.stages[si].name} step {step}/{plan.stages[si].steps} "
             f"loss {logs['loss']:.4g} lr {logs['lr']:.3g}")
 
@@ -139,8 +148,12 @@ def run(plan: Plan, log=None) -> dict:
         if not vals:
             return {}
         rates = evaluate_model(model_, vals, device, cache)
-        for k, v in rates.items():
-            writer.add_scalar(f"val/{k}", v, offsets[si] + step)
+        g = offsets[si] + step
+        append_curve(out / CURVE, {"stage": si, "stage_name": plan.stages[si].name if si < len(plan.stages) else "",
+                                   "step": step, "global_step": g, **{k: round(v, 4) for k, v in rates.items()}})
+        if writer is not None:
+            for k, v in rates.items():
+                writer.add_scalar(f"val/{k}", v, g)
         log(f"validation ({len(vals)} pairs) stage {si} step {step}: "
             + ", ".join(f"{k} {v:.2f}%" for k, v in rates.items()))
         return rates
@@ -150,8 +163,10 @@ def run(plan: Plan, log=None) -> dict:
         log(f"stage {si} {stage.name} done: weights {path}")
 
     hooks = Hooks(on_step=on_step, validate=validate, on_stage_end=stage_end,
-                  on_batch=lambda si, g, b, p: _panels(writer, g, b, p))
+                  on_batch=(lambda si, g, b, p: _panels(writer, g, b, p)) if writer is not None else None)
     log(plan.val_note)
+    if rank == 0 and vals and not any(r["global_step"] == 0 for r in read_curve(out / CURVE)):
+        validate(model.to(device), 0, 0)  # the curve's first point: the initial weights
     result = train(model, plan.stages, _datasets(plan), out, plan.loop, hooks, plan.request.resume, device)
     if writer is not None:
         writer.close()

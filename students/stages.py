@@ -79,6 +79,9 @@ class ScheduleConfig:
     stage2_lr: str | float | None = None
     # proxy stages only: AND these boolean extras into label validity (Selection.valid_with), e.g. "consistent"
     proxy_valid_with: str | None = None
+    # probabilities of the colour and zoom augmentations (0 turns each off; the crop is then the only randomness)
+    color_p: float | None = None
+    zoom_p: float | None = None
 
 
 PX = Selection("proxy", "multiview")
@@ -115,6 +118,8 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     if crop[0] % 64 or crop[1] % 64:
         raise ConfigError(f"crop {crop} must be multiples of 64 (DWARF's 6-level pyramid)")
     aug = Augment(pad_to=pad_to, crop=crop)
+    aug = replace(aug, color_p=aug.color_p if cfg.color_p is None else cfg.color_p,
+                  zoom_p=aug.zoom_p if cfg.zoom_p is None else cfg.zoom_p)
     px_sel = replace(PX, valid_with=cfg.proxy_valid_with)
     if name != "px-then-gt":
         sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with)}[name]

@@ -31,7 +31,8 @@ class LoopConfig:
     seed: int = 0
     workers: int = 2
     ckpt_every: int = 500
-    val_every: int = 0  # 0: validate only at the end of each stage
+    val_every: int = 0  # steps between validations inside a stage (0: only at each stage's end); distill.train
+    # sets it to a tenth of the run unless the config says otherwise, so every run has a learning curve
     log_every: int = 10
     stop_at: int | None = None  # global step (over all stages) at which to checkpoint and return (tests, kill drills)
 

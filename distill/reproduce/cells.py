@@ -116,6 +116,7 @@ def run_cell(ctx: CellContext, row: Row, seed: int, log) -> dict:
     from distill.predict import predict_split
     from distill.train import TrainRequest, describe, make_plan
     from distill.train_run import run
+    from students.curves import CURVE, convergence, read_curve
     from students.metrics import evaluate_dirs
     from students.trainer import STATE
 
@@ -130,7 +131,8 @@ def run_cell(ctx: CellContext, row: Row, seed: int, log) -> dict:
     cell.mkdir(parents=True, exist_ok=True)
     cfg_file = cell / "train.toml"
     cfg_file.write_text(_toml(key["train"], {"log_every": max(1, ctx.knobs.steps // 10),
-                                             "ckpt_every": max(10, ctx.knobs.steps // 4)}))
+                                             "ckpt_every": max(10, ctx.knobs.steps // 4),
+                                             "val_every": max(1, ctx.knobs.steps // ctx.knobs.val_points)}))
     run_dir = cell / "run"
     req = TrainRequest(schedule=row.schedule, out=run_dir, root=ctx.root, labels=ctx.labels, gt_labels=ctx.gt_labels,
                        variant=ctx.variant, preset=ctx.train_preset, config=cfg_file, init=ctx.init,
@@ -155,8 +157,10 @@ def run_cell(ctx: CellContext, row: Row, seed: int, log) -> dict:
     t0 = time.perf_counter()
     ev = evaluate_dirs(gt_dir, cell / "pred", obj_dir, sequences=ctx.heldout)
     t_eval = time.perf_counter() - t0
+    curve = read_curve(run_dir / CURVE)
     rec = {"key": key, "row": row.key, "label": row.label, "seed": seed, "scores": scores(ev),
-           "val_during_training": result.get("val", {}), "images": len(ev.sequences),
+           "val_during_training": result.get("val", {}), "curve": curve,
+           "convergence": convergence(curve, sum(st.steps for st in plan.stages)), "images": len(ev.sequences),
            "plan": describe(plan), "checkpoint": str(ckpt), "checkpoint_sha256": _sha256(ckpt),
            "seconds": {"train": t_train, "predict": t_pred, "eval": t_eval},
            "predict_ms_per_pair": 1000 * pred.seconds_per_sample, "eval_notes": list(ev.notes)}

@@ -59,10 +59,74 @@ def render(rows: list[dict], title: str, size: tuple[int, int] = (1100, 520)) ->
 
 
 def write_chart(path: Path, rows: list[dict], title: str) -> Path:
+    return write_png(path, render(rows, title))
+
+
+CURVE_METRICS = ("D1-all", "D2-all", "Fl-all", "SF-all")
+
+
+def render_curves(series: list[dict], title: str, size: tuple[int, int] = (1100, 640)) -> np.ndarray:
+    """H×W×3 uint8 BGR image: one panel per metric of ``CURVE_METRICS`` (held-out %, against the global step),
+    one line per entry of ``series`` ({"label", "colour": row index, "points": val.jsonl records}); the
+    legend lists each label once."""
+    import cv2
+
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(img, title, (20, 24), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    top, legend_h = 40, 40
+    pw, ph = (w - 40) // 2, (h - top - legend_h) // 2
+    steps = [p["global_step"] for s in series for p in s["points"]] or [1]
+    smax = max(max(steps), 1)
+    for mi, metric in enumerate(CURVE_METRICS):
+        ox, oy = 20 + (mi % 2) * pw, top + (mi // 2) * ph
+        _curve_panel(img, (ox, oy, pw, ph), metric, series, smax)
+    seen: list[tuple[str, int]] = []
+    for s in series:
+        if (s["label"], s["colour"]) not in seen:
+            seen.append((s["label"], s["colour"]))
+    for i, (label, colour) in enumerate(seen):
+        x, y = 25 + i * 180, h - 15
+        cv2.rectangle(img, (x, y - 10), (x + 14, y + 2), COLOURS[colour % len(COLOURS)], -1)
+        cv2.putText(img, label.replace("→", "->"), (x + 20, y), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def _curve_panel(img: np.ndarray, box: tuple[int, int, int, int], metric: str, series: list[dict], smax: int) -> None:
+    """One metric's panel of :func:`render_curves` inside ``box`` = (x, y, w, h)."""
+    import cv2
+
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    ox, oy, pw, ph = box
+    left, right, up, down = ox + 45, ox + pw - 15, oy + 22, oy + ph - 28
+    vals = [p[metric] for s in series for p in s["points"] if metric in p]
+    vmax = max(vals + [1.0]) * 1.05
+
+    def xy(step: float, v: float) -> tuple[int, int]:
+        return int(left + (right - left) * step / smax), int(down - (down - up) * v / vmax)
+
+    cv2.putText(img, f"held-out {metric} (%)", (left, oy + 14), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    tick = 10 ** int(np.floor(np.log10(vmax / 2)))
+    for t in np.arange(0, vmax, tick * (2 if vmax / tick > 10 else 1)):
+        y = xy(0, t)[1]
+        cv2.line(img, (left, y), (right, y), (230, 230, 230), 1)
+        cv2.putText(img, f"{t:g}", (ox + 2, y + 4), font, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
+    cv2.rectangle(img, (left, up), (right, down), (160, 160, 160), 1)
+    cv2.putText(img, "0", (left - 4, down + 14), font, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
+    cv2.putText(img, f"step {smax}", (right - 60, down + 14), font, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
+    for s in series:
+        pts = [xy(p["global_step"], p[metric]) for p in s["points"] if metric in p]
+        if len(pts) > 1:
+            cv2.polylines(img, [np.array(pts, np.int32)], False, COLOURS[s["colour"] % len(COLOURS)], 1, cv2.LINE_AA)
+
+
+def write_png(path: Path, image: np.ndarray) -> Path:
+    """``image`` (BGR uint8) as a PNG at ``path``, atomically."""
     import cv2
 
     path = Path(path)
     with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), render(rows, title)):
-            raise OSError(f"{path}: cv2 could not write the chart")
+        if not cv2.imwrite(str(tmp), image):
+            raise OSError(f"{path}: cv2 could not write the image")
     return path

@@ -51,9 +51,12 @@ def ensure_labels(root: Path, out: Path, split: str, teacher: str, sequences, pr
             "run_key": res.plan["run_key"], "weights_sha256": res.plan["weights_sha256"]}
 
 
-def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, workers: int, log) -> dict:
+def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, workers: int, log,
+             heldout: tuple[int, ...] = (), val_every: int = 0) -> dict:
     """Pre-train ``variant`` on every multiview pair of ``tree`` (dense GT) with the FT3D loss form.
 
+    ``heldout`` sequences of ``tree`` are left out of training; every 4th of their multiview pairs is
+    validated every ``val_every`` steps and at the end, into ``out/val.jsonl`` (students.curves).
     Returns provenance; the weights are ``out/init.pt``. Deterministic for a given seed 0.
     """
     import torch
@@ -71,7 +74,13 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
             "batch": cfg.batch, "crop": list(cfg.crop), "loss": "ft3d", "synth": asdict(cfg.synth)}
     if final.exists():
         return {**info, "trained_now": False}
-    samples = [s for s in list_samples(tree, "multiview") if "disp_occ_0" in s.gt]
+    from students.curves import CURVE, append_curve, convergence, read_curve
+    from students.validate import ValSample, evaluate_model
+
+    dense = [s for s in list_samples(tree, "multiview") if "disp_occ_0" in s.gt]
+    samples = [s for s in dense if s.seq not in heldout]
+    vals = [ValSample(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
+            for s in dense if s.seq in heldout][::4]
     if not samples:
         raise ConfigError(f"{tree}: no multiview pair with dense GT to pre-train on")
     src = KittiGTSource([(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
@@ -87,10 +96,24 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     def on_step(si, step, logs):
         log(f"  pretrain step {step}/{cfg.steps} loss {logs['loss']:.4g}")
 
+    cache: dict = {}
+
+    def validate(model_, si, step):
+        rates = evaluate_model(model_, vals, device, cache)
+        append_curve(out / CURVE, {"stage": si, "stage_name": stage.name, "step": step, "global_step": step,
+                                   **{k: round(v, 4) for k, v in rates.items()}})
+        log(f"  pretrain validation step {step}: " + ", ".join(f"{k} {v:.2f}%" for k, v in rates.items()
+                                                               if k.endswith("-all")))
+        return rates
+
     train(model, (stage,), lambda si, st: TrainDataset(src, st.augment, 0, si), out,
-          LoopConfig(seed=0, workers=workers, ckpt_every=100, log_every=max(1, cfg.steps // 10)),
-          Hooks(on_step=on_step), resume=(out / STATE).exists(), device=device)
+          LoopConfig(seed=0, workers=workers, ckpt_every=100, log_every=max(1, cfg.steps // 10),
+                     val_every=val_every if vals else 0),
+          Hooks(on_step=on_step, validate=validate if vals else None), resume=(out / STATE).exists(), device=device)
     dt = time.perf_counter() - t0
-    info = {**info, "samples": len(samples), "seconds": dt, "trained_now": True}
+    info = {**info, "samples": len(samples), "seconds": dt, "trained_now": True, "heldout": list(heldout)}
+    if vals:
+        info["validation"] = {"pairs": len(vals), "last": read_curve(out / CURVE)[-1],
+                              "convergence": convergence(read_curve(out / CURVE), cfg.steps)}
     save_checkpoint(final, model, provenance={"reproduce": "pretrain", **{k: str(v) for k, v in info.items()}})
     return info

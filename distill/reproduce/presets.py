@@ -29,6 +29,7 @@ class TrainKnobs:
     pad_to: tuple[int, int] = (1280, 384)
     lr0: float = 3e-5
     stage2_lr: str = "continue"
+    val_points: int = 10  # held-out validations per cell (the learning curve; students.curves judges convergence)
 
     def schedule_config(self, schedule: str, valid_with: str | None = None) -> dict:
         """The [train] TOML table for ``schedule``."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from distill.reproduce.cells import COLUMNS, ROWS, CellContext, run_cell
-from distill.reproduce.chart import write_chart
+from distill.reproduce.chart import render_curves, write_chart, write_png
 from distill.reproduce.presets import get_preset
 from distill.reproduce.table import PAPER_TABLE2, aggregate, markdown, ranking
 from distill.reproduce.teacher import MASK_PREFIX
@@ -87,6 +87,18 @@ def conclusions(rows: list[dict]) -> dict:
     return out
 
 
+def curve_series(cells: list[dict]) -> list[dict]:
+    """One line per cell for chart.render_curves, coloured by row."""
+    keys = [r.key for r in ROWS]
+    return [{"label": c["label"], "colour": keys.index(c["row"]), "points": c.get("curve", [])} for c in cells]
+
+
+def convergence_summary(cells: list[dict]) -> dict:
+    """Per cell whether its learning curve converged (students.curves), and whether every cell did."""
+    per = {f"{c['row']}/seed{c['seed']}": c.get("convergence", {}).get("converged") for c in cells}
+    return {"converged": per, "all_converged": bool(per) and all(v is True for v in per.values())}
+
+
 def reproduce_table2(req: Table2Request, log=None) -> dict:
     """Run (or resume) the whole table; returns the results dict also written to OUT/results.json."""
     from distill.reproduce.prepare import ensure_labels, ensure_tree, pretrain
@@ -152,10 +164,12 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
         "seconds": {"total_this_invocation": time.perf_counter() - t_start, "quality": t_quality,
                     "cells_train": sum(c["seconds"]["train"] for c in cells)},
         "cells_skipped": sum(1 for c in cells if c["skipped"]), "machine": _machine(), "preset_cost": preset.cost,
+        **convergence_summary(cells),
     }
     write_text_atomic(out / "results.json", json.dumps(results, indent=1, ensure_ascii=False))
     md = markdown(rows, quality, f"**{header}**")
     write_text_atomic(out / "table.md", md)
     write_chart(out / "table2.png", rows, header)
+    write_png(out / "curves.png", render_curves(curve_series(cells), f"{header}: held-out learning curves"))
     results["markdown"] = md
     return results

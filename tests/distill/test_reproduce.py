@@ -43,6 +43,18 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
     assert md.count("\n| ") == len(ROWS) + 2 + 1  # header + 5 rows + 2 quality rows
     img = cv2.imread(str(out / "table2.png"))
     assert img is not None and img.shape[2] == 3 and (img < 255).any()
+    # learning curves: every cell validated at its start, at a fixed interval and at its end (4-step cells:
+    # val_every 1 step), recorded in the cell and judged by the convergence rule
+    for cell in res["cells"]:
+        steps = [p["global_step"] for p in cell["curve"]]
+        assert steps == list(range(5)), (cell["row"], steps)
+        assert {"D1-all", "Fl-all", "SF-all"} <= set(cell["curve"][-1])
+        assert cell["curve"][-1]["D1-all"] == pytest.approx(cell["val_during_training"]["D1-all"], abs=1e-3)
+        assert cell["convergence"]["tail_from"] == 3 and cell["convergence"]["converged"] in (True, False)
+        assert res["converged"][f"{cell['row']}/seed0"] == cell["convergence"]["converged"]
+    assert res["all_converged"] == all(res["converged"].values())
+    curves = cv2.imread(str(out / "curves.png"))
+    assert curves is not None and (curves < 255).any()
     # second invocation: every cell is skipped, same numbers
     r2 = cli("reproduce", "table2", "--preset", "smoke", "--out", str(out), "--json")
     assert r2.code == 0, r2.stderr[-2000:]
