@@ -22,6 +22,9 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Plain click help for every command and group (they inherit this): rich markup would swallow bracketed
+    # text such as the TOML sections "[train]" and "[loop]".
+    rich_markup_mode=None,
 )
 
 

@@ -1,4 +1,5 @@
-"""``distill eval --gt ROOT/training --pred DIR [--obj-map DIR] [--json] [--write-stats DIR]``: devkit-exact scores."""
+"""``distill eval --gt ROOT/training --pred DIR [--obj-map DIR] [--json|--csv] [--write-stats DIR]``: devkit-exact
+scores."""
 
 from __future__ import annotations
 
@@ -40,6 +41,26 @@ def _table(result) -> None:
         out.print(f"note: {note}", highlight=False, markup=False)
 
 
+CSV_COLUMNS = ("metric", "name", "images", "bg", "bg_est", "fg", "fg_est", "all", "all_est", "density", "epe_px")
+
+
+def _csv(result) -> str:
+    """One header row, then one row per metric: the outlier fractions and density as in --json, EPE in px."""
+    import csv
+    import io
+
+    from students.metrics import RATE_NAMES
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for m in result.metrics:
+        r = result.rates(m)
+        epe = "" if m.startswith("scene_flow") else result.epe(m)
+        w.writerow((m, _LABELS[m], len(result.sequences), *(r[k] for k in RATE_NAMES), epe))
+    return buf.getvalue()
+
+
 def register(app: typer.Typer) -> None:
     @app.command("eval")
     def eval_(
@@ -53,6 +74,8 @@ def register(app: typer.Typer) -> None:
         write_stats: Path = typer.Option(None, "--write-stats", help="Also write the devkit's stats_*.txt here."),
         workers: int = typer.Option(None, "--workers", min=1, help="Threads reading PNGs (default min(4, cores))."),
         as_json: bool = typer.Option(False, "--json", help="Print every number and raw counter as JSON."),
+        as_csv: bool = typer.Option(False, "--csv", help="Print the rates as CSV: a header row, then one row "
+                                    "per metric (outlier fractions, density, EPE in px)."),
     ) -> None:
         """Score predictions with the KITTI 2015 devkit's metrics (D1, D2, Fl, SF; bg/fg/all; noc/all).
 
@@ -62,10 +85,13 @@ def register(app: typer.Typer) -> None:
         import json
         import sys
 
+        from distill.errors import ConfigError
         from distill.kitti import parse_sequences
         from students.metrics import evaluate_dirs
         from students.metrics import write_stats as write_stats_files
 
+        if as_json and as_csv:
+            raise ConfigError("--json and --csv: choose one")
         if obj_map is None and (gt / "obj_map").is_dir():
             obj_map = gt / "obj_map"
         seqs = parse_sequences(sequences) if sequences else None
@@ -82,5 +108,7 @@ def register(app: typer.Typer) -> None:
                 print(f"wrote {p}", file=sys.stderr)
         if as_json:
             typer.echo(json.dumps(result.to_dict(), indent=2))
+        elif as_csv:
+            typer.echo(_csv(result), nl=False)
         else:
             _table(result)

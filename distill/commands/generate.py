@@ -7,6 +7,20 @@ from pathlib import Path
 
 import typer
 
+from distill.commands._choices import Device, Split, resolve_device
+
+
+def _teacher_runs_a_network(teacher: str) -> bool:
+    """Whether TEACHER can use a GPU: GT import and weight-free teachers (opencv) run on the CPU only."""
+    if teacher == "gt":
+        return False
+    from teachers.registry import TEACHERS, describe_teacher
+
+    if teacher not in TEACHERS:
+        return ":" in teacher  # module:Class may be a network; an unknown name is refused later
+    info = describe_teacher(teacher)
+    return not isinstance(info, str) and info.parameters > 0
+
 
 def _kv(items: list[str]) -> dict[str, str]:
     from manifests.errors import ConfigError
@@ -24,24 +38,33 @@ def register(app: typer.Typer) -> None:
     @app.command("generate")
     def generate_cmd(
         root: Path = typer.Option(..., "--root", help="KITTI 2015 root (or a `distill synth` tree)."),
-        split: str = typer.Option("multiview", "--split", help="training | testing | multiview | multiview-testing"),
-        teacher: str = typer.Option("opencv", "--teacher", help="registered teacher name, `gt` (GT import), "
-                                    "or module:Class"),
-        out: Path = typer.Option(..., "--out", help="LABELS folder (shards/ and manifest/)."),
-        sequences: str = typer.Option(None, "--sequences", help="e.g. 0-159 or 1,4,7-9 (default: all)."),
-        workers: int = typer.Option(1, "--workers", help="LocalCluster worker processes; 0 = in-process, no dask."),
+        split: Split = typer.Option(Split.MULTIVIEW, "--split", help="Which split's pairs to label."),
+        teacher: str = typer.Option("opencv", "--teacher", help="A registered teacher (`distill teachers list`: "
+                                    "opencv, netdef-sceneflow, ...), gt (import the KITTI GT), or module:Class."),
+        out: Path = typer.Option(..., "--out", help="LABELS folder to write (shards/ and manifest/)."),
+        sequences: str = typer.Option(None, "--sequences", help="Only these sequences, e.g. 0-159 or 1,4,7-9 "
+                                      "(default: all)."),
+        workers: int = typer.Option(1, "--workers", help="Local dask worker processes; 0 = in this process, "
+                                    "no dask."),
         scheduler: str = typer.Option(None, "--scheduler", help="tcp://HOST:PORT of an existing dask cluster."),
-        device: str = typer.Option("cpu", "--device", help="cpu | cuda[:i] (GPU tasks need GPU=1 workers)."),
-        batch_size: int = typer.Option(1, "--batch-size", help="samples per teacher.predict call."),
-        shard_size: int = typer.Option(20, "--shard-size", help="samples per shard (= per dask task)."),
-        weights: Path = typer.Option(None, "--weights", help="teacher weights file (netdef teachers)."),
-        teacher_option: list[str] = typer.Option([], "--teacher-option", help="KEY=VALUE passed to the teacher."),
-        dry_run: bool = typer.Option(False, "--dry-run", help="print the plan; write nothing."),
-        overwrite: bool = typer.Option(False, "--overwrite", help="replace labels made with another config."),
-        store_images: bool = typer.Option(False, "--store-images", help="also store the 4 input images."),
-        as_json: bool = typer.Option(False, "--json", help="print the plan/summary as JSON."),
+        device: Device = typer.Option(Device.AUTO, "--device", help="Where the teacher runs. auto: CUDA for a "
+                                      "teacher with weights when this machine has a CUDA device, else cpu. With "
+                                      "cuda, tasks go to workers that offer the GPU=1 resource."),
+        batch_size: int = typer.Option(1, "--batch-size", help="Samples per teacher call."),
+        shard_size: int = typer.Option(20, "--shard-size", help="Samples per shard (= per dask task)."),
+        weights: Path = typer.Option(None, "--weights", help="Teacher weights file (netdef teachers: from "
+                                     "`distill teachers import`)."),
+        teacher_option: list[str] = typer.Option([], "--teacher-option", help="KEY=VALUE passed to the teacher "
+                                                 "(repeatable)."),
+        dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan; write nothing."),
+        overwrite: bool = typer.Option(False, "--overwrite", help="Replace labels made with another config."),
+        store_images: bool = typer.Option(False, "--store-images", help="Also store the 4 input images in the "
+                                          "shards (training then reads them from there)."),
+        as_json: bool = typer.Option(False, "--json", help="Print the plan / summary as JSON."),
     ) -> None:
-        """Label SPLIT with TEACHER into LABELS; a re-run resumes, a finished run is a no-op.
+        """Label a KITTI split with a teacher (or import its GT) into a LABELS folder.
+
+        A re-run resumes where the last one stopped; a finished run is a no-op.
 
         Exit codes: 0 ok, 1 bad data, 2 bad options or a conflicting config, 3 finished with failed samples.
         """
@@ -55,7 +78,8 @@ def register(app: typer.Typer) -> None:
         kwargs = _kv(teacher_option)
         if weights is not None:
             kwargs["weights"] = str(weights)
-        cfg = GenerateConfig(root=root, split=split, teacher=teacher, out=out,
+        device = resolve_device(device, use_cuda=_teacher_runs_a_network(teacher))
+        cfg = GenerateConfig(root=root, split=split.value, teacher=teacher, out=out,
                              sequences=parse_sequences(sequences) if sequences else None, workers=workers,
                              scheduler=scheduler, device=device, batch_size=batch_size, shard_size=shard_size,
                              overwrite=overwrite, store_images=store_images, dry_run=dry_run,

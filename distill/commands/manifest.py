@@ -7,8 +7,34 @@ from pathlib import Path
 
 import typer
 
+from distill.commands._choices import Split, Status
+
 manifest_app = typer.Typer(help="Inspect, verify and score a LABELS folder written by `distill generate`.",
                            no_args_is_help=True)
+
+LABELS_HELP = "LABELS folder written by `distill generate`."
+JSON_HELP = "Print JSON (every number, unrounded) instead of the report."
+MB = 1e6
+
+
+def _pct(x: float | None) -> str:
+    """A fraction as a percentage with one decimal ('' when unknown)."""
+    return "" if x is None else f"{100 * x:.1f} %"
+
+
+def _px(x: float | None) -> str:
+    return "" if x is None else f"{x:.2f} px"
+
+
+def _sps(x: float | None) -> str:
+    return "" if x is None else f"{x:.3f} s/sample"
+
+
+def _plain(t) -> None:
+    """Print a rich Table without markup parsing (ids and paths may hold brackets)."""
+    from rich.console import Console
+
+    Console(width=200).print(t, markup=False, highlight=False)
 
 
 def _table(rows: list[dict], cols: tuple[str, ...]) -> None:
@@ -24,29 +50,32 @@ def _table(rows: list[dict], cols: tuple[str, ...]) -> None:
 
 @manifest_app.command("show")
 def show_cmd(
-    labels: Path = typer.Argument(..., help="LABELS folder"),
-    split: str = typer.Option(None, "--split"),
-    sequences: str = typer.Option(None, "--sequences", help="e.g. 0-159"),
-    source: str = typer.Option(None, "--source", help="gt or a teacher name"),
-    status: str = typer.Option(None, "--status", help="ok | failed"),
-    as_json: bool = typer.Option(False, "--json"),
+    labels: Path = typer.Argument(..., help=LABELS_HELP),
+    split: Split = typer.Option(None, "--split", help="Only samples of this split."),
+    sequences: str = typer.Option(None, "--sequences", help="Only these sequences, e.g. 0-159 or 1,4,7-9."),
+    source: str = typer.Option(None, "--source", help="Only this source: gt or a teacher's name."),
+    status: Status = typer.Option(None, "--status", help="Only labelled (ok) or failed samples."),
+    as_json: bool = typer.Option(False, "--json", help="Print every manifest column as JSON."),
 ) -> None:
-    """List manifest rows, filtered by split, sequence range, source and status."""
+    """List the samples of a label set: source, status, shard, valid share of each component, error."""
     from distill.commands._checks import labels_dir
     from distill.generate.inspect import SHOW_COLUMNS, show
     from distill.kitti import parse_sequences
 
     labels_dir(labels)
-    rows = show(labels, split, parse_sequences(sequences) if sequences else None, source, status)
+    rows = show(labels, split.value if split else None, parse_sequences(sequences) if sequences else None, source,
+                status.value if status else None)
     if as_json:
         typer.echo(json.dumps(rows, indent=1, default=str))
     else:
-        _table(rows, SHOW_COLUMNS)
+        _show_table(rows, SHOW_COLUMNS)
 
 
 @manifest_app.command("stats")
-def stats_cmd(labels: Path = typer.Argument(...), as_json: bool = typer.Option(False, "--json")) -> None:
-    """Counts per split and source, bytes, valid fractions, value ranges, throughput."""
+def stats_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
+              as_json: bool = typer.Option(False, "--json", help=JSON_HELP)) -> None:
+    """Summarise a label set: samples per split and source, size on disk, valid share and value range of
+    each component, teacher time per sample."""
     from distill.commands._checks import labels_dir
     from distill.generate.inspect import stats
 
@@ -54,16 +83,16 @@ def stats_cmd(labels: Path = typer.Argument(...), as_json: bool = typer.Option(F
     if as_json:
         typer.echo(json.dumps(s, indent=1))
         return
-    _table(s.pop("by_split_source_status"), ("split", "source", "status", "samples"))
-    comps = s.pop("components")
-    _table([{"component": k, **v} for k, v in comps.items()], ("component", "valid_fraction_mean", "min", "max"))
-    for k, v in s.items():
-        typer.echo(f"{k:18s} {v}")
+    _stats_report(s)
 
 
 @manifest_app.command("verify")
-def verify_cmd(labels: Path = typer.Argument(...), as_json: bool = typer.Option(False, "--json")) -> None:
-    """Check shards (presence, sha256, chunk checksums), read every row back, no orphans/duplicates."""
+def verify_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
+               as_json: bool = typer.Option(False, "--json", help="Print the problems found as JSON.")) -> None:
+    """Check that a label set is intact: every shard present with its sha256, every sample readable.
+
+    Also reports damaged chunks, orphan shards and duplicate ids; exit 1 when anything is wrong.
+    """
     from distill.commands._checks import labels_dir
     from distill.errors import EXIT_FAILURE
     from distill.generate.inspect import verify
@@ -82,21 +111,75 @@ def verify_cmd(labels: Path = typer.Argument(...), as_json: bool = typer.Option(
 
 @manifest_app.command("quality")
 def quality_cmd(
-    labels: Path = typer.Argument(...),
-    split: str = typer.Option(None, "--split"),
-    source: str = typer.Option(None, "--source"),
-    as_json: bool = typer.Option(False, "--json"),
+    labels: Path = typer.Argument(..., help=LABELS_HELP),
+    split: Split = typer.Option(None, "--split", help="Only samples of this split."),
+    source: str = typer.Option(None, "--source", help="Only this teacher's labels."),
+    as_json: bool = typer.Option(False, "--json", help="Print the rates and counts as JSON."),
 ) -> None:
-    """Devkit outlier rates of the labels against GT, wherever the sample has GT."""
+    """Score teacher labels against the KITTI GT with the devkit's outlier rates, where a sample has GT."""
     from distill.commands._checks import labels_dir
     from distill.generate.quality import quality
 
-    q = quality(labels_dir(labels), split, source)
+    split_value = split.value if split else None
+    q = quality(labels_dir(labels), split_value, source)
+    reason = None if q["results"] else _unscored_reason(labels, split_value, source, q["skipped_without_gt"])
     if as_json:
-        typer.echo(json.dumps(q, indent=1))
+        typer.echo(json.dumps({**q, "reason": reason}, indent=1))
+        return
+    if reason is not None:
+        typer.echo(f"nothing to score: {reason}")
         return
     _table(q["results"], ("source", "metric", "bg", "fg", "all", "density"))
-    typer.echo(f"scored {q['scored']}; skipped (no GT) {q['skipped_without_gt']}")
+    scored = ", ".join(f"{n} of {src}" for src, n in sorted(q["scored"].items()))
+    typer.echo(f"outlier fractions (> 3 px and > 5 %) as the devkit counts them; samples scored: {scored}; "
+               f"without GT (skipped): {q['skipped_without_gt']}")
+
+
+def _unscored_reason(labels: Path, split: str | None, source: str | None, without_gt: int) -> str:
+    """One line on why ``quality`` scored nothing: only GT rows, no GT beside the labels, or no rows at all."""
+    from manifests.store import LabelStore
+
+    rows = LabelStore(labels).table(split=split, source=source).to_pylist()
+    if not rows:
+        return "no labelled samples match the filters" if split or source else "the label set holds no samples"
+    if all(r["source"] == "gt" for r in rows):
+        return "the label set holds GT only (source gt); quality scores teacher labels against GT"
+    return (f"none of the {without_gt} teacher-labelled samples has GT in its KITTI tree (on real KITTI only "
+            "pair 10->11 of the training split has GT; a synthetic tree has GT for every pair)")
+
+
+def _show_table(rows: list[dict], cols: tuple[str, ...]) -> None:
+    """Manifest rows as a table; valid shares as percentages."""
+    from rich.table import Table
+
+    t = Table(*(c.replace("valid_", "valid ") for c in cols))
+    for r in rows:
+        t.add_row(*(_pct(r.get(c)) if c.startswith("valid_") else ("" if r.get(c) is None else str(r[c]))
+                    for c in cols))
+    _plain(t)
+
+
+def _stats_report(s: dict) -> None:
+    """``manifest stats`` as a report: totals with units, then per-split counts, then per-component values."""
+    from rich.table import Table
+
+    per = f" ({s['bytes_per_sample'] / MB:.2f} MB/sample)" if s["bytes_per_sample"] else ""
+    typer.echo(f"{s['labels']}: {s['samples']} samples ({s['ok']} ok, {s['failed']} failed) in {s['shards']} "
+               f"shard(s), {s['bytes'] / MB:.1f} MB{per}")
+    typer.echo(f"codec: {', '.join(s['codecs']) or '-'}")
+    t = Table("split", "source", "status", "samples")
+    for r in s["by_split_source_status"]:
+        t.add_row(r["split"], r["source"], r["status"], str(r["samples"]))
+    _plain(t)
+    t = Table("component", "valid (mean)", "min", "max")
+    for name, c in s["components"].items():
+        t.add_row(name, _pct(c["valid_fraction_mean"]), _px(c["min"]), _px(c["max"]))
+    _plain(t)
+    th = s["throughput"]
+    rate = th["samples_per_s_per_worker"]
+    typer.echo(f"time: teacher {_sps(th['seconds_teacher_per_sample']) or '-'}, total "
+               f"{_sps(th['seconds_total_per_sample']) or '-'}"
+               + (f" ({rate:.2f} samples/s per worker)" if rate else ""))
 
 
 def register(app: typer.Typer) -> None:

@@ -7,21 +7,30 @@ from pathlib import Path
 
 import typer
 
+from distill.commands._choices import DEVICE_HELP, Device, Precision, Split, Variant, resolve_device
+
 
 def register(app: typer.Typer) -> None:
     @app.command("predict")
     def predict(
-        checkpoint: Path = typer.Option(..., "--checkpoint", help="a checkpoint written by distill train"),
-        root: Path = typer.Option(..., "--root", help="KITTI 2015 root"),
-        split: str = typer.Option("training", "--split", help="training | testing | multiview | multiview-testing"),
-        out: Path = typer.Option(..., "--out", help="output folder (disp_0/, disp_1/, flow/ are created)"),
-        sequences: str = typer.Option(None, "--sequences", help="e.g. 160-199 or 0,4,7-9 (default: all)"),
-        device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
-        precision: str = typer.Option("fp32", "--precision", help="fp32 | bf16 | fp16 (autocast)"),
-        variant: str = typer.Option(None, "--variant", help="refuse a checkpoint of another variant"),
-        as_json: bool = typer.Option(False, "--json", help="print the summary as JSON"),
+        checkpoint: Path = typer.Option(..., "--checkpoint", help="A checkpoint written by `distill train` "
+                                        "(RUN/stage<i>_<name>.pt)."),
+        root: Path = typer.Option(..., "--root", help="KITTI 2015 root (or a `distill synth` tree)."),
+        split: Split = typer.Option(Split.TRAINING, "--split", help="Which split's pairs to predict."),
+        out: Path = typer.Option(..., "--out", help="Output folder (disp_0/, disp_1/, flow/ are created)."),
+        sequences: str = typer.Option(None, "--sequences", help="Only these sequences, e.g. 160-199 or 0,4,7-9 "
+                                      "(default: all)."),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the network runs. {DEVICE_HELP}"),
+        precision: Precision = typer.Option(Precision.FP32, "--precision", help="Arithmetic: fp32, or bf16 / fp16 "
+                                            "autocast."),
+        variant: Variant = typer.Option(None, "--variant", help="Refuse a checkpoint of another variant."),
+        as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
     ) -> None:
-        """Reflect-pad to multiples of 64, run, crop, write <seq>_<tt>.png per sample; a progress bar on stderr."""
+        """Predict D1, D2 and flow for a split's pairs and write them as KITTI submission PNGs.
+
+        One <seq>_<tt>.png per pair in disp_0/ (D1), disp_1/ (D2) and flow/, at the input's size, ready for
+        `distill eval` or the KITTI server; a progress bar on stderr.
+        """
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -41,8 +50,8 @@ def register(app: typer.Typer) -> None:
                 bar.update(task, completed=done, total=total, description=sid)
 
             summary = predict_split(
-                checkpoint, root, split, out, sequences=seqs, device=device, precision=precision,
-                variant=variant, on_progress=on_progress,
+                checkpoint, root, split.value, out, sequences=seqs, device=resolve_device(device),
+                precision=precision.value, variant=variant.value if variant else None, on_progress=on_progress,
             )
         if as_json:
             typer.echo(json.dumps(summary.to_dict()))

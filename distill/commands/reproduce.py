@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from distill.commands._choices import DEVICE_HELP, Device, ReproducePreset, resolve_device
+
 
 def register(app: typer.Typer) -> None:
     group = typer.Typer(help="Reproduce the paper's experiments.", no_args_is_help=True)
@@ -14,16 +16,24 @@ def register(app: typer.Typer) -> None:
     @group.command("table2")
     def table2(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
-        preset: str = typer.Option("smoke", "--preset", help="smoke | cpu | paper"),
+        preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke (about a minute: a "
+                                               "check that it runs), cpu (about an hour: 200 synthetic sequences, "
+                                               "tiny student), paper (real KITTI, full student, 50k steps per "
+                                               "cell: days of GPU time)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
         teacher: str = typer.Option(None, "--teacher", help="Proxy teacher (registry name or module:Class)."),
-        teacher_weights: Path = typer.Option(None, "--teacher-weights", help="weights=PATH for netdef teachers."),
+        teacher_weights: Path = typer.Option(None, "--teacher-weights", help="Weights file for a netdef teacher "
+                                             "(`distill teachers import`)."),
         seeds: int = typer.Option(None, "--seeds", help="Seeds per cell (default: the preset's)."),
         init: Path = typer.Option(None, "--init", help="Initial weights (default: pre-train; paper: required)."),
-        device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where teachers and students run. "
+                                      f"{DEVICE_HELP}"),
         as_json: bool = typer.Option(False, "--json", help="Print results.json instead of the table."),
     ) -> None:
-        """Generate what is missing, train every cell, evaluate the held-out pairs, print the table."""
+        """Run the paper's Table 2: label, train every cell, score the held-out pairs, print the table.
+
+        Resumable: what is already in OUT (labels, finished cells) is reused.
+        """
         import json
 
         from rich.console import Console
@@ -35,8 +45,8 @@ def register(app: typer.Typer) -> None:
 
             raise ConfigError(f"--seeds must be >= 1, got {seeds}")
         console = Console(stderr=True)
-        req = Table2Request(preset=preset, out=out, root=root, teacher=teacher, teacher_weights=teacher_weights,
-                            seeds=seeds, init=init, device=device)
+        req = Table2Request(preset=preset.value, out=out, root=root, teacher=teacher,
+                            teacher_weights=teacher_weights, seeds=seeds, init=init, device=resolve_device(device))
         res = reproduce_table2(req, log=lambda s: console.print(s, highlight=False, markup=False))
         if as_json:
             typer.echo(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1, ensure_ascii=False))

@@ -6,15 +6,19 @@ import json
 
 import typer
 
+from distill.commands._choices import Variant
 from distill.errors import ConfigError
 
 
 def _parse_size(text: str) -> tuple[int, int]:
+    """``WxH`` (width first, as the configs' [W, H]) → (W, H), both positive multiples of 64."""
     try:
-        h, w = (int(v) for v in text.lower().split("x"))
+        w, h = (int(v) for v in text.lower().replace("×", "x").split("x"))
     except ValueError:
-        raise ConfigError(f"--size must look like HxW (e.g. 384x1280), got {text!r}") from None
-    return h, w
+        raise ConfigError(f"--size must look like WxH (e.g. 1280x384), got {text!r}") from None
+    if w <= 0 or h <= 0 or w % 64 or h % 64:
+        raise ConfigError(f"--size must be positive multiples of 64 (WxH), got {text!r}")
+    return w, h
 
 
 def register(app: typer.Typer) -> None:
@@ -22,17 +26,23 @@ def register(app: typer.Typer) -> None:
 
     @group.command("info")
     def info(
-        variant: str = typer.Option("full", "--variant", help="full | dense-3dcorr | dense | baseline | tiny"),
-        size: str = typer.Option("384x1280", "--size", help="input HxW (multiples of 64)"),
-        as_json: bool = typer.Option(False, "--json", help="print JSON instead of a table"),
+        variant: Variant = typer.Option(Variant.FULL, "--variant", help="The DWARF variant to describe."),
+        size: str = typer.Option("1280x384", "--size", help="Input size WxH in px, width first as in the configs' "
+                                 "[W, H]; multiples of 64."),
+        as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table (size as [W, H])."),
     ) -> None:
-        """Parameters and FLOPs (FlopCounterMode for convs + analytic correlation FLOPs) of one forward pass."""
+        """Print a DWARF variant's parameters (per part) and the FLOPs of one forward pass.
+
+        FLOPs: convolutions and matmuls as torch's FlopCounterMode counts them, plus the correlations' analytic
+        count.
+        """
         import torch
 
         from students.dwarf.info import student_info
 
         torch.set_num_threads(min(4, torch.get_num_threads()))
-        d = student_info(variant, _parse_size(size))
+        w, h = _parse_size(size)
+        d = {**student_info(variant.value, (h, w)), "size": [w, h]}
         if as_json:
             typer.echo(json.dumps(d, indent=2))
             return

@@ -7,13 +7,16 @@ from pathlib import Path
 
 import typer
 
+from distill.commands._choices import SynthPreset
+
 
 def register(app: typer.Typer) -> None:
     @app.command("synth")
     def synth(
         out: Path = typer.Argument(..., help="Output root (becomes a KITTI root for --root)."),
-        preset: str = typer.Option("kitti", "--preset", help="Defaults to start from: kitti (4 × 1242×375), "
-                                   "demo (4 × 640×192), test (3 × 320×96). Options below override them."),
+        preset: SynthPreset = typer.Option(SynthPreset.KITTI, "--preset", help="Defaults to start from: kitti "
+                                           "(4 × 1242×375), demo (4 × 640×192), test (3 × 320×96). Options "
+                                           "below override them."),
         sequences: int = typer.Option(None, "--sequences", help="Number of sequences (000000 … N−1)."),
         width: int = typer.Option(None, "--width", help="Image width in px (the rig scales with it)."),
         height: int = typer.Option(None, "--height", help="Image height in px."),
@@ -24,19 +27,20 @@ def register(app: typer.Typer) -> None:
         overwrite: bool = typer.Option(False, "--overwrite", help="Write into a non-empty OUT."),
         as_json: bool = typer.Option(False, "--json", help="Print the tree's SYNTH.json on stdout."),
     ) -> None:
-        """Render KITTI-layout sequences from 3D street scenes: images, calib, every GT folder for the
-        10→11 pair, and dense GT of all pairs in synthetic_gt_multiview/."""
+        """Write a synthetic KITTI tree with exact ground truth, to try every command without downloads.
+
+        Renders sequences of 3D street scenes in the KITTI layout: images, calib, every GT folder for the
+        10→11 pair, and dense GT of all pairs in synthetic_gt_multiview/.
+        """
         import dataclasses
         import time
 
         from distill.errors import ConfigError
         from distill.synth import PRESETS, generate_tree, read_meta
 
-        if preset not in PRESETS:
-            raise ConfigError(f"--preset must be one of {', '.join(PRESETS)}, got {preset!r}")
         over = {"sequences": sequences, "width": width, "height": height, "seed": seed, "frames": frames,
                 "noise_sigma": noise, "illumination": illumination}
-        cfg = dataclasses.replace(PRESETS[preset], **{k: v for k, v in over.items() if v is not None})
+        cfg = dataclasses.replace(PRESETS[preset.value], **{k: v for k, v in over.items() if v is not None})
         if out.exists() and not out.is_dir():
             raise ConfigError(f"{out}: exists and is not a directory")
         meta = read_meta(out) if out.is_dir() else None

@@ -12,7 +12,9 @@ from dataclasses import asdict
 
 import typer
 
-teachers_app = typer.Typer(help="List and import teachers.", no_args_is_help=True)
+from distill.commands._choices import NetdefTeacher
+
+teachers_app = typer.Typer(help="List the teachers; import the released netdef checkpoints.", no_args_is_help=True)
 
 
 def teacher_rows() -> list[dict]:
@@ -41,7 +43,7 @@ def _weights(row: dict) -> str:
 
 @teachers_app.command("list")
 def list_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table.")) -> None:
-    """Print name, components, parameter count and whether weights are loaded/available."""
+    """List the teachers `generate --teacher` accepts: components, parameters, weights."""
     rows = teacher_rows()
     if as_json:
         typer.echo(json.dumps(rows, indent=2))
@@ -59,15 +61,18 @@ def list_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON inst
 
 @teachers_app.command("import")
 def import_cmd(
-    name: str = typer.Argument(..., help="netdef-dispnet-css, netdef-flownet-css or netdef-occ-fill."),
+    name: NetdefTeacher = typer.Argument(..., help="The netdef net the checkpoint holds."),
     checkpoint: str = typer.Argument(..., help="TF checkpoint prefix, e.g. .../checkpoints/snapshot-200000."),
     out: str = typer.Option(..., "--out", help="Safetensors file to write (atomically)."),
     as_json: bool = typer.Option(False, "--json", help="Print the import report as JSON."),
 ) -> None:
-    """Convert a released netdef TF1 checkpoint (.index + .data-*) into safetensors, without TensorFlow."""
+    """Convert a released netdef checkpoint into a weights file the netdef teachers load.
+
+    Reads the TF1 checkpoint (.index + .data-*) without TensorFlow and writes safetensors (for --weights).
+    """
     from teachers.netdef.importer import import_checkpoint
 
-    report = import_checkpoint(name, checkpoint, out)
+    report = import_checkpoint(name.value, checkpoint, out)
     for key in report.extras:  # listed before they are ignored (global_step, Adam slots, other nets)
         typer.echo(f"ignored extra variable: {key}", err=True)
     row = {"teacher": report.teacher, "out": str(report.out), "tensors": report.tensors,

@@ -6,42 +6,59 @@ from pathlib import Path
 
 import typer
 
+from distill.commands._choices import DEVICE_HELP, Device, Images, Schedule, TrainPreset, Variant, resolve_device
+
 
 def register(app: typer.Typer) -> None:
     @app.command("train")
     def train_cmd(
-        schedule: str = typer.Option(..., "--schedule", help="gt | px | px+gt | px-then-gt | ft3d"),
-        out: Path = typer.Option(..., "--out", help="Run folder: state.pt, run.json, tb/, per-stage weights."),
-        root: Path = typer.Option(None, "--root", help="KITTI root (images, validation GT)."),
-        labels: Path = typer.Option(None, "--labels", help="Proxy LABELS folder (distill generate)."),
-        gt_labels: Path = typer.Option(None, "--gt-labels", help="GT LABELS folder (generate --teacher gt)."),
+        schedule: Schedule = typer.Option(..., "--schedule", help="What the student learns from: gt (KITTI GT), px "
+                                          "(proxy labels), px+gt (both mixed), px-then-gt (proxies, then GT "
+                                          "fine-tuning), ft3d (FlyingThings3D pre-training)."),
+        out: Path = typer.Option(..., "--out", help="Run folder to write: state.pt, run.json, tb/, per-stage weights."),
+        root: Path = typer.Option(None, "--root", help="KITTI root: the images and the validation GT."),
+        labels: Path = typer.Option(None, "--labels", help="Proxy LABELS folder (`distill generate`)."),
+        gt_labels: Path = typer.Option(None, "--gt-labels", help="GT LABELS folder (`distill generate --teacher gt`)."),
         ft3d: Path = typer.Option(None, "--ft3d", help="FlyingThings3D subset root (schedule ft3d)."),
-        variant: str = typer.Option("full", "--variant", help="full | dense-3dcorr | dense | baseline | tiny"),
-        preset: str = typer.Option("ablation", "--preset", help="ablation | paper | smoke"),
-        config: Path = typer.Option(None, "--config", help="TOML: [train] schedule knobs, [loop] loop knobs."),
+        variant: Variant = typer.Option(Variant.FULL, "--variant", help="DWARF variant (`distill student info`)."),
+        preset: TrainPreset = typer.Option(TrainPreset.ABLATION, "--preset", help="Steps, batch, crop and learning "
+                                           "rates: ablation (Table 2: 50k steps), paper (the submission: "
+                                           "50k + 5k), smoke (a few steps, a check that it runs)."),
+        config: Path = typer.Option(None, "--config", help="TOML file over the preset: [train] steps, gt_steps, "
+                                    "batch, crop, pad_to, lr0, stage2_lr; [loop] seed, workers, ckpt_every, "
+                                    "val_every, log_every."),
         init: Path = typer.Option(None, "--init", help="Start from these weights (students.checkpoint)."),
         resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly where it stopped."),
         dry_run: bool = typer.Option(False, "--dry-run", help="Print stages, samples, steps, learning rates; exit."),
-        device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
-        seed: int = typer.Option(0, "--seed"),
-        train_sequences: str = typer.Option(None, "--train-sequences", help="e.g. 0-159 (default: all but val)."),
-        val_sequences: str = typer.Option(None, "--val-sequences", help="e.g. 160-199 (default: see docs)."),
-        images: str = typer.Option("auto", "--images",
-                                   help="auto (shard images where stored, else PNGs) | kitti (PNGs) | shard."),
-        workers: int = typer.Option(2, "--workers", help="DataLoader workers."),
-        as_json: bool = typer.Option(False, "--json", help="--dry-run: print JSON."),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where to train. {DEVICE_HELP}"),
+        seed: int = typer.Option(0, "--seed", help="Random seed (weights, sampling, augmentation)."),
+        train_sequences: str = typer.Option(None, "--train-sequences", help="Sequences to train on, e.g. 0-159 "
+                                            "(default: all but the validation ones)."),
+        val_sequences: str = typer.Option(None, "--val-sequences", help="Sequences to validate on, e.g. "
+                                          "160-199 (default: 160-199 when the tree has them, else its last fifth)."),
+        images: Images = typer.Option(Images.AUTO, "--images", help="Where input images come from: auto (from "
+                                      "the shards where stored, else the PNGs), kitti (the PNGs), shard (the "
+                                      "shards only)."),
+        workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+        as_json: bool = typer.Option(False, "--json", help="With --dry-run: print the plan as JSON."),
     ) -> None:
-        """Train the DWARF student; progress on stderr, the final summary (JSON) on stdout."""
+        """Train the DWARF student on labels and validate it on held-out sequences.
+
+        Writes the run folder (exact resume with --resume); progress goes to stderr, the final summary (JSON)
+        to stdout.
+        """
         import json
 
         from distill.kitti import parse_sequences
         from distill.train import TrainRequest, describe, make_plan
 
         req = TrainRequest(
-            schedule=schedule, out=out, root=root, labels=labels, gt_labels=gt_labels, ft3d=ft3d, variant=variant,
-            preset=preset, config=config, init=init, resume=resume, device=device, seed=seed,
+            schedule=schedule.value, out=out, root=root, labels=labels, gt_labels=gt_labels, ft3d=ft3d,
+            variant=variant.value, preset=preset.value, config=config, init=init, resume=resume,
+            device=resolve_device(device), seed=seed,
             train_sequences=parse_sequences(train_sequences) if train_sequences else None,
-            val_sequences=parse_sequences(val_sequences) if val_sequences else None, images=images, workers=workers)
+            val_sequences=parse_sequences(val_sequences) if val_sequences else None, images=images.value,
+            workers=workers)
         plan = make_plan(req)
         info = describe(plan)
         if dry_run:

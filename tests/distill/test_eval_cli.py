@@ -39,6 +39,29 @@ def test_json_has_every_counter(cli, case):
     assert d["metrics"]["disp_occ_0"]["rates"]["all"] == pytest.approx(0.410840, abs=5e-7)
 
 
+def test_csv_equals_json(cli, case):
+    """--csv: a header row, then one row per metric whose numbers are the JSON output's, digit for digit."""
+    import csv
+    import io
+
+    gt, pred, obj = case
+    r = cli("eval", "--gt", gt, "--pred", pred, "--obj-map", obj, "--csv")
+    assert r.code == 0, r.stderr
+    rows = list(csv.DictReader(io.StringIO(r.stdout)))
+    d = json.loads(cli("eval", "--gt", gt, "--pred", pred, "--obj-map", obj, "--json").stdout)
+    assert [row["metric"] for row in rows] == list(d["metrics"]) and len(rows) == 8
+    for row in rows:
+        m = d["metrics"][row["metric"]]
+        for k, v in m["rates"].items():
+            assert float(row[k]) == v, (row["metric"], k)
+        assert (float(row["epe_px"]) == m["epe"]) if "epe" in m else row["epe_px"] == ""
+        assert int(row["images"]) == 2
+    assert {r["name"] for r in rows} >= {"D1 all", "SF all"}
+    assert float(rows[1]["all"]) == pytest.approx(0.410840, abs=5e-7)  # the devkit's D1-all of this case
+    r = cli("eval", "--gt", gt, "--pred", pred, "--csv", "--json")
+    assert r.code == 2 and "--csv" in r.stderr
+
+
 def test_subset_of_folders_and_ids_without_obj_map(cli, case):
     gt, pred, _ = case
     shutil.rmtree(pred / "flow")

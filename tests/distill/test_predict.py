@@ -93,11 +93,13 @@ def test_predict_errors(tmp_path, ckpt, cli):
 def test_student_info_cli(cli):
     import json
 
-    r = cli("student", "info", "--variant", "baseline", "--size", "64x128", "--json")
+    r = cli("student", "info", "--variant", "baseline", "--size", "128x64", "--json")  # W×H, as configs' [W, H]
     assert r.code == 0, r.stderr
     d = json.loads(r.stdout)
-    assert d["params"] == 5_055_296 and d["flops_total"] > d["flops_counted"] > 0
-    assert cli("student", "info", "--size", "60x128").code == 2
+    assert d["params"] == 5_055_296 and d["flops_total"] > d["flops_counted"] > 0 and d["size"] == [128, 64]
+    for bad in ("60x128", "128x60", "128", "wide"):
+        r = cli("student", "info", "--size", bad)
+        assert r.code == 2 and "WxH" in r.stderr, (bad, r.stderr)
 
 
 @pytest.mark.slow

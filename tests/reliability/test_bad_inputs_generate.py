@@ -165,7 +165,7 @@ def test_disk_full_during_shard_write(cli, mv, monkeypatch):
 def test_unknown_split_and_unknown_teacher(cli, mv):
     root, out, before = mv
     r = _gen(cli, root, out, split="multiveiw")
-    assert r.code == 2 and "unknown split 'multiveiw'" in r.stderr, r.stderr
+    assert r.code == 2 and "'--split'" in r.stderr and "'multiveiw' is not one of" in r.stderr, r.stderr
     r = _gen(cli, root, out, teacher="opencvv")
     assert r.code == 2 and "unknown teacher 'opencvv'" in r.stderr, r.stderr
     assert_kept(before, out)
