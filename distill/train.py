@@ -58,6 +58,13 @@ class Plan:
     loop: LoopConfig = field(default_factory=LoopConfig)
 
 
+# Allowed ranges of the --config numbers (low, high); types come from the dataclasses' fields.
+TRAIN_RANGES = {"steps": (1, None), "gt_steps": (1, None), "batch": (1, None), "crop": (1, None),
+                "pad_to": (1, None), "lr0": (0.0, None), "color_p": (0, 1), "zoom_p": (0, 1)}
+LOOP_RANGES = {"seed": (0, None), "workers": (0, None), "ckpt_every": (0, None), "val_every": (0, None),
+               "log_every": (1, None), "stop_at": (0, None)}
+
+
 def _read_config(path: Path | None) -> tuple[ScheduleConfig, dict]:
     """[train] keys of ScheduleConfig and [loop] keys of LoopConfig from a TOML file."""
     if path is None:
@@ -71,6 +78,10 @@ def _read_config(path: Path | None) -> tuple[ScheduleConfig, dict]:
     unknown = set(data) - {"train", "loop"}
     if bad or unknown:
         raise ConfigError(f"{path}: unknown config keys {sorted(bad | unknown)}")
+    from distill.commands._checks import config_fields
+
+    config_fields(path, "train", sched, ScheduleConfig, TRAIN_RANGES)
+    config_fields(path, "loop", loop, LoopConfig, LOOP_RANGES)
     for k in ("crop", "pad_to"):
         if k in sched:
             sched[k] = tuple(sched[k])
@@ -106,9 +117,33 @@ def _ranges(seqs) -> str:
 def _store(path: Path | None, what: str, schedule: str):
     if path is None:
         raise ConfigError(f"schedule {schedule} needs {what}")
+    from distill.commands._checks import labels_dir
     from manifests.store import LabelStore
 
-    return LabelStore(path)
+    return LabelStore(labels_dir(path, what.split()[0]))
+
+
+def _check_gt_source(store, path: Path) -> None:
+    """The GT stage trains on ground truth only: a label set holding another source's rows is refused."""
+    other = sorted(set(store.table(status=None).column("source").to_pylist()) - {"gt"})
+    if other:
+        raise ConfigError(f"--gt-labels {path}: holds labels of source {', '.join(other)}, not ground truth "
+                          "(write GT labels with distill generate --teacher gt)")
+
+
+def _check_stored_images(stores: dict, items: tuple[tuple[StoreItem, ...], ...], req: TrainRequest) -> None:
+    """--images shard: every shard the stages read must hold the input images (generate --store-images)."""
+    seen: set[tuple[str, str]] = set()
+    for item in (i for stage in items for i in stage):
+        store = stores[item.store]
+        shard = store.row(item.sample_id)["shard"]
+        if (item.store, shard) in seen:
+            continue
+        seen.add((item.store, shard))
+        if not store.has_images(item.sample_id):
+            where = req.labels if item.store == "proxy" else req.gt_labels
+            raise ConfigError(f"--images shard: {where}/{shard} holds no images (generate with --store-images, "
+                              "or train with --images auto)")
 
 
 def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainRequest) -> tuple[StoreItem, ...]:
@@ -132,6 +167,16 @@ def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainReques
 
 def make_plan(req: TrainRequest) -> Plan:
     """Stages, per-stage selections and the validation split; raises ConfigError on any inconsistency."""
+    from distill.commands import _checks
+
+    _checks.at_least(req.seed, 0, "--seed")
+    _checks.at_least(req.workers, 0, "--workers")
+    _checks.out_dir(req.out, "--out")
+    _checks.device(req.device)
+    if req.init is not None:
+        _checks.checkpoint_file(req.init, "--init")
+    if req.images not in ("auto", "kitti", "shard"):
+        raise ConfigError(f"--images must be auto, kitti or shard, got {req.images!r}")
     sched_cfg, loop_kw = _read_config(req.config)
     stages = build_schedule(req.schedule, req.preset, sched_cfg)
     loop = replace(LoopConfig(seed=req.seed, workers=req.workers), **loop_kw)
@@ -144,6 +189,11 @@ def make_plan(req: TrainRequest) -> Plan:
     from distill.kitti import list_samples
 
     tree = [s.seq for s in list_samples(req.root, "training", usable_only=False)]
+    from distill.kitti.sequences import check_selection
+
+    for arg, sel in (("--train-sequences", req.train_sequences), ("--val-sequences", req.val_sequences)):
+        if sel is not None:
+            check_selection(sel, tree, arg, f"the training split of {req.root}")
     train, val, note = split_sequences(tree, req.preset)
     if req.val_sequences is not None:
         val, note = tuple(req.val_sequences), f"validation on sequences {_ranges(req.val_sequences)} (as asked)"
@@ -161,7 +211,10 @@ def make_plan(req: TrainRequest) -> Plan:
         stores["proxy"] = _store(req.labels, "--labels LABELS (proxy labels)", req.schedule)
     if "gt" in needs:
         stores["gt"] = _store(req.gt_labels, "--gt-labels GTLABELS (distill generate --teacher gt)", req.schedule)
+        _check_gt_source(stores["gt"], req.gt_labels)
     items = tuple(_select(st, stores, train, req) for st in stages)
+    if req.images == "shard":
+        _check_stored_images(stores, items, req)
     return Plan(req, stages, items, train, val, note, loop)
 
 

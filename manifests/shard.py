@@ -201,6 +201,11 @@ def _read_dataset(g: h5py.Group, name: str, meta: dict) -> np.ndarray:
     return out
 
 
+def has_images(f: h5py.File, index: int, sample_id: str | None = None) -> bool:
+    """Whether sample ``index`` was stored with its input images (generate --store-images)."""
+    return "img_l1" in _group(f, index, sample_id)
+
+
 def read_images(f: h5py.File, index: int, sample_id: str | None = None) -> dict[str, np.ndarray]:
     """The stored l1/r1/l2/r2 images of sample ``index``; KeyError if the shard holds none."""
     g = _group(f, index, sample_id)

@@ -18,7 +18,7 @@ import pyarrow.compute as pc
 from manifests.errors import DataError
 from manifests.labels import Labels
 from manifests.manifest import Manifest, inside
-from manifests.shard import open_shard, read_images, read_labels, read_sample
+from manifests.shard import has_images, open_shard, read_images, read_labels, read_sample
 
 
 class LabelStore:
@@ -117,6 +117,11 @@ class LabelStore:
         """:meth:`read` and :meth:`read_images` in one lookup; the images are None where none are stored."""
         f, k = self._locate(sample_id)
         return read_sample(f, k, sample_id, components, confidence, extras)  # type: ignore[arg-type]
+
+    def has_images(self, sample_id: str) -> bool:
+        """Whether the sample's shard holds its input images (generate --store-images)."""
+        f, k = self._locate(sample_id)
+        return has_images(f, k, sample_id)  # type: ignore[arg-type]
 
     def read_images(self, sample_id: str) -> dict[str, np.ndarray]:
         """l1/r1/l2/r2 H×W×3 uint8 RGB if stored (generate --store-images), else KeyError."""

@@ -92,6 +92,14 @@ def register(app: typer.Typer) -> None:
 
         if as_json and as_csv:
             raise ConfigError("--json and --csv: choose one")
+        from distill.commands import _checks
+
+        _checks.in_dir(gt, "--gt")
+        _checks.in_dir(pred, "--pred")
+        if obj_map is not None:
+            _checks.in_dir(obj_map, "--obj-map")
+        if write_stats is not None:  # checked before scoring: a refusal after minutes of work helps nobody
+            _checks.out_dir(write_stats, "--write-stats")
         if obj_map is None and (gt / "obj_map").is_dir():
             obj_map = gt / "obj_map"
         seqs = parse_sequences(sequences) if sequences else None

@@ -71,12 +71,14 @@ def register(app: typer.Typer) -> None:
         from distill.errors import EXIT_FAILED_SAMPLES
         from distill.generate import GenerateConfig, generate
         from distill.kitti import parse_sequences
-        from manifests.errors import ConfigError
+        from manifests.errors import ConfigError, DataError
 
         if workers and scheduler and workers != 1:
             raise ConfigError("use either --workers N or --scheduler ADDR, not both")
         kwargs = _kv(teacher_option)
         if weights is not None:
+            if not weights.exists():
+                raise DataError(weights, "does not exist (--weights)")
             kwargs["weights"] = str(weights)
         device = resolve_device(device, use_cuda=_teacher_runs_a_network(teacher))
         cfg = GenerateConfig(root=root, split=split.value, teacher=teacher, out=out,

@@ -34,25 +34,35 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-        from distill.kitti import parse_sequences
+        from distill.commands import _checks
+        from distill.kitti import check_sequences, parse_sequences
         from distill.predict import predict_split
 
+        _checks.checkpoint_file(checkpoint, "--checkpoint")
+        _checks.out_dir(out, "--out")
+        _checks.device(str(device))
         seqs = parse_sequences(sequences) if sequences else None
+        if seqs is not None:  # before the progress bar: a refusal is one line
+            check_sequences(root, str(split), seqs)
         console = Console(stderr=True)
         columns = (
             TextColumn("predict"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
             TextColumn("{task.description}"),
         )
-        with Progress(*columns, console=console, transient=False) as bar:
-            task = bar.add_task("", total=None)
+        bar = Progress(*columns, console=console, transient=False)
+        task = bar.add_task("", total=None)
 
-            def on_progress(done: int, total: int, sid: str) -> None:
-                bar.update(task, completed=done, total=total, description=sid)
+        def on_progress(done: int, total: int, sid: str) -> None:
+            bar.start()  # shown from the first prediction on (a no-op after): a refusal before it stays one line
+            bar.update(task, completed=done, total=total, description=sid)
 
+        try:
             summary = predict_split(
                 checkpoint, root, split.value, out, sequences=seqs, device=resolve_device(device),
                 precision=precision.value, variant=variant.value if variant else None, on_progress=on_progress,
             )
+        finally:
+            bar.stop()
         if as_json:
             typer.echo(json.dumps(summary.to_dict()))
         else:

@@ -9,6 +9,26 @@ import typer
 from distill.commands._choices import DEVICE_HELP, Device, ReproducePreset, resolve_device
 
 
+def _check_arguments(out: Path, root: Path | None, teacher: str | None, weights: Path | None, init: Path | None,
+                     device: str) -> None:
+    """Refuse what the run could not honour before it synthesises or labels anything (minutes of work)."""
+    from distill.commands import _checks
+    from distill.generate.worker import check_teacher_options, teacher_class
+    from manifests.errors import DataError
+
+    _checks.out_dir(out, "--out")
+    _checks.device(device)
+    if root is not None:
+        _checks.in_dir(root, "--root")
+    if init is not None:
+        _checks.in_file(init, "--init")
+    if weights is not None and not weights.exists():
+        raise DataError(weights, "does not exist (--teacher-weights)")
+    if teacher is not None and teacher != "gt":
+        check_teacher_options(teacher, teacher_class(teacher), {"weights": str(weights)} if weights else {},
+                              "--teacher-weights")
+
+
 def register(app: typer.Typer) -> None:
     group = typer.Typer(help="Reproduce the paper's experiments.", no_args_is_help=True)
     app.add_typer(group, name="reproduce")
@@ -44,6 +64,7 @@ def register(app: typer.Typer) -> None:
             from manifests.errors import ConfigError
 
             raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+        _check_arguments(out, root, teacher, teacher_weights, init, str(device))
         console = Console(stderr=True)
         req = Table2Request(preset=preset.value, out=out, root=root, teacher=teacher,
                             teacher_weights=teacher_weights, seeds=seeds, init=init, device=resolve_device(device))

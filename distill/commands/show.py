@@ -22,12 +22,18 @@ def register(app: typer.Typer) -> None:
         the devkit's log colours. Either --gt/--pred with --seq, or --labels with --id."""
         import sys
 
+        from distill.commands import _checks
         from distill.errors import ConfigError
         from manifests.kitti_png import write_image
         from students.viz import panel
         from students.viz_panels import tiles_from_files, tiles_from_labels
 
+        _checks.out_file(out, "--out")
+        for arg, folder in (("--gt", gt), ("--pred", pred)):
+            if folder is not None:
+                _checks.in_dir(folder, arg)
         if labels is not None:
+            _checks.labels_dir(labels, "--labels")
             if sample_id is None:
                 raise ConfigError("--labels needs --id SAMPLE_ID")
             try:

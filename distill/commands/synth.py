@@ -41,8 +41,9 @@ def register(app: typer.Typer) -> None:
         over = {"sequences": sequences, "width": width, "height": height, "seed": seed, "frames": frames,
                 "noise_sigma": noise, "illumination": illumination}
         cfg = dataclasses.replace(PRESETS[preset.value], **{k: v for k, v in over.items() if v is not None})
-        if out.exists() and not out.is_dir():
-            raise ConfigError(f"{out}: exists and is not a directory")
+        from distill.commands._checks import out_dir
+
+        out_dir(out, "OUT")
         meta = read_meta(out) if out.is_dir() else None
         if meta is not None and meta.get("config") == dataclasses.asdict(cfg):
             typer.echo(f"{out}: already complete for this configuration (nothing to do)", err=True)

@@ -70,8 +70,10 @@ def import_cmd(
 
     Reads the TF1 checkpoint (.index + .data-*) without TensorFlow and writes safetensors (for --weights).
     """
+    from distill.commands._checks import out_file
     from teachers.netdef.importer import import_checkpoint
 
+    out_file(out, "--out")
     report = import_checkpoint(name.value, checkpoint, out)
     for key in report.extras:  # listed before they are ignored (global_step, Adam slots, other nets)
         typer.echo(f"ignored extra variable: {key}", err=True)

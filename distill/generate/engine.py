@@ -44,8 +44,8 @@ def _client(cfg: GenerateConfig) -> Iterator[object]:
     if cfg.scheduler:
         try:
             client = Client(cfg.scheduler, timeout="15s")
-        except OSError as e:
-            raise ConfigError(f"cannot reach dask scheduler {cfg.scheduler}: {e}") from e
+        except (OSError, ValueError) as e:  # ValueError: an address dask cannot parse
+            raise ConfigError(f"--scheduler {cfg.scheduler}: cannot reach the dask scheduler ({e})") from e
         with client:
             try:
                 client.wait_for_workers(1, timeout=WAIT_WORKERS_S)

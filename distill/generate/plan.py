@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,11 +55,28 @@ def check_config(cfg: GenerateConfig) -> None:
         raise ConfigError(f"--shard-size must be ≥ 1, got {cfg.shard_size}")
     if cfg.workers < 0:
         raise ConfigError(f"--workers must be ≥ 0, got {cfg.workers}")
-    if cfg.device != "cpu" and not cfg.device.startswith("cuda"):
-        raise ConfigError(f"--device must be cpu or cuda[:i], got {cfg.device!r}")
+    from distill.commands import _checks
+
+    # with --scheduler the GPUs are the remote workers' (the engine checks their GPU resource)
+    _checks.device(cfg.device, "--device", local=not cfg.scheduler)
+    _checks.out_dir(cfg.out, "--out")
+    if cfg.scheduler:
+        check_scheduler(cfg.scheduler)
     if cfg.teacher == GT_SOURCE and cfg.split not in ("training",):
         raise ConfigError(f"--teacher gt imports KITTI ground truth, which only the training split has "
                           f"(got --split {cfg.split}); synthetic multiview GT is scored by `manifest quality`")
+    if cfg.teacher == GT_SOURCE and cfg.teacher_kwargs:
+        raise ConfigError(f"--teacher gt takes no --weights or --teacher-option (got {sorted(cfg.teacher_kwargs)})")
+
+
+_ADDRESS = re.compile(r"(?:(tcp|tls|ucx|ws|wss)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})")
+
+
+def check_scheduler(address: str) -> None:
+    """ConfigError unless ``address`` reads as a dask scheduler address, [PROTOCOL://]HOST:PORT."""
+    m = _ADDRESS.fullmatch(address)
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise ConfigError(f"--scheduler {address!r}: not a dask scheduler address (expected tcp://HOST:PORT)")
 
 
 @dataclass(frozen=True)

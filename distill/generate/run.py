@@ -74,8 +74,13 @@ def _past_the_end(listed: list) -> set[str]:
 
 def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
     from distill.kitti import list_samples
+    from distill.kitti.sequences import check_selection
 
-    listed = list_samples(cfg.root, cfg.split, cfg.sequences, usable_only=False)
+    listed = list_samples(cfg.root, cfg.split, usable_only=False)
+    if cfg.sequences is not None:
+        check_selection(cfg.sequences, {s.seq for s in listed}, "--sequences", f"the {cfg.split} split of {cfg.root}")
+        wanted = set(cfg.sequences)
+        listed = [s for s in listed if s.seq in wanted]
     samples = [sample_task(s) for s in listed if not s.problems]
     # samples discovery found unusable (a missing or broken file): recorded as failed, naming the file
     past = _past_the_end(listed)
@@ -139,34 +144,46 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
     result = GenerateResult(plan)
     if cfg.dry_run or (not tasks and not st["foreign"] and not st["unusable"]):
         return result
+    created = not Path(cfg.out).exists()
     Path(cfg.out).mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    with LabelsLock(cfg.out):
-        if st["foreign"]:
-            _drop_foreign(cfg, prov)
-        st = _state(cfg, prov)  # re-read under the lock: only this process writes from here on
-        tasks = shard_tasks(st["todo"], cfg, prov)
-        manifest = Manifest(cfg.out)
-        with progress(sum(len(t.samples) for t in tasks), quiet) as advance:
-            def on_result(res) -> None:
-                for r in res.rows:
-                    prev = st["rows"].get(r["sample_id"])
-                    r["attempt"] = (prev["attempt"] or 0) + 1 if prev and prev["run_key"] == prov.run_key else 1
-                manifest.commit(res.rows, res.shard, name=res.name)
-                n_ok = sum(r["status"] == "ok" for r in res.rows)
-                result.done += n_ok
-                result.failed += len(res.rows) - n_ok
-                result.written += res.shard["bytes"] if res.shard else 0
-                result.errors += [f"{r['sample_id']}: {r['error']}" for r in res.rows if r["status"] != "ok"]
-                advance(len(res.rows))
+    try:
+        with LabelsLock(cfg.out):
+            if st["foreign"]:
+                _drop_foreign(cfg, prov)
+            st = _state(cfg, prov)  # re-read under the lock: only this process writes from here on
+            tasks = shard_tasks(st["todo"], cfg, prov)
+            manifest = Manifest(cfg.out)
+            with progress(sum(len(t.samples) for t in tasks), quiet) as advance:
+                def on_result(res) -> None:
+                    for r in res.rows:
+                        prev = st["rows"].get(r["sample_id"])
+                        r["attempt"] = (prev["attempt"] or 0) + 1 if prev and prev["run_key"] == prov.run_key else 1
+                    manifest.commit(res.rows, res.shard, name=res.name)
+                    n_ok = sum(r["status"] == "ok" for r in res.rows)
+                    result.done += n_ok
+                    result.failed += len(res.rows) - n_ok
+                    result.written += res.shard["bytes"] if res.shard else 0
+                    result.errors += [f"{r['sample_id']}: {r['error']}" for r in res.rows if r["status"] != "ok"]
+                    advance(len(res.rows))
 
-            execute(tasks, cfg, on_result)
-            if st["unusable"]:
-                on_result(_unusable_result(cfg, prov, st["unusable"]))
-        manifest.compact()
-        _remove_orphans(cfg.out, manifest)
+                execute(tasks, cfg, on_result)
+                if st["unusable"]:
+                    on_result(_unusable_result(cfg, prov, st["unusable"]))
+            manifest.compact()
+            _remove_orphans(cfg.out, manifest)
+    except BaseException:
+        if created:  # a failed start (e.g. an unreachable scheduler) leaves no empty LABELS behind
+            _remove_if_empty(Path(cfg.out))
+        raise
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _remove_if_empty(out: Path) -> None:
+    """Remove ``out`` when it holds no file (only empty folders): nothing was committed into it."""
+    if out.is_dir() and not any(p.is_file() for p in out.rglob("*")):
+        shutil.rmtree(out, ignore_errors=True)
 
 
 def _unusable_result(cfg: GenerateConfig, prov: Provenance, unusable: list) -> object:

@@ -9,6 +9,7 @@ the others still land in the shard. The client commits the rows only after the s
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import os
 import socket
@@ -21,6 +22,7 @@ import numpy as np
 
 from distill.generate.plan import GT_SOURCE, SampleTask, ShardTask
 from manifests.codec import quant_for
+from manifests.errors import ConfigError, DataError
 from manifests.faults import fault_point
 from manifests.gt import read_gt_labels
 from manifests.kitti_png import read_image
@@ -55,18 +57,54 @@ def _limit_threads() -> None:
         sys.modules["torch"].set_num_threads(int(share))
 
 
+def teacher_class(name: str) -> type:
+    """The class of a registry name or of ``module:Class``; ConfigError naming --teacher when it cannot load."""
+    if ":" not in name:
+        from teachers.registry import teacher_class as registered
+
+        return registered(name)
+    module, _, cls = name.partition(":")
+    try:
+        found = getattr(importlib.import_module(module), cls, None)
+    except ImportError as e:
+        raise ConfigError(f"--teacher {name}: cannot import module {module!r} ({e})") from None
+    if not isinstance(found, type):
+        raise ConfigError(f"--teacher {name}: module {module!r} has no class {cls!r}")
+    return found
+
+
+def teacher_options(cls: type) -> list[str]:
+    """The options a teacher takes: the keyword parameters its constructor names (``device`` is set apart)."""
+    params = inspect.signature(cls).parameters.values()
+    return [p.name for p in params if p.name != "device"
+            and p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)]
+
+
+def check_teacher_options(name: str, cls: type, kwargs: dict, weights_arg: str = "--weights") -> None:
+    """ConfigError for an option (or weights) the teacher does not take: it would be ignored silently."""
+    takes = teacher_options(cls)
+    for key in kwargs:
+        if key in takes:
+            continue
+        if key == "weights":
+            raise ConfigError(f"{weights_arg}: teacher {name} takes no weights file")
+        listed = ", ".join(k for k in takes if k != "weights") or "none"
+        raise ConfigError(f"--teacher-option {key}: teacher {name} takes no option {key!r} (its options: {listed})")
+
+
 def load_teacher(name: str, kwargs: dict, device: str) -> object:
     """The worker's teacher instance: a registry name, or ``module:Class`` for a custom Teacher."""
     key = json.dumps([name, kwargs, device], sort_keys=True)
     if key not in _TEACHERS:
         _limit_threads()
-        if ":" in name:
-            module, _, cls = name.partition(":")
-            teacher = getattr(importlib.import_module(module), cls)(device=device, **kwargs)
-        else:
-            from teachers.registry import get_teacher
-
-            teacher = get_teacher(name, device=device, **kwargs)
+        cls = teacher_class(name)
+        check_teacher_options(name, cls, kwargs)
+        try:
+            teacher = cls(device=device, **kwargs)
+        except (ConfigError, DataError):
+            raise
+        except (TypeError, ValueError) as e:  # an option value the constructor cannot take, e.g. scale=abc
+            raise ConfigError(f"--teacher {name}: cannot build it with options {kwargs} ({e})") from None
         _TEACHERS[key] = teacher
     return _TEACHERS[key]
 

@@ -17,11 +17,11 @@ from distill.kitti.layout import locate
 from distill.kitti.model import GT_FOLDERS, REQUIRED_GT, SPLITS, Discovery, Sample, sample_id
 from distill.kitti.samples import build_split
 from distill.kitti.scan import Checker
-from distill.kitti.sequences import parse_sequences
+from distill.kitti.sequences import check_selection, parse_sequences
 from manifests.errors import ConfigError, DataError
 
-__all__ = ["GT_FOLDERS", "REQUIRED_GT", "SPLITS", "Discovery", "Sample", "discover", "list_samples",
-           "parse_sequences", "sample_id"]
+__all__ = ["GT_FOLDERS", "REQUIRED_GT", "SPLITS", "Discovery", "Sample", "check_sequences", "discover",
+           "list_samples", "parse_sequences", "sample_id"]
 
 
 def _check_split(split: str) -> None:
@@ -69,3 +69,9 @@ def list_samples(root: str | Path, split: str, sequences: Sequence[int] | None =
     wanted = None if sequences is None else set(sequences)
     return [s for s in d.splits[split]
             if (wanted is None or s.seq in wanted) and (not usable_only or not s.problems)]
+
+
+def check_sequences(root: str | Path, split: str, sequences: Sequence[int], arg: str = "--sequences") -> None:
+    """ConfigError naming ``arg`` when ``sequences`` asks for sequences that ``split`` of ``root`` lacks."""
+    held = {s.seq for s in list_samples(root, split, usable_only=False)}
+    check_selection(sequences, held, arg, f"the {split} split of {root}")

@@ -33,3 +33,27 @@ def parse_sequences(text: str) -> tuple[int, ...]:
             raise ConfigError(f"--sequences: {hi} exceeds the largest sequence number {MAX_SEQ}")
         out.update(range(lo, hi + 1))
     return tuple(sorted(out))
+
+
+def format_sequences(seqs) -> str:
+    """``(0, 1, 2, 5, 7, 8)`` → ``"0-2,5,7-8"`` (the inverse of :func:`parse_sequences`); "none" when empty."""
+    seqs, out, i = sorted(set(seqs)), [], 0
+    while i < len(seqs):
+        j = i
+        while j + 1 < len(seqs) and seqs[j + 1] == seqs[j] + 1:
+            j += 1
+        out.append(f"{seqs[i]}" if i == j else f"{seqs[i]}-{seqs[j]}")
+        i = j + 1
+    return ",".join(out) or "none"
+
+
+def check_selection(selected, held, arg: str, where: str) -> None:
+    """ConfigError naming ``arg`` when ``selected`` asks for sequences that ``held`` lacks.
+
+    ``held``: the sequences ``where`` (e.g. "the multiview split of ROOT") has. A selection reaching past the
+    tree would otherwise run on fewer sequences than asked, or on none, and still exit 0.
+    """
+    missing = sorted(set(selected) - set(held))
+    if missing:
+        raise ConfigError(f"{arg} {format_sequences(selected)}: {where} has no sequence {format_sequences(missing)} "
+                          f"(it has {format_sequences(held)})")
