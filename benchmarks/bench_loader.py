@@ -4,7 +4,7 @@
                                                 [--batch 4] [--repeats 1]
 
 Labels: ``distill generate --split training --teacher gt`` of ROOT (default: the real KITTI samples in
-../shared/kitti_samples/A, 1242×375), once plain and once with ``--store-images``, into DIR/plain and DIR/images
+tests/data/kitti_samples/A, 1242×375), once plain and once with ``--store-images``, into DIR/plain and DIR/images
 (a temp folder unless --labels; an existing DIR is reused). Each source then runs the ablation augmentation
 (reflect-pad 1280×384, crop 896×320, colour, zoom) through students.data.TrainDataset + StepSampler + DataLoader
 (students.data.batches, the trainer's loader, when it exists) and delivers float32 [0, 1] images in the main
@@ -108,7 +108,7 @@ def in_process(labels: Path, root: Path, images: str, n: int = 10) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--root", type=Path, default=REPO.parent / "shared" / "kitti_samples" / "A")
+    ap.add_argument("--root", type=Path, default=REPO / "tests" / "data" / "kitti_samples" / "A")
     ap.add_argument("--labels", type=Path, default=None, help="folder for (or with) the generated labels")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--batches", type=int, default=120)  # 480 samples: 30-batch runs moved by ±15 %

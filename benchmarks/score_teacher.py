@@ -6,7 +6,7 @@ Two ways of scoring each configuration:
 - ``masked``: scored only where the teacher marks the component valid (GT validity ∧ teacher validity;
   SF: all three), with ``kept`` = the fraction of GT pixels that survive the mask.
 
-    .venv/bin/python benchmarks/score_teacher.py --root ../shared/kitti_samples/A
+    .venv/bin/python benchmarks/score_teacher.py --root tests/data/kitti_samples/A
     .venv/bin/python benchmarks/score_teacher.py --synth 3 --variants default,no-checks
     .venv/bin/python benchmarks/score_teacher.py --teacher netdef-sceneflow --variants default
 
