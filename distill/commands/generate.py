@@ -57,7 +57,10 @@ def register(app: typer.Typer) -> None:
         teacher_option: list[str] = typer.Option([], "--teacher-option", help="KEY=VALUE passed to the teacher "
                                                  "(repeatable)."),
         dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan; write nothing."),
-        overwrite: bool = typer.Option(False, "--overwrite", help="Replace labels made with another config."),
+        overwrite: bool = typer.Option(False, "--overwrite", help="Replace labels made with another config "
+                                       "(of the selected samples; the plan lists them)."),
+        drop_unselected: bool = typer.Option(False, "--drop-unselected", help="With --overwrite: also drop "
+                                             "another config's labels outside --sequences (refused without it)."),
         store_images: bool = typer.Option(False, "--store-images", help="Also store the 4 input images in the "
                                           "shards (training then reads them from there)."),
         as_json: bool = typer.Option(False, "--json", help="Print the plan / summary as JSON."),
@@ -84,8 +87,8 @@ def register(app: typer.Typer) -> None:
         cfg = GenerateConfig(root=root, split=split.value, teacher=teacher, out=out,
                              sequences=parse_sequences(sequences) if sequences else None, workers=workers,
                              scheduler=scheduler, device=device, batch_size=batch_size, shard_size=shard_size,
-                             overwrite=overwrite, store_images=store_images, dry_run=dry_run,
-                             teacher_kwargs=kwargs)
+                             overwrite=overwrite, drop_unselected=drop_unselected, store_images=store_images,
+                             dry_run=dry_run, teacher_kwargs=kwargs)
         res = generate(cfg, quiet=as_json)
         p = res.plan
         if dry_run:
@@ -95,6 +98,8 @@ def register(app: typer.Typer) -> None:
                 for k, v in p.items():
                     typer.echo(f"{k:20s} {v}")
                 typer.echo("dry run: nothing written")
+            if p["refusal"]:
+                raise ConfigError(p["refusal"])
             return
         summary = {**p, "labelled": res.done, "failed": res.failed, "bytes_written": res.written,
                    "seconds": round(res.seconds, 2), "errors": res.errors[:20]}
@@ -105,6 +110,10 @@ def register(app: typer.Typer) -> None:
         else:
             typer.echo(f"labelled {res.done} samples ({res.failed} failed) into {p['shards']} shards, "
                        f"{res.written / 1e6:.1f} MB in {res.seconds:.1f} s")
+            if p["replace"]:
+                typer.echo(f"replaced {p['replace']} samples labelled with another configuration: {p['replace_ids']}")
+            if p["drop"]:
+                typer.echo(f"dropped {p['drop']} samples outside the selection (--drop-unselected): {p['drop_ids']}")
             for e in res.errors[:20]:
                 typer.echo(f"failed: {e}", err=True)
         if res.failed:

@@ -40,6 +40,7 @@ class GenerateConfig:
     batch_size: int = 1
     shard_size: int = 20
     overwrite: bool = False
+    drop_unselected: bool = False  # with overwrite: also drop other configs' labels outside the selection
     store_images: bool = False
     dry_run: bool = False
     retries: int = 2
@@ -53,6 +54,8 @@ def check_config(cfg: GenerateConfig) -> None:
         raise ConfigError(f"--batch-size must be ≥ 1, got {cfg.batch_size}")
     if cfg.shard_size < 1:
         raise ConfigError(f"--shard-size must be ≥ 1, got {cfg.shard_size}")
+    if cfg.drop_unselected and not cfg.overwrite:
+        raise ConfigError("--drop-unselected goes with --overwrite (it drops what overwriting would leave)")
     if cfg.workers < 0:
         raise ConfigError(f"--workers must be ≥ 0, got {cfg.workers}")
     from distill.commands import _checks

@@ -90,6 +90,11 @@ def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
     ids = {s.sample_id for s in samples}
     foreign = sorted({(r["teacher"], r["teacher_version"], r["config_hash"], r["codec"]) for r in rows.values()
                       if r["split"] == cfg.split and r["run_key"] != prov.run_key and r["status"] == "ok"})
+    # labels of another configuration: those of the selected samples are replaced, the others dropped
+    selected = ids | {s.sample_id for s, _ in unusable}
+    other = [r for r in rows.values() if r["split"] == cfg.split and r["run_key"] != prov.run_key]
+    replace = sorted(r["sample_id"] for r in other if r["sample_id"] in selected and r["status"] == "ok")
+    drop = sorted(r["sample_id"] for r in other if r["sample_id"] not in selected and r["status"] == "ok")
     done = [s for s in samples if (r := rows.get(s.sample_id)) and r["status"] == "ok"
             and r["run_key"] == prov.run_key and r["inputs"] == s.inputs]
     done_ids = {s.sample_id for s in done}
@@ -98,7 +103,8 @@ def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
     sh = [r for r in shards.to_pylist() if r["shard"] in mine]
     per_sample = sum(r["bytes"] for r in sh) / sum(r["samples"] for r in sh) if sh else None
     return dict(samples=samples, rows=rows, ids=ids, foreign=foreign, done=done, todo=todo, per_sample=per_sample,
-                unusable=unusable)
+                unusable=unusable, replace=replace, drop=drop, other_selected=sorted(
+                    r["sample_id"] for r in other if r["sample_id"] in selected))
 
 
 def _plan(cfg: GenerateConfig, prov: Provenance, st: dict, tasks: list) -> dict:
@@ -112,14 +118,56 @@ def _plan(cfg: GenerateConfig, prov: Provenance, st: dict, tasks: list) -> dict:
         "teacher": prov.teacher, "teacher_version": prov.teacher_version, "weights_sha256": prov.weights_sha256,
         "config_hash": prov.config_hash, "run_key": prov.run_key, "codec": prov.codec, "where": where(cfg),
         "conflicting_configs": [list(x) for x in st["foreign"]], "overwrite": cfg.overwrite,
+        "replace": len(st["replace"]), "replace_ids": format_ids(st["replace"]),
+        "drop": len(st["drop"]), "drop_ids": format_ids(st["drop"]), "drop_unselected": cfg.drop_unselected,
+        "refusal": _refusal(cfg, prov, st),
     }
 
 
-def _drop_foreign(cfg: GenerateConfig, prov: Provenance) -> None:
-    """--overwrite: remove rows of this split labelled with another config, then their unreferenced shards."""
+def format_ids(ids: list[str]) -> str:
+    """Sample ids exactly, compactly: ``multiview sequences 0-2,5 pairs 0-19; multiview sequences 7 pairs 3``.
+
+    Consecutive sequences with the same pairs share a group; "none" when there are no ids.
+    """
+    from distill.kitti.sequences import format_sequences
+
+    pairs: dict[tuple[str, int], set[int]] = {}
+    for sid in ids:
+        split, _, name = sid.rpartition("/")
+        seq, _, t = name.partition("_")
+        pairs.setdefault((split.rpartition("/")[2], int(seq)), set()).add(int(t))
+    groups: list[tuple[str, list[int], frozenset[int]]] = []
+    for (split, seq), ts in sorted(pairs.items()):
+        last = groups[-1] if groups else None
+        if last and last[0] == split and last[2] == frozenset(ts) and last[1][-1] == seq - 1:
+            last[1].append(seq)
+        else:
+            groups.append((split, [seq], frozenset(ts)))
+    return "; ".join(f"{split} sequences {format_sequences(seqs)} pairs {format_sequences(ts)}"
+                     for split, seqs, ts in groups) or "none"
+
+
+def _refusal(cfg: GenerateConfig, prov: Provenance, st: dict) -> str | None:
+    """Why this run must not go ahead (None when it may): labels of another configuration would be replaced
+    without --overwrite, or labels outside the selection dropped without --drop-unselected."""
+    if st["foreign"] and not cfg.overwrite:
+        return (f"{cfg.out} already holds {cfg.split} labels made with another configuration "
+                f"(teacher, version, config hash, codec: {st['foreign'][0]}); this run is "
+                f"{prov.teacher} {prov.teacher_version} {prov.config_hash[:12]}. Use another --out, "
+                "or --overwrite to replace them")
+    if st["drop"] and not cfg.drop_unselected:
+        return (f"--overwrite would drop {len(st['drop'])} samples outside the selection that hold labels of "
+                f"another configuration ({format_ids(st['drop'])}); select them too, use another --out, or pass "
+                "--drop-unselected to drop them")
+    return None
+
+
+def _drop_foreign(cfg: GenerateConfig, st: dict) -> None:
+    """--overwrite: remove the rows of another config that this run replaces (and, with --drop-unselected, the
+    labels outside the selection), then their unreferenced shards."""
     m = Manifest(cfg.out)
-    table, shards = m.read()
-    drop = [r["sample_id"] for r in table.to_pylist() if r["split"] == cfg.split and r["run_key"] != prov.run_key]
+    shards = m.read()[1]
+    drop = st["other_selected"] + (st["drop"] if cfg.drop_unselected else [])
     if not drop:
         return
     before = set(shards.column("shard").to_pylist())
@@ -136,11 +184,8 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
     st = _state(cfg, prov)
     tasks = shard_tasks(st["todo"], cfg, prov)
     plan = _plan(cfg, prov, st, tasks)
-    if st["foreign"] and not cfg.overwrite:
-        raise ConfigError(f"{cfg.out} already holds {cfg.split} labels made with another configuration "
-                          f"(teacher, version, config hash, codec: {st['foreign'][0]}); this run is "
-                          f"{prov.teacher} {prov.teacher_version} {prov.config_hash[:12]}. Use another --out, "
-                          "or --overwrite to replace them")
+    if plan["refusal"] and not cfg.dry_run:  # a dry run shows the plan, and the CLI then refuses
+        raise ConfigError(plan["refusal"])
     result = GenerateResult(plan)
     if cfg.dry_run or (not tasks and not st["foreign"] and not st["unusable"]):
         return result
@@ -149,9 +194,13 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
     t0 = time.perf_counter()
     try:
         with LabelsLock(cfg.out):
-            if st["foreign"]:
-                _drop_foreign(cfg, prov)
             st = _state(cfg, prov)  # re-read under the lock: only this process writes from here on
+            if st["foreign"]:
+                refusal = _refusal(cfg, prov, st)
+                if refusal:  # another writer changed the label set since the plan
+                    raise ConfigError(refusal)
+                _drop_foreign(cfg, st)
+                st = _state(cfg, prov)
             tasks = shard_tasks(st["todo"], cfg, prov)
             manifest = Manifest(cfg.out)
             with progress(sum(len(t.samples) for t in tasks), quiet) as advance:
