@@ -1,5 +1,7 @@
 """The data contract (bottom layer): label schema, codecs, shards and manifests. numpy/h5py/pyarrow only."""
 
+from typing import TYPE_CHECKING
+
 from manifests.calib import Calib, read_calib_cam_to_cam
 from manifests.errors import DataError
 from manifests.flo import read_flo, write_flo
@@ -16,11 +18,26 @@ from manifests.kitti_png import (
 from manifests.labels import COMPONENTS, LabelError, Labels
 from manifests.pfm import read_pfm, write_pfm
 
+if TYPE_CHECKING:
+    from manifests.store import LabelStore
+
+# Imported on first use: LabelStore pulls in h5py and pyarrow, which the codecs alone never need.
+_LAZY = {"LabelStore": "manifests.store"}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'manifests' has no attribute {name!r}")
+
 __all__ = [
     "COMPONENTS",
     "Calib",
     "DataError",
     "LabelError",
+    "LabelStore",
     "Labels",
     "read_calib_cam_to_cam",
     "read_disp_png",

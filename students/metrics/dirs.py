@@ -28,6 +28,10 @@ GT_FOLDERS = {  # prediction folder -> its GT folders (noc, occ)
     "flow": ("flow_noc", "flow_occ"),
 }
 _NAME = re.compile(r"^(\d{6})_10\.png$")
+_SCORE_NAMES = {  # devkit metric -> leaderboard name (EvalResult.scores)
+    "disp_noc_0": "D1-noc", "disp_occ_0": "D1-all", "disp_noc_1": "D2-noc", "disp_occ_1": "D2-all",
+    "flow_noc": "Fl-noc", "flow_occ": "Fl-all", "scene_flow_noc": "SF-noc", "scene_flow_occ": "SF-all",
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,15 @@ class EvalResult:
     def epe(self, name: str) -> float:
         """Pixel-weighted EPE (px) of a GT folder's metric (disp_occ_0, flow_noc, ...) over all images."""
         return sum((self.epe_per_image[s][name] for s in self.sequences), EpeSum()).mean
+
+    def scores(self) -> dict[str, float]:
+        """The leaderboard's outlier rates in % of the GT pixels: D1-all, D1-noc, D2-…, Fl-…, SF-all, SF-noc.
+
+        "all" scores against the occ GT, "noc" against the non-occluded GT; the keys are those of training's
+        validation (RUN/val.jsonl), the values the "all" column of ``distill eval`` × 100. Metrics that could
+        not be computed (a folder or GT absent) are left out.
+        """
+        return {_SCORE_NAMES[m]: 100.0 * self.rates(m)["all"] for m in self.metrics}
 
     def to_dict(self) -> dict:
         pooled = self.pooled
