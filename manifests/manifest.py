@@ -179,6 +179,28 @@ class Manifest:
                                      f"manifest's commit point was deleted (distill manifest repair "
                                      f"{self.root} restores it)")
 
+    def restore_current(self) -> int | None:
+        """Point a lost CURRENT at the newest generation whose two tables read; its number (None: not lost).
+
+        The caller holds the lock. Fragments committed after that compaction are read on top of it, as always.
+        """
+        cur = self.dir / "CURRENT"
+        if cur.is_file():
+            return None
+        gens = sorted((int(p.stem.split("-")[1]) for p in self.dir.glob("samples-*.parquet")
+                       if p.stem.split("-")[1].isdigit()), reverse=True)
+        for gen in gens:
+            try:
+                _read_table(self.dir / f"samples-{gen}.parquet", SAMPLE_SCHEMA)
+                _read_table(self.dir / f"shards-{gen}.parquet", SHARD_SCHEMA)
+            except (DataError, FileNotFoundError):
+                continue
+            tmp = self.dir / f".CURRENT.tmp-{uuid.uuid4().hex[:8]}"
+            tmp.write_text(json.dumps({"schema_version": SCHEMA_VERSION, "generation": gen}))
+            os.replace(tmp, cur)
+            return gen
+        return None
+
     def read(self) -> tuple[pa.Table, pa.Table]:
         """(samples, shards): the committed state, one row per sample id, shards referenced by some row."""
         gen = self._current()

@@ -109,6 +109,56 @@ def verify_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
         raise typer.Exit(EXIT_FAILURE)
 
 
+@manifest_app.command("repair")
+def repair_cmd(
+    labels: Path = typer.Argument(..., help=LABELS_HELP),
+    root: Path = typer.Option(None, "--root", help="KITTI root to relabel from (default: the one the rows record)."),
+    workers: int = typer.Option(0, "--workers", min=0, help="Local dask worker processes for the relabelling; "
+                                "0 = in this process."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Only report what is damaged; change nothing."),
+    as_json: bool = typer.Option(False, "--json", help="Print what was found and done as JSON."),
+) -> None:
+    """Repair a damaged label set: restore a lost manifest/CURRENT, relabel the samples of deleted, truncated
+    or corrupt shards with the teacher and options the rows record, remove orphan shards; then verify.
+
+    Exit 0 when verify passes afterwards, 3 when samples are left to relabel (the message says how), 1 when
+    verify still fails.
+    """
+    import sys
+
+    from distill.commands._checks import labels_dir
+    from distill.errors import EXIT_FAILED_SAMPLES, EXIT_FAILURE
+    from distill.generate.repair import repair
+
+    if root is not None:
+        from distill.commands._checks import in_dir
+
+        in_dir(root, "--root")
+    res = repair(labels_dir(labels), root, workers, dry_run, log=lambda s: print(s, file=sys.stderr))
+    if as_json:
+        typer.echo(json.dumps(res.to_dict(), indent=1))
+    else:
+        for rel, why in res.damaged.items():
+            typer.echo(f"damaged: {rel}: {why}")
+        for line in res.pending:
+            typer.echo(f"left to relabel: {line}")
+        for line in res.notes:
+            typer.echo(f"note: {line}")
+        if dry_run:
+            typer.echo(f"dry run: {len(res.damaged)} damaged shards ({res.marked} samples), "
+                       f"{len(res.removed)} orphan shards; nothing changed")
+            return
+        restored = f"restored CURRENT (generation {res.restored_generation}); " if res.restored_generation else ""
+        typer.echo(f"{restored}relabelled {res.relabelled} of {res.marked} samples of {len(res.damaged)} damaged "
+                   f"shards, removed {len(res.removed)} shard files; verify {'ok' if res.ok else 'FAILED'}")
+    if dry_run:
+        return
+    if res.pending:
+        raise typer.Exit(EXIT_FAILED_SAMPLES)
+    if not res.ok:
+        raise typer.Exit(EXIT_FAILURE)
+
+
 @manifest_app.command("quality")
 def quality_cmd(
     labels: Path = typer.Argument(..., help=LABELS_HELP),

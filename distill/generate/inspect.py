@@ -57,6 +57,38 @@ def stats(labels: Path) -> dict:
     return out
 
 
+def shard_problems(labels: Path, rel: str, meta: dict | None, srows: list[dict], read_back: bool = True) -> list[str]:
+    """What is wrong with shard ``rel`` (shard-table row ``meta``) that ``srows`` refer to; empty when intact.
+
+    Checks presence, size and sha256 against the manifest, the HDF5 chunk checksums and, with ``read_back``,
+    that every row's labels decode.
+    """
+    try:
+        path = inside(labels, rel)
+    except DataError as e:
+        return [str(e)]
+    problems = []
+    if meta is None:
+        problems.append(f"{rel}: referenced by {len(srows)} rows but not in the shard table")
+    if not path.is_file():
+        return [*problems, f"{path}: shard file is missing ({len(srows)} samples)"]
+    if meta is not None:
+        if path.stat().st_size != meta["bytes"]:
+            problems.append(f"{path}: size {path.stat().st_size} bytes, manifest says {meta['bytes']}")
+        if sha256_file(path) != meta["sha256"]:
+            problems.append(f"{path}: sha256 differs from the manifest (file changed or corrupt)")
+    _, chunk_problems = verify_shard(path)
+    problems += chunk_problems
+    if read_back and not chunk_problems:
+        with open_shard(path) as f:
+            for r in srows:
+                try:
+                    read_labels(f, int(r["shard_index"]), r["sample_id"])
+                except (DataError, OSError) as e:
+                    problems.append(f"{r['sample_id']}: does not read back: {e}")
+    return problems
+
+
 def verify(labels: Path, read_back: bool = True) -> dict:
     """Every shard present with its sha256 and intact chunks, every ok row readable, no orphans or duplicates."""
     labels = Path(labels)
@@ -82,31 +114,7 @@ def verify(labels: Path, read_back: bool = True) -> dict:
             by_shard.setdefault(r["shard"], []).append(r)
     shard_rows = {s["shard"]: s for s in shards.to_pylist()}
     for rel, srows in sorted(by_shard.items()):
-        try:
-            path = inside(labels, rel)
-        except DataError as e:
-            problems.append(str(e))
-            continue
-        meta = shard_rows.get(rel)
-        if meta is None:
-            problems.append(f"{rel}: referenced by {len(srows)} rows but not in the shard table")
-        if not path.is_file():
-            problems.append(f"{path}: shard file is missing ({len(srows)} samples)")
-            continue
-        if meta is not None:
-            if path.stat().st_size != meta["bytes"]:
-                problems.append(f"{path}: size {path.stat().st_size} bytes, manifest says {meta['bytes']}")
-            if sha256_file(path) != meta["sha256"]:
-                problems.append(f"{path}: sha256 differs from the manifest (file changed or corrupt)")
-        stored_ids, chunk_problems = verify_shard(path)
-        problems += chunk_problems
-        if read_back and not chunk_problems:
-            with open_shard(path) as f:
-                for r in srows:
-                    try:
-                        read_labels(f, int(r["shard_index"]), r["sample_id"])
-                    except (DataError, OSError) as e:
-                        problems.append(f"{r['sample_id']}: does not read back: {e}")
+        problems += shard_problems(labels, rel, shard_rows.get(rel), srows, read_back)
     used = {inside(labels, rel) for rel in by_shard if not rel.startswith("/")}
     shard_dir = labels / "shards"
     if shard_dir.is_dir():

@@ -95,8 +95,9 @@ def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
     other = [r for r in rows.values() if r["split"] == cfg.split and r["run_key"] != prov.run_key]
     replace = sorted(r["sample_id"] for r in other if r["sample_id"] in selected and r["status"] == "ok")
     drop = sorted(r["sample_id"] for r in other if r["sample_id"] not in selected and r["status"] == "ok")
+    intact = _intact_shards(cfg.out, shards)
     done = [s for s in samples if (r := rows.get(s.sample_id)) and r["status"] == "ok"
-            and r["run_key"] == prov.run_key and r["inputs"] == s.inputs]
+            and r["run_key"] == prov.run_key and r["inputs"] == s.inputs and r["shard"] in intact]
     done_ids = {s.sample_id for s in done}
     todo = [s for s in samples if s.sample_id not in done_ids]
     mine = {r["shard"] for r in rows.values() if r["run_key"] == prov.run_key and r["shard"]}
@@ -105,6 +106,19 @@ def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
     return dict(samples=samples, rows=rows, ids=ids, foreign=foreign, done=done, todo=todo, per_sample=per_sample,
                 unusable=unusable, replace=replace, drop=drop, other_selected=sorted(
                     r["sample_id"] for r in other if r["sample_id"] in selected))
+
+
+def _intact_shards(out: Path, shards) -> set[str]:
+    """Shards whose file is there with the size the manifest recorded (a stat each): the samples of a deleted or
+    truncated shard are labelled again. Changed bytes of the same size are `distill manifest repair`'s to find."""
+    intact = set()
+    for r in shards.to_pylist():
+        try:
+            if inside(out, r["shard"]).stat().st_size == r["bytes"]:
+                intact.add(r["shard"])
+        except OSError:
+            pass
+    return intact
 
 
 def _plan(cfg: GenerateConfig, prov: Provenance, st: dict, tasks: list) -> dict:

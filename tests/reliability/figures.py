@@ -22,6 +22,7 @@ LABELS = {
     "train_kills": "train SIGKILLs survived (weights identical)",
     "lock_races": "concurrent generate runs refused by the lock",
     "bad_inputs": "bad-input kinds refused (message names the file, non-zero exit)",
+    "repairs": "damaged label sets repaired (verify ok, labels equal)",
     "flips_tried": "single-byte flips in shard data chunks",
     "flips_detected": "  detected by manifest verify",
     "flips_detected_read": "  detected by the reader alone (fletcher32)",

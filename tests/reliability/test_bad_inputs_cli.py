@@ -83,7 +83,7 @@ class Case:
 
 def _manifest_cases() -> list[Case]:
     cases = []
-    for cmd in ("verify", "stats", "show", "quality"):
+    for cmd in ("verify", "stats", "show", "quality", "repair"):
         for kind, path, code, words in (("missing", "missing", 1, "does not exist"),
                                         ("kitti-tree", "kitti", 2, "KITTI tree"),
                                         ("plain-file", "file", 2, "is a file"),
@@ -94,6 +94,10 @@ def _manifest_cases() -> list[Case]:
     cases += [
         Case("manifest-show/--sequences/malformed", 2,
              lambda w, n: ("manifest", "show", w.labels, "--sequences", "a-b"), lambda w, n: ("--sequences", "a-b")),
+        Case("manifest-repair/--workers/negative", 2, lambda w, n: ("manifest", "repair", w.labels, "--workers", "-1"),
+             lambda w, n: ("--workers",)),
+        Case("manifest-repair/--root/missing", 1, lambda w, n: ("manifest", "repair", w.labels, "--root", w.missing),
+             lambda w, n: ("--root", "does not exist")),
         Case("manifest-show/--status/unknown", 2, lambda w, n: ("manifest", "show", w.labels, "--status", "bogus"),
              lambda w, n: ("--status", "bogus")),
     ]
