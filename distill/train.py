@@ -15,7 +15,10 @@ import os
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
-import tomllib
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
+    import tomli as tomllib
 
 from manifests.errors import ConfigError
 from students.data import StoreItem
@@ -24,6 +27,7 @@ from students.stages import ScheduleConfig, Stage, build_schedule
 from students.trainer import STATE, LoopConfig
 
 ABLATION_VAL = tuple(range(160, 200))
+VAL_POINTS = 10  # validations per run by default (the learning curve's resolution; [loop] val_every overrides)
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,9 @@ class TrainRequest:
     seed: int = 0
     train_sequences: tuple[int, ...] | None = None
     val_sequences: tuple[int, ...] | None = None
+    # GT rows (gt stages, the px+gt mix) only from these training sequences; proxies still cover them all
+    # (how much GT a run has: `distill reproduce gt-scarcity`)
+    gt_sequences: tuple[int, ...] | None = None
     images: str = "auto"  # "auto" | "kitti" | "shard" (students.data.StoreSource; the same pixels either way)
     workers: int = 2
 
@@ -148,9 +155,10 @@ def _check_stored_images(stores: dict, items: tuple[tuple[StoreItem, ...], ...],
 
 def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainRequest) -> tuple[StoreItem, ...]:
     sel = stage.selection
+    gt_seqs = req.gt_sequences if req.gt_sequences is not None else train
     if sel.labels == "gt":
         gt = stores["gt"]
-        items = [StoreItem("gt", s) for s in gt.ids(split=sel.split, sequences=train)]
+        items = [StoreItem("gt", s) for s in gt.ids(split=sel.split, sequences=gt_seqs)]
         where = req.gt_labels
     else:
         px = stores["proxy"]
@@ -158,7 +166,7 @@ def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainReques
         items = [StoreItem("proxy", r["sample_id"]) for r in rows if r["t"] != sel.replace_pair_with_gt]
         where = req.labels
         if sel.replace_pair_with_gt is not None:
-            gt_rows = stores["gt"].table(split="training", sequences=train).select(["sample_id", "t"]).to_pylist()
+            gt_rows = stores["gt"].table(split="training", sequences=gt_seqs).select(["sample_id", "t"]).to_pylist()
             items += [StoreItem("gt", r["sample_id"]) for r in gt_rows if r["t"] == sel.replace_pair_with_gt]
     if not items:
         raise ConfigError(f"{where}: no usable '{sel.split}' rows for sequences {_ranges(train)} (stage {stage.name})")
@@ -179,7 +187,8 @@ def make_plan(req: TrainRequest) -> Plan:
         raise ConfigError(f"--images must be auto, kitti or shard, got {req.images!r}")
     sched_cfg, loop_kw = _read_config(req.config)
     stages = build_schedule(req.schedule, req.preset, sched_cfg)
-    loop = replace(LoopConfig(seed=req.seed, workers=req.workers), **loop_kw)
+    total = sum(st.steps for st in stages)
+    loop = replace(LoopConfig(seed=req.seed, workers=req.workers, val_every=max(1, total // VAL_POINTS)), **loop_kw)
     if req.schedule == "ft3d":
         if req.ft3d is None:
             raise ConfigError("schedule ft3d needs --ft3d ROOT (a FlyingThings3D subset tree)")
@@ -201,6 +210,9 @@ def make_plan(req: TrainRequest) -> Plan:
         train = tuple(req.train_sequences)
     else:
         train = tuple(s for s in train if s not in val)
+    if req.gt_sequences is not None and not set(req.gt_sequences) <= set(train):
+        raise ConfigError(f"GT sequences {_ranges(sorted(set(req.gt_sequences) - set(train)))} are not training "
+                          "sequences")
     overlap = sorted(set(train) & set(val))
     if overlap:
         raise ConfigError(f"training sequences overlap the validation sequences: {_ranges(overlap)}")

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # make demo: the main job end to end on the embedded synthetic data (no download, CPU only):
 # synthetic KITTI → splits → OpenCV proxy labels + GT import (HDF5 shards, Parquet manifests) → verify and
-# score the labels → train the tiny DWARF student Px→Gt (smoke preset) → predict → devkit eval → a picture.
+# score the labels → fine-tune the shipped pre-trained tiny DWARF student Px→Gt → predict → devkit eval → a picture.
 set -euo pipefail
 OUT=${1:-demo_out}
 D=${DISTILL:-.venv/bin/distill}
@@ -19,9 +19,11 @@ step "5/9 the labels: stats, integrity, and their quality against the synthetic 
 $D manifest stats "$OUT/labels/proxies"
 $D manifest verify "$OUT/labels/proxies"
 $D manifest quality "$OUT/labels/proxies"
-step "6/9 train the tiny student: 150 steps on the proxies, then 40 on GT (configs/demo.toml; validation on sequence 3)"
-$D train --schedule px-then-gt --preset smoke --variant tiny --config configs/demo.toml --root "$OUT/kitti" \
-  --labels "$OUT/labels/proxies" --gt-labels "$OUT/labels/gt" --out "$OUT/run" --workers 0 --resume > "$OUT/train.json"
+INIT=students/pretrained/tiny-synth640.pt
+step "6/9 fine-tune the pre-trained tiny student ($INIT): 120 steps on the proxies, then 30 on GT (configs/demo.toml; validation on sequence 3)"
+$D train --schedule px-then-gt --preset smoke --variant tiny --config configs/demo.toml --init "$INIT" \
+  --root "$OUT/kitti" --labels "$OUT/labels/proxies" --gt-labels "$OUT/labels/gt" --out "$OUT/run" --workers 1 \
+  --device cpu --resume > "$OUT/train.json"
 CKPT=$(ls "$OUT"/run/stage*_*.pt | sort | tail -n 1)
 step "7/9 predict the held-out sequence in the KITTI submission layout ($CKPT)"
 $D predict --checkpoint "$CKPT" --root "$OUT/kitti" --split training --sequences 3 --out "$OUT/pred"

@@ -75,3 +75,72 @@ def register(app: typer.Typer) -> None:
             typer.echo(res["markdown"], nl=False)
             typer.echo(f"results: {out / 'results.json'}  chart: {out / 'table2.png'}  "
                        f"cells skipped (already done): {res['cells_skipped']}/{len(res['cells'])}")
+
+    @group.command("pretrain")
+    def pretrain_cmd(
+        out: Path = typer.Option(..., "--out", help="Output folder (resumable): tree/, pretrain/ and the weights."),
+        student: str = typer.Option("tiny-synth640", "--student", help="Which shipped student to rebuild "
+                                    "(students/pretrained/): tiny-synth640."),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the student trains. {DEVICE_HELP}"),
+    ) -> None:
+        """Rebuild a pre-trained student the repository ships, with the exact recipe behind it.
+
+        Writes OUT/<student>.pt (float16 weights) and OUT/<student>.json (sha256, held-out rates, learning curve).
+        """
+        from rich.console import Console
+
+        from distill.commands import _checks
+        from distill.reproduce.prepare import pretrain_student
+        from distill.reproduce.presets import STUDENTS
+        from manifests.errors import ConfigError
+
+        if student not in STUDENTS:
+            raise ConfigError(f"--student: unknown student {student!r}; choose one of {', '.join(STUDENTS)}")
+        _checks.out_dir(out, "--out")
+        console = Console(stderr=True)
+        rec = pretrain_student(STUDENTS[student], out, resolve_device(device),
+                               log=lambda s: console.print(s, highlight=False, markup=False))
+        typer.echo(f"{out / rec['file']}  sha256 {rec['sha256']}  held-out " + ", ".join(
+            f"{k} {v:.2f} %" for k, v in rec["heldout"].items() if k.endswith("-all")))
+
+    @group.command("gt-scarcity")
+    def gt_scarcity(
+        out: Path = typer.Option(..., "--out", help="Output folder, shared with `reproduce table2` of the same "
+                                 "preset (its tree, labels and initial student are reused; resumable)."),
+        preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke | cpu | paper, as "
+                                               "for table2."),
+        gt_sequences: str = typer.Option(None, "--gt-sequences", help="Comma-separated numbers of GT sequences "
+                                         "(default: the preset's; cpu: 8,32,160)."),
+        root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
+        seeds: int = typer.Option(None, "--seeds", help="Seeds per point (default: the preset's; cpu: 2)."),
+        init: Path = typer.Option(None, "--init", help="Initial weights (default: the preset's)."),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where teachers and students run. {DEVICE_HELP}"),
+    ) -> None:
+        """How much GT before proxies stop helping: Gt against Px→Gt for several numbers of GT sequences.
+
+        Writes OUT/scarcity.json and OUT/scarcity.png (held-out F1-all and D1-all against the number of GT sequences).
+        """
+        from rich.console import Console
+
+        from distill.reproduce import Table2Request
+        from distill.reproduce.scarcity import reproduce_gt_scarcity
+        from manifests.errors import ConfigError
+
+        try:
+            counts = tuple(int(x) for x in gt_sequences.split(",")) if gt_sequences else None
+        except ValueError as e:
+            raise ConfigError(f"--gt-sequences must be comma-separated integers, got {gt_sequences!r}") from e
+        if seeds is not None and seeds < 1:
+            raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+        _check_arguments(out, root, None, None, init, str(device))
+        console = Console(stderr=True)
+        req = Table2Request(preset=preset.value, out=out, root=root, seeds=seeds, init=init,
+                            device=resolve_device(device))
+        res = reproduce_gt_scarcity(req, counts, log=lambda s: console.print(s, highlight=False, markup=False))
+        typer.echo("| row | GT sequences | F1-All | D1-All | seeds |")
+        typer.echo("|---|---:|---:|---:|---|")
+        for p in res["points"]:
+            f1, d1 = p["stats"]["F1-All"], p["stats"]["D1-All"]
+            typer.echo(f"| {p['label']} | {p['gt_count']} | {f1['mean']:.2f} ({f1['min']:.2f}-{f1['max']:.2f}) | "
+                       f"{d1['mean']:.2f} ({d1['min']:.2f}-{d1['max']:.2f}) | {len(f1['seeds'])} |")
+        typer.echo(f"results: {out / 'scarcity.json'}  plot: {out / 'scarcity.png'}")

@@ -74,11 +74,14 @@ def _toml(train: dict, loop: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def cell_key(ctx: CellContext, row: Row, seed: int) -> dict:
-    return {"row": row.key, "schedule": row.schedule, "valid_with": row.valid_with, "seed": seed,
-            "variant": ctx.variant, "train": ctx.knobs.schedule_config(row.schedule, row.valid_with),
-            "init_sha256": _sha256(ctx.init), "labels": ctx.labels_key,
-            "train_sequences": list(ctx.train_sequences), "heldout": list(ctx.heldout)}
+def cell_key(ctx: CellContext, row: Row, seed: int, gt_sequences: tuple[int, ...] | None = None) -> dict:
+    key = {"row": row.key, "schedule": row.schedule, "valid_with": row.valid_with, "seed": seed,
+           "variant": ctx.variant, "train": ctx.knobs.schedule_config(row.schedule, row.valid_with),
+           "init_sha256": _sha256(ctx.init), "labels": ctx.labels_key,
+           "train_sequences": list(ctx.train_sequences), "heldout": list(ctx.heldout)}
+    if gt_sequences is not None:
+        key["gt_sequences"] = list(gt_sequences)
+    return key
 
 
 def _atomic_json(path: Path, obj: dict) -> None:
@@ -111,8 +114,13 @@ def final_weights(run_dir: Path, stage: int, name: str, dest: Path) -> Path:
     return dest
 
 
-def run_cell(ctx: CellContext, row: Row, seed: int, log) -> dict:
-    """Train, predict and evaluate one cell; returns its record (``skipped`` True when it was done)."""
+def run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[int, ...] | None = None,
+             cell: Path | None = None) -> dict:
+    """Train, predict and evaluate one cell; returns its record (``skipped`` True when it was done).
+
+    ``gt_sequences``: GT rows only from these training sequences (distill.train.TrainRequest.gt_sequences);
+    ``cell``: the cell's folder (default ``OUT/cells/<row>/seed<k>``).
+    """
     from distill.predict import predict_split
     from distill.train import TrainRequest, describe, make_plan
     from distill.train_run import run
@@ -120,9 +128,9 @@ def run_cell(ctx: CellContext, row: Row, seed: int, log) -> dict:
     from students.metrics import evaluate_dirs
     from students.trainer import STATE
 
-    cell = ctx.out / "cells" / row.key / f"seed{seed}"
+    cell = cell or ctx.out / "cells" / row.key / f"seed{seed}"
     done = cell / "cell.json"
-    key = cell_key(ctx, row, seed)
+    key = cell_key(ctx, row, seed, gt_sequences)
     if done.exists():
         rec = json.loads(done.read_text())
         if rec["key"] != json.loads(json.dumps(key)):
@@ -137,7 +145,8 @@ def run_cell(ctx: CellContext, row: Row, seed: int, log) -> dict:
     req = TrainRequest(schedule=row.schedule, out=run_dir, root=ctx.root, labels=ctx.labels, gt_labels=ctx.gt_labels,
                        variant=ctx.variant, preset=ctx.train_preset, config=cfg_file, init=ctx.init,
                        resume=(run_dir / STATE).exists(), device=ctx.device, seed=seed,
-                       train_sequences=ctx.train_sequences, val_sequences=ctx.heldout, workers=ctx.loader_workers)
+                       train_sequences=ctx.train_sequences, val_sequences=ctx.heldout, workers=ctx.loader_workers,
+                       gt_sequences=gt_sequences)
     plan = make_plan(req)
     log(f"cell {row.label} seed {seed}: " + "; ".join(f"{s['name']} {s['samples']} samples x {s['steps']} steps"
                                                        for s in describe(plan)["stages"]))

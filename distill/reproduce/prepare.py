@@ -87,7 +87,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
                          for s in samples])
     bounds = tuple(round(b * cfg.steps / 1_200_000) for b in (400_000, 600_000, 800_000, 1_000_000))
     stage = Stage("pretrain", Selection("gt", "multiview"), cfg.steps, cfg.batch, halvings(cfg.lr0, bounds),
-                  loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=1.0))
+                  loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p))
     torch.manual_seed(0)
     model = build_student(variant)
     log(f"pre-training {variant} on {len(samples)} dense-GT pairs of {tree}: {cfg.steps} steps")
@@ -117,3 +117,47 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
                               "convergence": convergence(read_curve(out / CURVE), cfg.steps)}
     save_checkpoint(final, model, provenance={"reproduce": "pretrain", **{k: str(v) for k, v in info.items()}})
     return info
+
+
+def pretrain_student(recipe, out: Path, device: str, log) -> dict:
+    """Rebuild a shipped pre-trained student (presets.StudentRecipe) in ``out``; resumable like pretrain().
+
+    Writes ``out/<name>.pt``: the final weights alone, in float16 (half the bytes; the held-out figures below are
+    measured on this very file), and ``out/<name>.json``: recipe, sha256, held-out rates and the learning curve.
+    """
+    import copy
+    import hashlib
+    import json
+
+    import torch
+
+    from distill.kitti import list_samples
+    from manifests.atomic import write_text_atomic
+    from students.checkpoint import load_checkpoint, save_checkpoint
+    from students.curves import CURVE, read_curve
+    from students.validate import ValSample, evaluate_model
+
+    torch.set_num_threads(recipe.threads)
+    tree = out / "tree"
+    tree_info = ensure_tree(tree, recipe.pretrain.synth, log)
+    info = pretrain(tree, out / "pretrain", recipe.variant, recipe.pretrain, device, 1, log,
+                    heldout=recipe.heldout, val_every=recipe.val_every)
+    model, _ = load_checkpoint(out / "pretrain" / "init.pt", variant=recipe.variant)
+    dest = out / f"{recipe.name}.pt"
+    save_checkpoint(dest, copy.deepcopy(model).half(), provenance={
+        "recipe": recipe.name, "command": f"distill reproduce pretrain --student {recipe.name} --out OUT",
+        "tree_seed": recipe.pretrain.synth.seed, "steps": recipe.pretrain.steps, "dtype": "float16"})
+    shipped, _ = load_checkpoint(dest, variant=recipe.variant)
+    vals = [ValSample(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
+            for s in list_samples(tree, "multiview", recipe.heldout)]
+    rates = evaluate_model(shipped, vals, device)
+    record = {"name": recipe.name, "file": dest.name, "sha256": hashlib.sha256(dest.read_bytes()).hexdigest(),
+              "bytes": dest.stat().st_size, "command": f"distill reproduce pretrain --student {recipe.name} --out OUT",
+              "heldout": {"sequences": list(recipe.heldout), "pairs": len(vals),
+                          **{k: round(v, 3) for k, v in rates.items()}},
+              "pretrain": {k: v for k, v in info.items() if k != "path"}, "tree": tree_info["config"],
+              "curve": read_curve(out / "pretrain" / CURVE)}
+    write_text_atomic(out / f"{recipe.name}.json", json.dumps(record, indent=1))
+    log(f"{dest}: sha256 {record['sha256']}, held-out ({len(vals)} pairs) "
+        + ", ".join(f"{k} {v:.2f}%" for k, v in rates.items() if k.endswith("-all")))
+    return record

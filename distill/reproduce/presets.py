@@ -53,6 +53,7 @@ class Pretrain:
     lr0: float = 1e-4
     batch: int = 4
     crop: tuple[int, int] = (768, 384)
+    color_p: float = 1.0  # FlyingThings3D's colour augmentation (the official pre-training always applies it)
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,10 @@ class ReproPreset:
     train_preset: str  # students.stages preset whose structure the cells use ("ablation" | "smoke")
     seeds: int
     synth: SynthConfig | None = None  # the KITTI stand-in generated into OUT when --root is omitted
-    pretrain: Pretrain | None = None  # None: --init is required
+    pretrain: Pretrain | None = None  # None: --init is required (unless shipped_init)
+    shipped_init: str | None = None  # a student of students/pretrained/ (sha256 checked) instead of pre-training
+    scarcity_counts: tuple[int, ...] = (8, 32, 160)  # `reproduce gt-scarcity`: numbers of GT sequences
+    scarcity_seeds: int = 2
     heldout: tuple[int, ...] | None = None  # None: distill.train.split_sequences (160–199 on a full tree)
     teacher: str = "distill.reproduce.teacher:RawOpenCVTeacher"
     teacher_kwargs: dict = field(default_factory=dict)
@@ -79,15 +83,16 @@ PRESETS: dict[str, ReproPreset] = {
         synth=SynthConfig(sequences=4, width=192, height=64, seed=7, frames=12),
         pretrain=Pretrain(SynthConfig(sequences=1, width=192, height=64, seed=1007, frames=12), steps=3, batch=2,
                           crop=(128, 64)),
-        heldout=(3,), teacher_kwargs={"num_disparities": "32"}, loader_workers=0,
+        heldout=(3,), teacher_kwargs={"num_disparities": "32"}, loader_workers=0, scarcity_counts=(1, 3),
+        scarcity_seeds=1,
         cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
     "cpu": ReproPreset(
         name="cpu", variant="tiny", train_preset="ablation", seeds=2,
         train=TrainKnobs(steps=240, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 96), lr0=1e-4),
-        synth=SynthConfig(sequences=200, width=320, height=96, seed=2020),
+        synth=SynthConfig(sequences=200, width=640, height=192, seed=2020),
         pretrain=Pretrain(SynthConfig(sequences=40, width=320, height=96, seed=9001), steps=500, lr0=5e-4,
                           crop=(256, 64)),
-        teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
+        teacher_kwargs={"num_disparities": "128"}, gen_workers=2, loader_workers=1,
         cost="about an hour on an idle 2-core machine (200 synthetic sequences at 320x96, tiny student)"),
     "paper": ReproPreset(
         name="paper", variant="full", train_preset="ablation", seeds=1,
@@ -100,3 +105,26 @@ def get_preset(name: str) -> ReproPreset:
     if name not in PRESETS:
         raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
     return PRESETS[name]
+
+
+@dataclass(frozen=True)
+class StudentRecipe:
+    """A pre-trained student the repository ships (students/pretrained/): how ``distill reproduce pretrain``
+    rebuilds it. ``heldout`` sequences of the tree are never trained on; their dense multiview GT is the
+    learning curve (students.curves) and the figures recorded beside the weights."""
+
+    name: str
+    variant: str
+    pretrain: Pretrain
+    heldout: tuple[int, ...]
+    val_every: int
+    threads: int = 2  # torch threads of the training process
+
+
+STUDENTS: dict[str, StudentRecipe] = {
+    # the demo's and the cpu preset's initialisation: dense synthetic GT at the demo's 640×192, a tree of its own
+    "tiny-synth640": StudentRecipe(
+        name="tiny-synth640", variant="tiny", heldout=(14, 15), val_every=250,
+        pretrain=Pretrain(SynthConfig(sequences=16, width=640, height=192, seed=9001), steps=3000, lr0=1e-3,
+                          batch=4, crop=(256, 64), color_p=0.0), threads=2),
+}

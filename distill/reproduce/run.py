@@ -99,16 +99,22 @@ def convergence_summary(cells: list[dict]) -> dict:
     return {"converged": per, "all_converged": bool(per) and all(v is True for v in per.values())}
 
 
-def reproduce_table2(req: Table2Request, log=None) -> dict:
-    """Run (or resume) the whole table; returns the results dict also written to OUT/results.json."""
-    from distill.reproduce.prepare import ensure_labels, ensure_tree, pretrain
-    from distill.reproduce.quality import proxy_quality
+@dataclass(frozen=True)
+class Prepared:
+    """What every cell of an experiment shares, and where it came from."""
 
-    log = log or (lambda s: print(s, file=sys.stderr))
-    preset = get_preset(req.preset)
+    ctx: CellContext
+    provenance: dict
+    teacher: str
+    split_note: str
+
+
+def prepare(req: Table2Request, preset, log) -> Prepared:
+    """Synthesise, label and pre-train what is missing in ``req.out`` (each step skipped when present)."""
+    from distill.reproduce.prepare import ensure_labels, ensure_tree, pretrain
+
     out = Path(req.out)
     out.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
     prov: dict = {"preset": preset.name}
     if req.root is None:
         if preset.synth is None:
@@ -128,6 +134,8 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
     prov["gt"] = ensure_labels(root, gt_labels, "training", "gt", train_seqs, preset, {}, req.device, log)
     if req.init is not None:
         init, prov["init"] = Path(req.init), {"path": str(req.init), "given": True}
+    elif preset.shipped_init is not None:
+        init, prov["init"] = shipped_student(preset.shipped_init)
     elif preset.pretrain is not None:
         tree = ensure_tree(out / "pretrain_tree", preset.pretrain.synth, log)
         prov["init"] = {**pretrain(out / "pretrain_tree", out / "pretrain", preset.variant, preset.pretrain,
@@ -140,6 +148,29 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
                       train_preset=preset.train_preset, knobs=preset.train, train_sequences=train_seqs,
                       heldout=heldout, device=req.device, loader_workers=preset.loader_workers,
                       labels_key=f"{prov['proxies']['run_key']}+{prov['gt']['run_key']}")
+    return Prepared(ctx, prov, teacher, note)
+
+
+def shipped_student(name: str) -> tuple[Path, dict]:
+    """The path of a pre-trained student shipped in students/pretrained/, checked against its recorded sha256."""
+    from students.pretrained import pretrained_path
+
+    path, record = pretrained_path(name)
+    return path, {"path": str(path), "shipped": name, "sha256": record["sha256"], "command": record["command"],
+                  "heldout": record["heldout"]}
+
+
+def reproduce_table2(req: Table2Request, log=None) -> dict:
+    """Run (or resume) the whole table; returns the results dict also written to OUT/results.json."""
+    from distill.reproduce.quality import proxy_quality
+
+    log = log or (lambda s: print(s, file=sys.stderr))
+    preset = get_preset(req.preset)
+    out = Path(req.out)
+    t_start = time.perf_counter()
+    prep = prepare(req, preset, log)
+    ctx, prov, teacher, note = prep.ctx, prep.provenance, prep.teacher, prep.split_note
+    root, labels, train_seqs, heldout = ctx.root, ctx.labels, ctx.train_sequences, ctx.heldout
     masks = _has_masks(labels)
     seeds = req.seeds or preset.seeds
     cells, notes = [], []

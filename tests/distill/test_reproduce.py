@@ -61,6 +61,42 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
     res2 = json.loads(r2.stdout)
     assert res2["cells_skipped"] == len(res2["cells"]) == len(ROWS)
     assert [r["stats"] for r in res2["rows"]] == [r["stats"] for r in res["rows"]]
+    _gt_scarcity_on_the_same_out(cli, out, res)
+
+
+def _gt_scarcity_on_the_same_out(cli, out, table2):
+    """The sweep reuses table2's tree, labels and initial student; each cell's GT stage holds exactly N pairs."""
+    r = cli("reproduce", "gt-scarcity", "--preset", "smoke", "--out", str(out), "--gt-sequences", "1,2")
+    assert r.code == 0, r.stderr[-2000:]
+    sc = json.loads((out / "scarcity.json").read_text())
+    assert sc["provenance"]["init"]["trained_now"] is False  # table2's initial student, reused
+    assert sc["provenance"]["init"]["path"] == table2["provenance"]["init"]["path"]
+    subsets = {int(n): s for n, s in sc["gt_subsets"].items()}
+    assert set(subsets[1]) < set(subsets[2]) <= {0, 1, 2}  # nested subsets of the training sequences
+    for cell in sc["cells"]:
+        stages = cell["plan"]["stages"]
+        assert stages[-1]["samples"] == stages[-1]["of_which_gt"] == cell["gt_count"]
+        if cell["row"] == "px-then-gt":
+            assert stages[0]["samples"] == 33 and stages[0]["of_which_gt"] == 0  # proxies of all 3 sequences
+    assert [(p["label"], p["gt_count"]) for p in sc["points"]] == [("Gt", 1), ("Gt", 2), ("Px→Gt", 1), ("Px→Gt", 2)]
+    assert "| Px→Gt | 2 |" in r.stdout
+    img = cv2.imread(str(out / "scarcity.png"))
+    assert img is not None and (img < 255).any()
+
+
+def test_gt_subsets_are_nested_seeded_and_checked():
+    from distill.reproduce.scarcity import gt_subsets
+    from manifests.errors import ConfigError
+
+    train = tuple(range(160))
+    a = gt_subsets(train, (8, 32, 160))
+    assert [len(a[n]) for n in (8, 32, 160)] == [8, 32, 160]
+    assert set(a[8]) < set(a[32]) < set(a[160]) == set(train)
+    assert a[8] != tuple(range(8)) and a == gt_subsets(train, (8, 32, 160))  # shuffled, deterministic
+    with pytest.raises(ConfigError, match="1..160"):
+        gt_subsets(train, (0, 8))
+    with pytest.raises(ConfigError, match="1..160"):
+        gt_subsets(train, (161,))
 
 
 def test_aggregate_mean_spread_and_markdown():

@@ -1,0 +1,139 @@
+"""`distill reproduce gt-scarcity`: how much GT a run needs before the proxies stop helping.
+
+For each count N of GT sequences (nested subsets of the training sequences: the first N of one seeded
+permutation, so the 8 are among the 32), two rows at equal steps, from the same initial student:
+
+    Gt      the GT pairs (10→11) of those N sequences alone
+    Px→Gt   proxies of every multiview pair of *all* training sequences (proxies are free), then the same N GT pairs
+
+each over the preset's seeds, scored on the held-out sequences as Table 2's cells are (distill.reproduce.cells).
+OUT/scarcity/<row>/gt<N>/seed<k>/ holds the cells (resumable like Table 2's); OUT/scarcity.json every number
+and OUT/scarcity.png held-out F1-all and D1-all against N.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from distill.reproduce.cells import ROWS, run_cell
+from distill.reproduce.chart import COLOURS, write_png
+from distill.reproduce.presets import get_preset
+from manifests.atomic import write_text_atomic
+from manifests.errors import ConfigError
+
+SCARCITY_ROWS = tuple(r for r in ROWS if r.key in ("gt", "px-then-gt"))
+METRICS = ("F1-All", "D1-All")
+
+
+def gt_subsets(train: tuple[int, ...], counts: tuple[int, ...], seed: int = 0) -> dict[int, tuple[int, ...]]:
+    """Nested GT subsets: the first N of one seeded permutation of ``train``, sorted, for each N of ``counts``."""
+    bad = [n for n in counts if not 1 <= n <= len(train)]
+    if bad:
+        raise ConfigError(f"--gt-sequences {bad}: each count must be in 1..{len(train)} (the training sequences)")
+    order = np.random.default_rng([seed, 0x6C7]).permutation(np.asarray(train))
+    return {n: tuple(sorted(int(s) for s in order[:n])) for n in counts}
+
+
+def summarise(cells: list[dict]) -> list[dict]:
+    """Per (row, N): mean, min, max and per-seed values of each metric."""
+    out = []
+    for row in SCARCITY_ROWS:
+        for n in sorted({c["gt_count"] for c in cells}):
+            mine = sorted((c for c in cells if c["row"] == row.key and c["gt_count"] == n), key=lambda c: c["seed"])
+            if not mine:
+                continue
+            stats = {}
+            for m in METRICS + ("D2-All", "SF-All"):
+                vals = [c["scores"][m] for c in mine]
+                stats[m] = {"mean": statistics.fmean(vals), "min": min(vals), "max": max(vals), "seeds": vals}
+            out.append({"row": row.key, "label": row.label, "gt_count": n, "stats": stats,
+                        "converged": [c.get("convergence", {}).get("converged") for c in mine]})
+    return out
+
+
+def render(points: list[dict], title: str, size: tuple[int, int] = (1000, 420)) -> np.ndarray:
+    """Two panels (F1-All, D1-All): held-out % against the number of GT sequences (log x), one line per row,
+    the mean with a min–max whisker over seeds. H×W×3 uint8 BGR."""
+    import cv2
+
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(img, title, (20, 24), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    counts = sorted({p["gt_count"] for p in points}) or [1]
+    lx0, lx1 = np.log(counts[0]) - 0.3, np.log(counts[-1]) + 0.3
+    pw = (w - 40) // 2
+    for mi, metric in enumerate(METRICS):
+        left, right, up, down = 20 + mi * pw + 45, 20 + (mi + 1) * pw - 15, 60, h - 70
+        vmax = max([p["stats"][metric]["max"] for p in points] + [1.0]) * 1.1
+
+        def xy(n, v, left=left, right=right, up=up, down=down, vmax=vmax):
+            return (int(left + (right - left) * (np.log(n) - lx0) / (lx1 - lx0)), int(down - (down - up) * v / vmax))
+
+        cv2.putText(img, f"held-out {metric} (%)", (left, up - 10), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.rectangle(img, (left, up), (right, down), (160, 160, 160), 1)
+        for t in np.linspace(0, vmax, 6)[:-1]:
+            y = xy(counts[0], t)[1]
+            cv2.line(img, (left, y), (right, y), (230, 230, 230), 1)
+            cv2.putText(img, f"{t:.0f}", (left - 35, y + 4), font, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
+        for n in counts:
+            x = xy(n, 0)[0]
+            cv2.putText(img, str(n), (x - 8, down + 16), font, 0.4, (60, 60, 60), 1, cv2.LINE_AA)
+        cv2.putText(img, "GT sequences (log scale)", (left + 60, down + 36), font, 0.4, (60, 60, 60), 1, cv2.LINE_AA)
+        for ri, row in enumerate(SCARCITY_ROWS):
+            mine = sorted((p for p in points if p["row"] == row.key), key=lambda p: p["gt_count"])
+            colour = COLOURS[[r.key for r in ROWS].index(row.key) % len(COLOURS)]
+            pts = [xy(p["gt_count"], p["stats"][metric]["mean"]) for p in mine]
+            if len(pts) > 1:
+                cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 2, cv2.LINE_AA)
+            for p, (x, y) in zip(mine, pts, strict=True):
+                s = p["stats"][metric]
+                cv2.circle(img, (x, y), 4, colour, -1, cv2.LINE_AA)
+                cv2.line(img, (x + 3 * ri, xy(1, s["min"])[1]), (x + 3 * ri, xy(1, s["max"])[1]), colour, 1)
+    for ri, row in enumerate(SCARCITY_ROWS):
+        x = 40 + ri * 200
+        colour = COLOURS[[r.key for r in ROWS].index(row.key) % len(COLOURS)]
+        cv2.rectangle(img, (x, h - 22), (x + 14, h - 10), colour, -1)
+        cv2.putText(img, row.label.replace("→", "->"), (x + 20, h - 11), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None) -> dict:
+    """Run (or resume) the sweep for ``req`` (a run.Table2Request); returns what OUT/scarcity.json holds."""
+    from distill.reproduce.run import _machine, prepare
+
+    log = log or (lambda s: print(s, file=sys.stderr))
+    preset = get_preset(req.preset)
+    out = Path(req.out)
+    t_start = time.perf_counter()
+    prep = prepare(req, preset, log)
+    ctx = prep.ctx
+    counts = tuple(counts or preset.scarcity_counts)
+    subsets = gt_subsets(ctx.train_sequences, counts)
+    seeds = req.seeds or preset.scarcity_seeds
+    cells = []
+    for n in counts:
+        for row in SCARCITY_ROWS:
+            for seed in range(seeds):
+                log(f"gt-scarcity: {row.label} with GT of {n} sequences, seed {seed}")
+                cell = run_cell(ctx, row, seed, log, gt_sequences=subsets[n],
+                                cell=out / "scarcity" / row.key / f"gt{n}" / f"seed{seed}")
+                cells.append({**cell, "gt_count": n})
+    points = summarise(cells)
+    title = (f"GT scarcity, preset {preset.name}: {preset.variant} student, {seeds} seed(s), "
+             f"{len(ctx.heldout)} held-out pairs, equal steps")
+    results = {"preset": preset.name, "variant": preset.variant, "counts": list(counts), "seeds": list(range(seeds)),
+               "gt_subsets": {str(n): list(s) for n, s in subsets.items()}, "heldout": list(ctx.heldout),
+               "teacher": prep.teacher, "points": points, "cells": cells, "provenance": prep.provenance,
+               "all_converged": all(v is True for p in points for v in p["converged"]),
+               "seconds": {"total_this_invocation": time.perf_counter() - t_start},
+               "cells_skipped": sum(1 for c in cells if c["skipped"]), "machine": _machine()}
+    write_text_atomic(out / "scarcity.json", json.dumps(results, indent=1, ensure_ascii=False))
+    write_png(out / "scarcity.png", render(points, title))
+    return results
