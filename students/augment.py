@@ -19,9 +19,9 @@ from collections.abc import Mapping
 import cv2
 import numpy as np
 
+from manifests.shard import IMAGE_KEYS
 from students.stages import Augment
 
-IMAGES = ("l1", "r1", "l2", "r2")
 # channel layout of the stacked tensor: 4 images, d1, d2, flow u v, masks d1 d2 flow
 _SLICES = {"l1": slice(0, 3), "r1": slice(3, 6), "l2": slice(6, 9), "r2": slice(9, 12), "d1": slice(12, 13),
            "d2": slice(13, 14), "flow": slice(14, 16), "m_d1": slice(16, 17), "m_d2": slice(17, 18),
@@ -32,7 +32,7 @@ def stack(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_flow) -> np
     """One H×W×19 float32 array (uint8 images → [0, 1]; invalid label pixels set to 0 as KITTI stores them)."""
     h, w = images["l1"].shape[:2]
     out = np.empty((h, w, 19), np.float32)
-    for k in IMAGES:
+    for k in IMAGE_KEYS:
         out[..., _SLICES[k]] = images[k].astype(np.float32) * np.float32(1 / 255)
     out[..., 12] = np.where(m_d1, d1, 0)
     out[..., 13] = np.where(m_d2, d2, 0)
@@ -74,7 +74,7 @@ def color(x: np.ndarray, cfg: Augment, rng: np.random.Generator) -> np.ndarray:
     if rng.random() >= cfg.color_p:
         return x
     x = x.copy()
-    for k in IMAGES:
+    for k in IMAGE_KEYS:
         gamma = rng.uniform(*cfg.gamma)
         bright = rng.uniform(*cfg.brightness)
         chan = rng.uniform(*cfg.channel, size=3).astype(np.float32)
@@ -156,10 +156,10 @@ def _color_luts(cfg: Augment, rng: np.random.Generator) -> list[np.ndarray | Non
     """Per image a 256×1×3 uint8 table: :func:`color`'s float32 result for every uint8 value, rounded back to
     uint8 (drawn in the reference's rng order; None when colour does not fire)."""
     if rng.random() >= cfg.color_p:
-        return [None] * len(IMAGES)
+        return [None] * len(IMAGE_KEYS)
     base = np.arange(256, dtype=np.float32) * np.float32(1 / 255)
     luts: list[np.ndarray | None] = []
-    for _ in IMAGES:
+    for _ in IMAGE_KEYS:
         gamma = rng.uniform(*cfg.gamma)
         bright = rng.uniform(*cfg.brightness)
         chan = rng.uniform(*cfg.channel, size=3).astype(np.float32)
@@ -218,7 +218,7 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
     wy, wx, wh, ww = zw if zw is not None else (0, 0, ch, cw)
     win = (y0 + wy - ph // 2, wh, x0 + wx - pw // 2, ww)  # the kept window in unpadded coordinates
     dst = dict(out) if out is not None else empty_sample(cfg.crop)
-    for k, lut in zip(IMAGES, luts, strict=True):
+    for k, lut in zip(IMAGE_KEYS, luts, strict=True):
         img = _take(images[k], *win)
         if lut is not None:
             img = cv2.LUT(img, lut)
@@ -261,7 +261,7 @@ def _split_into(img: np.ndarray, out: np.ndarray) -> None:
 def empty_sample(crop: tuple[int, int]) -> dict[str, np.ndarray]:
     """Uninitialised outputs of :func:`augment_sample` for a (W, H) crop (C×H×W each)."""
     cw, ch = crop
-    out = {k: np.empty((3, ch, cw), np.uint8) for k in IMAGES}
+    out = {k: np.empty((3, ch, cw), np.uint8) for k in IMAGE_KEYS}
     out.update(d1=np.empty((1, ch, cw), np.float32), d2=np.empty((1, ch, cw), np.float32),
                flow=np.empty((2, ch, cw), np.float32))
     out.update({f"valid_{c}": np.empty((1, ch, cw), np.bool_) for c in ("d1", "d2", "flow")})

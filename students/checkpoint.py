@@ -2,7 +2,8 @@
 
 One file written with ``torch.save`` of plain containers (dict / list / tuple / str / int / float / bool / None /
 tensors) and read back with ``torch.load(weights_only=True)``: nothing is unpickled but tensors and primitives.
-Writes go to a temporary name and ``os.replace``, so a crash never leaves a half-written checkpoint.
+Writes go through ``manifests.atomic`` (a temporary name, fsynced, then ``os.replace``d), so a crash
+never leaves a half-written checkpoint.
 
 Layout of the saved dict::
 

@@ -23,7 +23,8 @@ from manifests.errors import DataError
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image
 from manifests.labels import Labels
 from manifests.memory import keep_freed_memory
-from students.augment import IMAGES, augment_sample, empty_sample
+from manifests.shard import IMAGE_KEYS
+from students.augment import augment_sample, empty_sample
 from students.batch_pool import new_batch, new_flags, pooled
 from students.stages import Augment
 
@@ -76,7 +77,7 @@ class StoreSource:
         row = store.row(item.sample_id)
         base = Path(self.root) if self.root is not None else Path(row.get("kitti_root") or ".")
         imgs = {}
-        for k in IMAGES:
+        for k in IMAGE_KEYS:
             p = Path(row[k])
             imgs[k] = read_image(p if p.is_absolute() else base / p)
         return imgs, labels
@@ -114,7 +115,7 @@ class KittiGTSource:
         d1, v1 = read_disp_png(gt["disp_occ_0"])
         d2, v2 = read_disp_png(gt["disp_occ_1"])
         fl, vf = read_flow_png(gt["flow_occ"])
-        imgs = {k: read_image(paths[k]) for k in IMAGES}
+        imgs = {k: read_image(paths[k]) for k in IMAGE_KEYS}
         return imgs, Labels(d1=d1, d2=d2, flow=fl, valid={"d1": v1, "d2": v2, "flow": vf})
 
 
@@ -182,7 +183,7 @@ def images_to_float(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     Call it in the main process (after ``.to(device)``: on a GPU the conversion is free and the copy 4× smaller).
     """
     out = dict(batch)
-    for k in IMAGES:
+    for k in IMAGE_KEYS:
         if k in out and out[k].dtype == torch.uint8:
             out[k] = torch.mul(out[k], 1 / 255)  # one pass to float32 (.float().mul_() makes two)
     return out

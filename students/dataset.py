@@ -22,8 +22,8 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from manifests.errors import DataError
+from manifests.shard import IMAGE_KEYS
 from manifests.store import LabelStore
-from students.augment import IMAGES
 from students.data import StoreItem, StoreSource, TrainDataset, _component, cv2_pool_off, images_to_float, worker_init
 from students.stages import Augment
 
@@ -92,7 +92,8 @@ class LabelDataset(Dataset):
 def _full_size(images: dict[str, np.ndarray], labels) -> dict[str, torch.Tensor]:
     """H×W×3 uint8 images and Labels → the module docstring's C×H×W tensors (invalid label pixels set to 0)."""
     shape = images["l1"].shape[:2]
-    out = {k: torch.from_numpy(np.ascontiguousarray(images[k].transpose(2, 0, 1))).float().div_(255) for k in IMAGES}
+    out = {k: torch.from_numpy(np.ascontiguousarray(images[k].transpose(2, 0, 1))).float().div_(255)
+           for k in IMAGE_KEYS}
     for c in ("d1", "d2", "flow"):
         value, valid = _component(labels, c, shape)
         value = np.where(valid[..., None], value, 0) if c == "flow" else np.where(valid, value, 0)

@@ -22,6 +22,7 @@ from manifests.flo import read_flo
 from manifests.kitti_png import read_image
 from manifests.labels import Labels
 from manifests.pfm import read_pfm
+from manifests.shard import IMAGE_KEYS
 
 
 def _paths(root: Path, t: int) -> dict[str, Path]:
@@ -55,7 +56,7 @@ class FT3DSource:
 
     def load(self, i: int) -> tuple[dict[str, np.ndarray], Labels]:
         p = _paths(self.root, self.frames[i])
-        imgs = {k: read_image(p[k]) for k in ("l1", "r1", "l2", "r2")}
+        imgs = {k: read_image(p[k]) for k in IMAGE_KEYS}
         disp, change = read_pfm(p["disp"]), read_pfm(p["change"])
         flow = read_flo(p["flow"])
         if disp.shape != imgs["l1"].shape[:2] or change.shape != disp.shape or flow.shape[:2] != disp.shape:

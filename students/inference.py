@@ -11,6 +11,7 @@ import torch
 
 from manifests.errors import ConfigError
 from manifests.kitti_png import read_image
+from manifests.shard import IMAGE_KEYS
 
 PRECISIONS = ("fp32", "bf16", "fp16")
 ImageLike = str | Path | np.ndarray
@@ -54,7 +55,7 @@ def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: Image
         in px (L1 → L2, u right, v down): the arrays ``distill.predict.write_prediction`` writes as KITTI PNGs.
         The model runs on the device its weights are on, in eval mode.
     """
-    images = [as_image(im, name) for im, name in zip((l1, r1, l2, r2), ("l1", "r1", "l2", "r2"), strict=True)]
+    images = [as_image(im, name) for im, name in zip((l1, r1, l2, r2), IMAGE_KEYS, strict=True)]
     _same_size(images)
     device = next(model.parameters()).device
     was_training = model.training

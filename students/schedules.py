@@ -1,6 +1,6 @@
 """Learning-rate schedules as data: piecewise-constant, pure functions of the optimiser step.
 
-The official code (specs/dwarf.md §3) uses TF ``piecewise_constant`` with values lr0/2^i: the value
+The official code (docs/training.md) uses TF ``piecewise_constant`` with values lr0/2^i: the value
 for the update at 0-based step ``s`` is ``values[i]`` where ``i`` = number of boundaries b with s > b
 (TF compares ``global_step > boundary``; the update at step b still uses the old value).
 """
@@ -33,10 +33,6 @@ def halvings(lr0: float, boundaries: tuple[int, ...] | list[int]) -> LRSchedule:
     """lr0 halved at every boundary: the official optimiser (values lr0/2^i)."""
     b = tuple(int(x) for x in boundaries)
     return LRSchedule(b, tuple(lr0 / 2**i for i in range(len(b) + 1)))
-
-
-def constant(lr: float) -> LRSchedule:
-    return LRSchedule((), (float(lr),))
 
 
 def lr_at(schedule: LRSchedule, step: int) -> float:

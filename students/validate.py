@@ -10,10 +10,11 @@ import numpy as np
 import torch
 
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image, read_obj_map
-from students.augment import IMAGES
+from manifests.shard import IMAGE_KEYS
 from students.metrics import evaluate_sample
+from students.metrics.dirs import GT_FOLDERS
 
-GT_NAMES = ("disp_occ_0", "disp_noc_0", "disp_occ_1", "disp_noc_1", "flow_occ", "flow_noc")
+GT_NAMES = tuple(g for pair in GT_FOLDERS.values() for g in pair)  # the six scored GT folders
 
 
 @dataclass(frozen=True)
@@ -27,7 +28,7 @@ class ValSample:
 
 def load_val(sample: ValSample) -> tuple[dict, dict, np.ndarray | None]:
     """(uint8 images, GT folder → (values, valid), obj_map or None)."""
-    imgs = {k: read_image(sample.images[k]) for k in IMAGES}
+    imgs = {k: read_image(sample.images[k]) for k in IMAGE_KEYS}
     gt = {}
     for name in GT_NAMES:
         if name in sample.gt:
@@ -56,7 +57,7 @@ def evaluate_model(model, samples: Sequence[ValSample], device: str = "cpu", cac
             imgs, gt, obj = load_val(s)
             if cache is not None:
                 cache[s.sample_id] = (imgs, gt, obj)
-        out = model.predict(*(_t(imgs[k], device) for k in IMAGES))
+        out = model.predict(*(_t(imgs[k], device) for k in IMAGE_KEYS))
         pred = {"disp_0": (out["d1"][0, 0].cpu().numpy(), None), "disp_1": (out["d2"][0, 0].cpu().numpy(), None),
                 "flow": (out["flow"][0].permute(1, 2, 0).cpu().numpy(), None)}
         for name, counts in evaluate_sample(gt, pred, obj).items():

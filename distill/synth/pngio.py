@@ -9,12 +9,12 @@ level 1 (default: 4.3 ms / 131 KiB); a flow 13.4 ms / 172 KiB with PAETH at leve
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from manifests.atomic import atomic_path
 from manifests.errors import DataError
 from manifests.kitti_png import DISP_SCALE, FLOW_OFFSET, FLOW_SCALE
 
@@ -51,19 +51,16 @@ def encode_flow(flow: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 
 def write_png(path: Path, arr: np.ndarray, kind: str) -> None:
-    """Encode ``arr`` (already in PNG layout: BGR / uint16 codes) with ``PARAMS[kind]``; temp name, then
-    os.replace, so a crash never leaves a half-written PNG."""
+    """Encode ``arr`` (already in PNG layout: BGR / uint16 codes) with ``PARAMS[kind]`` and write it
+    atomically (``manifests.atomic``), so a crash never leaves a half-written PNG.
+
+    Without fsync: a sequence writes about 190 PNGs, and an fsync each (≈ 3 ms) would add a third to the
+    synthesis time; the tree is complete only once SYNTH.json, written last and fsynced, exists."""
     ok, enc = cv2.imencode(".png", arr, PARAMS[kind])
     if not ok:
         raise DataError(path, "OpenCV could not encode the array as PNG")
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(enc.data)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_path(path, fsync=False) as tmp:
+        tmp.write_bytes(enc.data)
 
 
 def write_image(path: Path, rgb: np.ndarray) -> None:

@@ -15,7 +15,6 @@ byte-identical to data_scene_flow's images.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
@@ -23,14 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from distill.kitti.model import GT_FOLDERS, GT_PAIR
 from distill.synth import pngio
 from distill.synth.config import SynthConfig
 from distill.synth.gt import PairGT
 from distill.synth.sequence import Sequence
+from manifests.atomic import atomic_path, write_text_atomic
 from manifests.calib import format_calib_cam_to_cam
 
-GT_FOLDERS = ("disp_occ_0", "disp_noc_0", "disp_occ_1", "disp_noc_1", "flow_occ", "flow_noc", "obj_map")
-GT_PAIR = 10
 SIDE_DIR = "synthetic_gt_multiview"
 DONE_FILE = "SYNTH.json"
 FORMAT = 1
@@ -102,9 +101,8 @@ def write_sequence(out: Path, cfg: SynthConfig, seq: int, pool: ThreadPoolExecut
         for cam in ("image_2", "image_3"):
             src = d["mv"] / cam / f"{seq:06d}_{t:02d}.png"
             dst = d["train"] / cam / f"{seq:06d}_{t:02d}.png"
-            tmp = dst.with_name(f".{dst.name}.tmp{os.getpid()}")
-            shutil.copyfile(src, tmp)
-            os.replace(tmp, dst)
+            with atomic_path(dst, fsync=False) as tmp:  # as pngio.write_png: SYNTH.json marks completion
+                shutil.copyfile(src, tmp)
 
 
 def generate_tree(out: Path, cfg: SynthConfig, progress=None, threads: int = 2) -> Path:
@@ -125,9 +123,7 @@ def generate_tree(out: Path, cfg: SynthConfig, progress=None, threads: int = 2) 
                 progress(i + 1, cfg.sequences)
     meta = {"format": FORMAT, "generator": "distill.synth", "config": asdict(cfg), "gt_pair": GT_PAIR,
             "side_gt": f"{SIDE_DIR}/training"}
-    tmp = done.with_name(f".{done.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(meta, indent=2) + "\n")
-    os.replace(tmp, done)
+    write_text_atomic(done, json.dumps(meta, indent=2) + "\n")
     return out
 
 

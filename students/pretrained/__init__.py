@@ -10,11 +10,11 @@ and the learning curve of its training run.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 from manifests.errors import ConfigError, DataError
+from manifests.shard import sha256_file
 
 HERE = Path(__file__).resolve().parent
 
@@ -33,7 +33,7 @@ def pretrained_path(name: str) -> tuple[Path, dict]:
     path = HERE / record["file"]
     if not path.is_file():
         raise DataError(path, "the shipped weights are missing (a clone without them?)")
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    digest = sha256_file(path)
     if digest != record["sha256"]:
         raise DataError(path, f"sha256 {digest} differs from the recorded {record['sha256']}")
     return path, record

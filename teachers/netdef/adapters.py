@@ -21,9 +21,10 @@ import torch
 
 from manifests.errors import ConfigError
 from manifests.labels import Labels
+from manifests.shard import sha256_file
 from teachers.base import TeacherInfo, check_batch, config_digest
 from teachers.netdef import deploy, names
-from teachers.netdef.importer import build_stack, load_weights, sha256_file
+from teachers.netdef.importer import build_stack, load_weights
 
 VERSION = "eccv18-css-ft-kitti/1"
 ENV_DIR = "DISTILL_NETDEF_WEIGHTS"

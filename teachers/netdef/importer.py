@@ -7,15 +7,15 @@ other nets) and ignores it, converts the layouts and writes the safetensors atom
 
 from __future__ import annotations
 
-import hashlib
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from manifests.atomic import atomic_path
 from manifests.errors import ConfigError, DataError
+from manifests.shard import sha256_file
 from teachers.netdef import names
 from teachers.netdef.stacks import STACKS
 from teachers.tfbundle import BundleReader
@@ -46,14 +46,6 @@ def expected(teacher: str) -> dict[str, tuple[int, ...]]:
     return names.expected_variables(build_stack(teacher, "meta"))
 
 
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 22):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def import_checkpoint(teacher: str, prefix: str | Path, out: str | Path) -> ImportReport:
     """Convert the TF checkpoint at ``prefix`` into a safetensors file of the stack's PyTorch parameters."""
     from safetensors.numpy import save_file
@@ -79,9 +71,8 @@ def import_checkpoint(teacher: str, prefix: str | Path, out: str | Path) -> Impo
     extras = tuple(sorted(set(have) - set(want)))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp{os.getpid()}")
-    save_file(tensors, str(tmp), metadata={"format": FORMAT, "teacher": teacher, "source": str(reader.prefix)})
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp:
+        save_file(tensors, str(tmp), metadata={"format": FORMAT, "teacher": teacher, "source": str(reader.prefix)})
     return ImportReport(teacher, out, len(tensors), sum(int(v.size) for v in tensors.values()), sha256_file(out),
                         extras)
 

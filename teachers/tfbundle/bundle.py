@@ -10,7 +10,6 @@ Spec: specs/tf_checkpoint_format.md (§4 protos, §5 data shards, §6 algorithms
 from __future__ import annotations
 
 import mmap
-import os
 import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from manifests.atomic import atomic_path, write_bytes_atomic
 from manifests.errors import DataError
 from teachers.tfbundle.crc import crc32c, mask, unmask
 from teachers.tfbundle.proto import (
@@ -180,15 +180,15 @@ def read_bundle(prefix: str | Path, names: Iterable[str] | None = None) -> dict[
 def write_bundle(prefix: str | Path, tensors: Mapping[str, np.ndarray]) -> None:
     """Write numeric tensors as a one-shard V2 bundle, as TF 1.x Saver lays it out (sorted, no padding).
 
-    Both files are written to temporary names and renamed into place, data file first.
+    Each file is written atomically (``manifests.atomic``), the data file first, so an index never names
+    a data file that is not complete.
     """
     prefix = str(prefix)
     names = sorted(tensors, key=lambda s: s.encode())
     data_path, index_path = Path(prefix + ".data-00000-of-00001"), Path(prefix + ".index")
-    tmp_data, tmp_index = Path(f"{data_path}.tmp{os.getpid()}"), Path(f"{index_path}.tmp{os.getpid()}")
     items = [(b"", encode_header(Header(num_shards=1, producer=1)))]
     offset = 0
-    with open(tmp_data, "wb") as f:
+    with atomic_path(data_path) as tmp_data, open(tmp_data, "wb") as f:
         for name in names:
             arr = np.array(tensors[name], order="C")  # not ascontiguousarray: keeps 0-d scalars 0-d
             if arr.dtype.kind in "OUS":
@@ -199,11 +199,7 @@ def write_bundle(prefix: str | Path, tensors: Mapping[str, np.ndarray]) -> None:
             entry = Entry(dtype=enum, shape=tuple(arr.shape), offset=offset, size=len(blob), crc32c=mask(crc32c(blob)))
             items.append((name.encode(), encode_entry(entry)))
             offset += len(blob)
-        f.flush()
-        os.fsync(f.fileno())
-    tmp_index.write_bytes(build_table(items))
-    os.replace(tmp_data, data_path)
-    os.replace(tmp_index, index_path)
+    write_bytes_atomic(index_path, build_table(items))
 
 
 __all__ = ["DTYPES", "BundleEntry", "BundleReader", "data_filename", "read_bundle", "write_bundle"]
