@@ -10,8 +10,9 @@ Layout under LABELS::
 A task's rows are committed after its shard is in place: first its shard-table fragment, then its
 sample fragment (the commit point: a shard fragment no sample row refers to is ignored). Every file is
 written to a temporary name and ``os.replace``d. Reading unions the compacted tables and the fragments
-and keeps, per sample id, the row committed last. Paths are relative to LABELS; a path that resolves
-outside LABELS is rejected.
+and keeps, per sample id, the row committed last. Shard paths are relative to LABELS; a path that resolves
+outside LABELS is rejected. Image paths are relative to the row's KITTI root (manifests.tree); tables of
+schema version 2 (absolute image paths) still read.
 """
 
 from __future__ import annotations
@@ -29,14 +30,16 @@ import pyarrow.parquet as pq
 from manifests.errors import DataError
 from manifests.faults import fault_point
 
-SCHEMA_VERSION = 2  # 2: shard_version 2 (predictor residuals, folded/packed masks)
+SCHEMA_VERSION = 3  # 2: shard_version 2 (predictor residuals, folded/packed masks); 3: image paths relative
+# to kitti_root (manifests.tree)
+READABLE_VERSIONS = (2, 3)  # schema 2's absolute image paths still resolve (manifests.tree.image_path)
 _META_KEY = b"distill_schema_version"
 
 SAMPLE_SCHEMA = pa.schema([
     ("sample_id", pa.string()), ("split", pa.string()), ("seq", pa.int32()), ("t", pa.int32()),
-    ("source", pa.string()), ("kitti_root", pa.string()),
-    ("l1", pa.string()), ("r1", pa.string()), ("l2", pa.string()), ("r2", pa.string()),
-    ("inputs", pa.string()),  # JSON {image: [bytes, mtime_ns]}: the input file identities
+    ("source", pa.string()), ("kitti_root", pa.string()),  # the absolute root the sample was labelled from
+    ("l1", pa.string()), ("r1", pa.string()), ("l2", pa.string()), ("r2", pa.string()),  # relative to kitti_root
+    ("inputs", pa.string()),  # JSON {image: [bytes, mtime_ns]}: the input file identities (manifests.tree)
     ("height", pa.int32()), ("width", pa.int32()),
     ("shard", pa.string()), ("shard_index", pa.int32()),
     ("status", pa.string()), ("error", pa.string()), ("attempt", pa.int32()),
@@ -105,15 +108,26 @@ def _write_table(table: pa.Table, path: Path) -> None:
             tmp.unlink()
 
 
+def _version_of(t: pa.Table, path: Path) -> int:
+    """The table's schema version from its metadata; DataError unless this distill reads it."""
+    raw = (t.schema.metadata or {}).get(_META_KEY)
+    try:
+        version = int(raw) if raw is not None else None
+    except ValueError:
+        version = None
+    if version not in READABLE_VERSIONS:
+        shown = raw.decode(errors="replace") if raw is not None else None
+        raise DataError(path, f"manifest schema version {shown} is not {SCHEMA_VERSION}; "
+                              "this version of distill cannot read it (regenerate or use the matching distill)")
+    return version
+
+
 def _read_table(path: Path, schema: pa.Schema) -> pa.Table:
     try:
         t = pq.read_table(path)
     except (OSError, pa.ArrowInvalid) as e:
         raise DataError(path, f"not a readable Parquet file ({e})") from e
-    version = (t.schema.metadata or {}).get(_META_KEY)
-    if version is None or int(version) != SCHEMA_VERSION:
-        raise DataError(path, f"manifest schema version {version and version.decode()} is not {SCHEMA_VERSION}; "
-                              "this version of distill cannot read it (regenerate or use the matching distill)")
+    _version_of(t, path)
     missing = [n for n in schema.names if n not in t.schema.names]
     if missing:
         raise DataError(path, f"manifest lacks columns {missing}")
@@ -154,7 +168,7 @@ class Manifest:
             version = int(info["schema_version"])
         except (ValueError, KeyError, TypeError) as e:
             raise DataError(cur, f"unreadable manifest pointer ({e})") from e
-        if version != SCHEMA_VERSION:
+        if version not in READABLE_VERSIONS:
             raise DataError(cur, f"manifest schema version {version} is not {SCHEMA_VERSION}; "
                                  "this version of distill cannot read it")
         return gen

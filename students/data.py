@@ -24,6 +24,7 @@ from manifests.kitti_png import read_disp_png, read_flow_png, read_image
 from manifests.labels import Labels
 from manifests.memory import keep_freed_memory
 from manifests.shard import IMAGE_KEYS
+from manifests.tree import check_tree, image_path
 from students.augment import augment_sample, empty_sample
 from students.batch_pool import new_batch, new_flags, pooled
 from students.stages import Augment
@@ -40,10 +41,11 @@ class StoreItem:
 class StoreSource:
     """Rows of one or more LabelStores (picklable: the stores open their HDF5 lazily per process).
 
-    images: "kitti" reads the row's l1/r1/l2/r2 PNG paths (relative ones under ``root`` or the row's
-    kitti_root); "shard" reads the images stored with ``generate --store-images`` (KeyError where a shard has
-    none); "auto" reads the shard's images where stored and the PNGs elsewhere (shard images are ~2× faster
-    to load: no PNG decoding; docs/training.md).
+    images: "kitti" reads the row's l1/r1/l2/r2 PNGs under ``root`` (default: the row's kitti_root; they must be
+    the files the row was labelled from, manifests.tree: a moved tree is read, another refused); "shard" reads
+    the images stored with ``generate --store-images`` (KeyError where a shard has none); "auto" reads the
+    shard's images where stored and the PNGs elsewhere (shard images are ~2× faster to load: no PNG decoding;
+    docs/training.md).
     """
 
     def __init__(self, stores: Mapping[str, object], items: Sequence[StoreItem], root: Path | None = None,
@@ -75,12 +77,8 @@ class StoreSource:
         if imgs is not None:
             return imgs, labels
         row = store.row(item.sample_id)
-        base = Path(self.root) if self.root is not None else Path(row.get("kitti_root") or ".")
-        imgs = {}
-        for k in IMAGE_KEYS:
-            p = Path(row[k])
-            imgs[k] = read_image(p if p.is_absolute() else base / p)
-        return imgs, labels
+        check_tree([row], self.root, store.root)  # 4 stats: never one tree's labels with another's images
+        return {k: read_image(image_path(row, k, self.root)) for k in IMAGE_KEYS}, labels
 
 
 def and_extras(labels: Labels, prefix: str, where: str) -> Labels:

@@ -60,6 +60,7 @@ def register(app: typer.Typer) -> None:
             val_sequences=parse_sequences(val_sequences) if val_sequences else None, images=images.value,
             workers=workers)
         plan = make_plan(req)
+        check_image_tree(plan)
         info = describe(plan)
         if dry_run:
             if as_json:
@@ -80,3 +81,35 @@ def register(app: typer.Typer) -> None:
         console = Console(stderr=True)
         result = run(plan, log=lambda s: console.print(s, highlight=False, markup=False))
         typer.echo(json.dumps({"out": str(out), **result}))
+
+
+def check_image_tree(plan) -> None:
+    """Before anything runs: ``--root`` must hold the images the labels were made from (manifests.tree), for every
+    row whose images a stage reads from the tree (not those ``--images auto`` reads from their shard). A moved
+    tree passes; another tree is refused in one line naming it."""
+    req = plan.request
+    if req.images == "shard" or req.schedule == "ft3d":
+        return
+    from manifests.store import LabelStore
+    from manifests.tree import check_tree
+
+    wanted: dict[str, set[str]] = {}
+    for stage in plan.items:
+        for item in stage:
+            wanted.setdefault(item.store, set()).add(item.sample_id)
+    for role, ids in sorted(wanted.items()):
+        path = req.labels if role == "proxy" else req.gt_labels
+        store = LabelStore(path)
+        rows = [r for r in store.table(status="ok").to_pylist() if r["sample_id"] in ids]
+        if req.images == "auto":
+            rows = _without_stored_images(store, rows)
+        check_tree(rows, req.root, path)
+
+
+def _without_stored_images(store, rows: list[dict]) -> list[dict]:
+    """The rows whose shard holds no input images (one sample looked at per shard: a shard is written whole)."""
+    stored: dict[str, bool] = {}
+    for r in rows:
+        if r["shard"] not in stored:
+            stored[r["shard"]] = store.has_images(r["sample_id"])
+    return [r for r in rows if not stored[r["shard"]]]

@@ -127,7 +127,7 @@ class ShardTask:
     name: str
     shard: str  # relative to LABELS
     labels_dir: str
-    kitti_root: str
+    kitti_root: str  # absolute; the rows' image paths are relative to it
     samples: tuple[SampleTask, ...]
     provenance: Provenance
     teacher_kwargs: Mapping[str, str]
@@ -165,6 +165,7 @@ def sample_task(s: object) -> SampleTask:
 def shard_tasks(todo: Sequence[SampleTask], cfg: GenerateConfig, prov: Provenance) -> list[ShardTask]:
     """Group samples (sorted by id) into shards of ``cfg.shard_size`` with deterministic names."""
     todo = sorted(todo, key=lambda s: s.sample_id)
+    kitti_root = str(Path(cfg.root).expanduser().resolve())  # as discovery resolves it: rows store paths under it
     tasks = []
     for i in range(0, len(todo), cfg.shard_size):
         group = tuple(todo[i:i + cfg.shard_size])
@@ -172,7 +173,7 @@ def shard_tasks(todo: Sequence[SampleTask], cfg: GenerateConfig, prov: Provenanc
         first = group[0]
         name = f"{prov.source}-{first.seq:06d}_{first.t:02d}-{digest}"
         tasks.append(ShardTask(
-            name=name, shard=f"shards/{cfg.split}/{name}.h5", labels_dir=str(cfg.out), kitti_root=str(cfg.root),
+            name=name, shard=f"shards/{cfg.split}/{name}.h5", labels_dir=str(cfg.out), kitti_root=kitti_root,
             samples=group, provenance=prov, teacher_kwargs=dict(cfg.teacher_kwargs), device=cfg.device,
             batch_size=cfg.batch_size, filters=cfg.filters, store_images=cfg.store_images))
     return tasks

@@ -6,9 +6,10 @@
    as are orphan shards (files no row refers to).
 3. The affected samples are labelled again by ``generate``, with the teacher, split, root and options the
    rows record: the run's configuration is rebuilt and must give the rows' run key, so the new labels are
-   those of an undamaged run. A configuration that cannot be rebuilt (teacher options or weights the rows do
-   not record, a root that moved) is reported with the samples it leaves; running the original
-   ``distill generate`` command relabels them.
+   those of an undamaged run. A moved tree is given with ``--root``; one whose images are not those the rows
+   were labelled from is refused (manifests.tree). A configuration that cannot be rebuilt (teacher options or
+   weights the rows do not record, a root that moved and no --root) is reported with the samples it leaves;
+   running the original ``distill generate`` command relabels them.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from distill.generate.inspect import shard_problems, verify
 from manifests.errors import ConfigError, DataError
 from manifests.lock import LabelsLock
 from manifests.manifest import Manifest, inside
+from manifests.tree import check_tree
 
 REPAIRED = "damaged shard, relabelled by distill manifest repair"
 
@@ -90,6 +92,7 @@ def _relabel(labels: Path, root: Path | None, workers: int, log: Callable[[str],
         tree = Path(root) if root is not None else Path(kitti_root)
         what = f"{len(grp)} {split} samples of teacher {teacher}"
         try:
+            check_tree(grp, root, labels)  # relabel from the tree the rows were labelled from (moved or not) only
             cfg = _rebuilt_config(labels, tree, split, teacher, run_key, sorted({r["seq"] for r in grp}), workers)
         except (ConfigError, DataError) as e:
             pending.append(f"{what}: {e}")

@@ -30,6 +30,7 @@ from manifests.labels import Labels
 from manifests.manifest import inside
 from manifests.memory import keep_freed_memory
 from manifests.shard import IMAGE_KEYS, ShardEntry, write_shard
+from manifests.tree import relative
 
 _TEACHERS: dict[str, object] = {}  # per worker process: built once, reused by every task
 
@@ -130,16 +131,30 @@ def label_stats(labels: Labels) -> dict:
     return out
 
 
-def _base_row(task: ShardTask, s: SampleTask) -> dict:
+def _base_row(task: ShardTask, s: SampleTask, device: str | None = None) -> dict:
+    """A sample's row before its outcome; image paths relative to the KITTI root (manifests.tree), ``device``
+    where it was labelled (None: nothing ran)."""
     p = task.provenance
     return {
         "sample_id": s.sample_id, "split": s.split, "seq": s.seq, "t": s.t, "source": p.source,
-        "kitti_root": task.kitti_root, "l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2, "inputs": s.inputs,
-        "height": s.height, "width": s.width, "teacher": p.teacher, "teacher_version": p.teacher_version,
-        "weights_sha256": p.weights_sha256, "config_hash": p.config_hash, "run_key": p.run_key,
-        "code_version": p.code_version, "codec": p.codec, "device": task.device,
+        "kitti_root": task.kitti_root, **{k: relative(getattr(s, k), task.kitti_root) for k in IMAGE_KEYS},
+        "inputs": s.inputs, "height": s.height, "width": s.width, "teacher": p.teacher,
+        "teacher_version": p.teacher_version, "weights_sha256": p.weights_sha256, "config_hash": p.config_hash,
+        "run_key": p.run_key, "code_version": p.code_version, "codec": p.codec, "device": device,
         "worker": f"{socket.gethostname()}:{os.getpid()}", "status": "failed", "error": None,
     }
+
+
+def ran_on(teacher: object | None) -> str:
+    """The device a teacher actually runs on, as its info() reports it (the OpenCV teacher stays on the CPU
+    whatever was asked), with the CUDA index made explicit; "cpu" for the GT import (no teacher)."""
+    if teacher is None:
+        return "cpu"
+    dev = str(teacher.info().device)  # type: ignore[attr-defined]
+    torch = sys.modules.get("torch")
+    if dev == "cuda" and torch is not None and torch.cuda.is_available():
+        dev = f"cuda:{torch.cuda.current_device()}"
+    return dev
 
 
 def _err(e: BaseException) -> str:
@@ -186,7 +201,8 @@ def run_shard(task: ShardTask) -> TaskResult:
     t_start = time.perf_counter()
     is_gt = task.provenance.source == GT_SOURCE
     teacher = None if is_gt else load_teacher(task.provenance.teacher, dict(task.teacher_kwargs), task.device)
-    rows = {s.sample_id: _base_row(task, s) for s in task.samples}
+    device = ran_on(teacher)
+    rows = {s.sample_id: _base_row(task, s, device) for s in task.samples}
     results: dict[str, tuple[Labels, dict | None, float]] = {}
     read_images = task.store_images or not is_gt
 

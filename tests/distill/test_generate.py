@@ -9,6 +9,7 @@ import pytest
 
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image, write_image
 from manifests.store import LabelStore
+from manifests.tree import image_path
 from tests.distill._teacher import FAIL_MARK, DetTeacher
 from tests.distill._tree import make_multiview
 
@@ -44,7 +45,9 @@ def test_round_trip_resume_and_noop(cli, tree, tmp_path):
     assert len(ids) == len(set(ids)) == 4
     assert store.table(sequences=[0]).column("attempt").to_pylist() == [1, 1]
     row = store.row("kitti15/multiview/000001_01")
-    ims = [read_image(row[k])[None] for k in ("l1", "r1", "l2", "r2")]
+    assert row["l1"] == "data_scene_flow_multiview/training/image_2/000001_01.png"  # relative to the root
+    assert row["kitti_root"] == str(tree.resolve()) and row["device"] == "cpu"
+    ims = [read_image(image_path(row, k))[None] for k in ("l1", "r1", "l2", "r2")]
     ref = DetTeacher().predict(*ims)[0]
     lab = store.read("kitti15/multiview/000001_01")
     for c in ("d1", "d2"):

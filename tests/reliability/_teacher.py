@@ -31,3 +31,13 @@ class NaNTeacher(DetTeacher):
             bad = np.nan if int(l1[i, 1, 1, 0]) % 2 else np.inf
             lab.d1[lab.valid["d1"]] = bad
         return out
+
+
+class CPUOnlyTeacher(DetTeacher):
+    """Runs on the CPU whatever device it is given (as the OpenCV teacher does): rows must record cpu."""
+
+    def __init__(self, device: str = "cpu", **kw: object) -> None:
+        super().__init__("cpu", **kw)
+
+    def to(self, device: str) -> CPUOnlyTeacher:
+        return self
