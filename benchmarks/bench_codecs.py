@@ -1,4 +1,4 @@
-"""Shard codec choice on real teacher output (the ecosystem.md §3.5 bench re-run on opencv labels).
+"""Shard codec choice on real teacher output (an HDF5 codec comparison run on opencv labels).
 
 Labels: the opencv teacher on the real KITTI pairs of shared/kitti_samples/A (1242×375), repeated to
 ``--n`` samples. For each layout + filter chain, through manifests.shard: bytes per sample (all arrays, and

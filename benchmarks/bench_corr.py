@@ -56,7 +56,7 @@ def _time_interleaved(fns: dict, a, b, reps: int) -> dict[str, list[float]]:
     """Seconds of each fwd+bwd, the implementations taking turns rep by rep (one warm-up each first): the
     VM's speed drifts. The order rotates every rep: in a fixed order the impl after ``grouped`` (which frees
     1.2 GiB) always paid for it (fresh page faults, presumably), and ``band`` measured 31 ms where the same code
-    one slot later measured 21 ms (2d_level3, session 4); rotating and keeping freed memory closed the gap."""
+    one slot later measured 21 ms (2d_level3); rotating and keeping freed memory closed the gap."""
     for fn in fns.values():
         _fwd_bwd(fn, a, b)
     times: dict[str, list[float]] = {n: [] for n in fns}

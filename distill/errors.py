@@ -1,4 +1,4 @@
-"""Errors that map onto DESIGN.md's exit codes (0 ok, 1 failure, 2 usage/config, 3 failed samples)."""
+"""Errors that map onto the CLI's exit codes (docs/design.md) (0 ok, 1 failure, 2 usage/config, 3 failed samples)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Training augmentation exactly as the official code's filter chain (specs/dwarf.md §3.2–3.3).
+"""Training augmentation exactly as the official code's filter chain (docs/training.md).
 
 Order: REFLECT-pad every tensor (GT included) to ``pad_to`` → one shared random crop → colour
 (probability p, each image its own gamma, multiplicative brightness, per-channel factors, clip) →

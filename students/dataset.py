@@ -1,6 +1,6 @@
 """A LABELS folder as a ``torch.utils.data.Dataset``: full-size samples, or the trainer's augmented crops.
 
-Every sample is a dict of tensors with the same keys either way (DESIGN.md conventions):
+Every sample is a dict of tensors with the same keys either way (docs/design.md, Conventions):
 
     sample_id                 str, ``kitti15/<split>/<seq:06d>_<t:02d>``
     l1, r1, l2, r2            3×H×W float32 RGB in [0, 1]

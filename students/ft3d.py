@@ -1,4 +1,5 @@
-"""FlyingThings3D pre-training data: the DispNet/FlowNet2 "subset" layout (specs/dwarf.md §4.1, kitti.md §5.4).
+"""FlyingThings3D pre-training data: the DispNet/FlowNet2 "subset" layout, as the official DWARF
+code reads it (docs/training.md, schedule ft3d).
 
     ROOT/{train,val}/image_clean/{left,right}/%07d.png
     ROOT/{train,val}/disparity/left/%07d.pfm

@@ -1,4 +1,4 @@
-"""DWARF's training loss, as the official code builds it (specs/dwarf.md §3.1–3.2).
+"""DWARF's training loss, as the official code builds it (docs/training.md).
 
 Per pixel: ε1·|ΔD1| + ε2·|ΔD2| + ε3·(|Δu| + |Δv|), in model units (/20, negative disparities,
 ``students.dwarf.to_model_units``), masked by label validity, **summed over pixels**, averaged over

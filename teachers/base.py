@@ -1,4 +1,4 @@
-"""The Teacher protocol: four RGB images in, one ``Labels`` per sample out (DESIGN.md conventions).
+"""The Teacher protocol: four RGB images in, one ``Labels`` per sample out (docs/design.md, Conventions).
 
 Inputs are numpy uint8 N×H×W×3 RGB batches (L1, R1, L2, R2 of N samples of one size). Outputs are
 ``manifests.Labels`` at input resolution in positive pixels: D1, F1 (L1 → L2), D2 (t+1 disparity of

@@ -1,6 +1,6 @@
 """The default, weight-free teacher: OpenCV SGBM for D1 and D2, DIS for F1, consistency checks for validity.
 
-Per sample (DESIGN.md conventions, all on the L1 grid, positive px):
+Per sample (docs/design.md conventions, all on the L1 grid, positive px):
     D1 = SGBM(L1, R1);  valid where the left-right check passes.
     F1 = DIS(L1 → L2);  valid where the forward-backward check passes and x + F1 stays in the frame.
     D2 = SGBM(L2, R2) backward-warped through F1 (D_{1←2}, an absolute disparity, KITTI disp_1);

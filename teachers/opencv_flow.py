@@ -1,6 +1,6 @@
 """OpenCV dense optical flow for the weight-free teacher: DIS or Farneback, plus forward-backward consistency.
 
-Flow is L1 → L2 in pixels, H×W×2 (u right, v down), on the L1 grid (DESIGN.md). OpenCV's
+Flow is L1 → L2 in pixels, H×W×2 (u right, v down), on the L1 grid (docs/design.md). OpenCV's
 ``calc(I0, I1)`` returns exactly that: I0(x) ≈ I1(x + f(x)).
 """
 

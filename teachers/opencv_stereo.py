@@ -1,6 +1,6 @@
 """OpenCV stereo for the weight-free teacher: StereoSGBM on (L, R) plus a left-right consistency check.
 
-All arrays are one sample, H×W, on the left-image grid, disparities in positive pixels (DESIGN.md).
+All arrays are one sample, H×W, on the left-image grid, disparities in positive pixels (docs/design.md).
 The right view's disparity comes from SGBM on the mirrored pair (fliplr(R), fliplr(L)), which is what
 ``ximgproc.createRightMatcher`` does internally; contrib is not installed, so we do it by hand.
 """

@@ -1,7 +1,7 @@
 """Backward warping on the CPU (numpy + cv2.remap), the same operation as lmbspecialops' flow warp.
 
 out(x, y) = bilinear sample of ``values`` at (x + u, y + v); samples that leave the frame are 0 and
-flagged outside (specs/teachers.md §1, "warp (backward)").
+flagged outside (netdef's flow warp; docs/teachers_netdef.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The dependency rule of DESIGN.md, checked by import-linter inside the suite too."""
+"""The dependency rule of docs/design.md, checked by import-linter inside the suite too."""
 
 import shutil
 import subprocess

@@ -1,4 +1,4 @@
-"""Ground truth of a pair t → t+1 from the geometry, on the L1 grid (DESIGN.md conventions).
+"""Ground truth of a pair t → t+1 from the geometry, on the L1 grid (docs/design.md, Conventions).
 
 Every L1 pixel that sees a surface is back-projected with its exact depth, carried by its object's
 rigid motion and the ego-motion into the t+1 left camera, and projected: F1 = p₂ − p, D1 = fx·B/Z₁,

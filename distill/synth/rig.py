@@ -13,7 +13,8 @@ import numpy as np
 
 from manifests.calib import Calib
 
-# KITTI 2011_09_26 P_rect_02 at 1242×375 (specs/kitti.md §1.2); baseline 0.54 m as most codebases use.
+# KITTI 2011_09_26 P_rect_02 at 1242×375 (calib_cam_to_cam of that day gives a 0.5327 m
+# baseline); 0.54 m, as most codebases use.
 KITTI_FX, KITTI_FY, KITTI_CX, KITTI_CY = 721.5377, 721.5377, 609.5593, 172.8540
 BASELINE_M = 0.54
 CAMERA_HEIGHT_M = 1.65

@@ -1,4 +1,4 @@
-"""DWARF's correlation layers (specs/dwarf.md §1.5): 1D (stereo), 2D (flow) and 3D (correlation over correlations).
+"""DWARF's correlation layers (docs/student.md): 1D (stereo), 2D (flow) and 3D (correlation over correlations).
 
 All volumes are channel *means* of products, zero padded, with the displacement index laid out as
 ``(dy + ry) * (2 rx + 1) + (dx + rx)`` (dy outer, dx inner). The LeakyReLU(0.1) that follows every volume in DWARF
@@ -19,12 +19,12 @@ Implementations (measured in benchmarks/bench_corr.py, numbers in docs/student.m
   as a handful of ops instead of 2-3 per displacement; autograd differentiates it (no custom backward).
 - ``rows``: the 1D layer on NCHW inputs as banded GEMMs over the flattened rows, no copy of a or b
   (students/dwarf/corr_rows.py); 2D/3D layers run ``band``, and 1D planes no tile width fits run ``shift`` (on
-  NCHW the faster of the two: 2.35x against 1.51x the naive loop, session 4).
+  NCHW the faster of the two: 2.1x against 1.3x the naive loop).
 - ``compiled``: the naive loop through ``torch.compile`` (one fused kernel per (rx, ry); the first call compiles,
   ~7 s for the 1D layer on the dev VM; needs the compile backend: a C++ compiler on CPU, Triton on CUDA).
 - ``kernel``: a hand-written C kernel (students/dwarf/corr_kernel.c, OpenMP over output rows, every product
   computed once), built with the system C compiler at first use (~1 s, cached) and called through ctypes; CPU only,
-  opt-in. The fastest forward+backward on NCHW inputs (5.3-10.5x the naive loop, session 5); in the model's
+  opt-in. The fastest forward+backward on NCHW inputs (5.3-10.5x the naive loop); in the model's
   channels_last layout it pays two layout copies and the full forward did not change measurably, so it is not a
   default (a default that needs a compiler at run time is a failure mode the eager ones do not have).
 The eager default (:func:`default_impl`) is the fastest forward+backward measured on this CPU: ``band``, except
@@ -110,7 +110,7 @@ def corr3d(c1: torch.Tensor, c2: torch.Tensor, radius: int = 4, rz: int = 0, imp
     """Correlation over correlations: for h in −rz..rz, corr2d(c1, c2 shifted by h along its channel axis).
 
     Channel d of c1 meets channel d+h of c2 (zero fill); the mean runs over all channels of the volume, zero-filled
-    ones included (specs/dwarf.md §1.5). Output: B×(2r+1)²(2rz+1)×H×W with h as the outer index.
+    ones included, as the official code. Output: B×(2r+1)²(2rz+1)×H×W with h as the outer index.
     """
     if rz < 0:
         raise ValueError(f"rz must be >= 0, got {rz}")

@@ -1,4 +1,4 @@
-"""The shared 6-level feature pyramid (specs/dwarf.md §1.2): one set of weights for L1, R1, L2 and R2."""
+"""The shared 6-level feature pyramid (docs/student.md): one set of weights for L1, R1, L2 and R2."""
 
 from __future__ import annotations
 

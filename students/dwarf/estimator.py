@@ -1,4 +1,4 @@
-"""The per-level scene-flow estimator (specs/dwarf.md §1.6): a shared backbone and three heads (D1, D12, flow).
+"""The per-level scene-flow estimator (docs/student.md): a shared backbone and three heads (D1, D12, flow).
 
 With dense connections every feature conv outputs ``cat([its input, conv(input)])`` (input first); the prediction
 convs are linear. ζ of a head is the tensor its prediction conv reads.

@@ -1,8 +1,8 @@
-"""DWARF (Aleotti et al., AAAI 2020) as its official code builds it (specs/dwarf.md §1, §6).
+"""DWARF (Aleotti et al., AAAI 2020) as its official code builds it (docs/student.md, forward pass).
 
 Model units live only in this file: outputs are [D1, D12, u, v] in full-resolution px / 20 with NEGATIVE
 disparities. ``to_model_units`` / ``from_model_units`` / ``DWARF.predict`` convert from / to the project's
-positive-pixel convention (DESIGN.md).
+positive-pixel convention (docs/design.md).
 """
 
 from __future__ import annotations

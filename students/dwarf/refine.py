@@ -1,4 +1,4 @@
-"""The level-2 refinement ("context") nets (specs/dwarf.md §1.7): dilated convs on one head's ζ -> a residual."""
+"""The level-2 refinement ("context") nets (docs/student.md): dilated convs on one head's ζ -> a residual."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """DWARF variants: one frozen config per name, one factory (``build_student``).
 
 Parameter counts (a test checks them): full 19,618,196; dense-3dcorr 15,869,008; dense 13,500,892;
-baseline 5,055,296 (specs/dwarf.md §2).
+baseline 5,055,296, the paper's 19.62 / 15.87 / 13.50 / 5.06 M (docs/student.md).
 """
 
 from __future__ import annotations

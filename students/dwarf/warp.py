@@ -1,4 +1,5 @@
-"""Feature warping (specs/dwarf.md §1.4): horizontal sampler for R1, replicate-border backward warp for L2 / R2.
+"""Feature warping (docs/student.md, forward pass): horizontal sampler for R1, replicate-border backward warp
+for L2 / R2.
 
 All displacements are in pixels of the level being warped, DWARF's signs (disparities negative: R1 is sampled at
 x + d with d < 0).

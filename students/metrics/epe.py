@@ -1,10 +1,10 @@
 """End-point errors: per component on KITTI-style (values, valid) maps, and DWARF's FlyingThings3D EPE.
 
-FlyingThings3D (specs/dwarf.md §4.3, ``sceneflow/test/tester.py``): the error is |Δ| for disparities and the
-L2 distance for flow, averaged over **all pixels with no occlusion or validity mask**, per image, then
-averaged over images. "bad" is the fraction of pixels with error ≥ 3 px (the code accepts a 5 % term as an
-argument and ignores it). D2's EPE is that of the absolute D_{1←2} (disparity + disparity_change), not of
-the change.
+FlyingThings3D (the official code's ``sceneflow/test/tester.py``; docs/evaluation.md): the error is |Δ| for
+disparities and the L2 distance for flow, averaged over **all pixels with no occlusion or validity mask**,
+per image, then averaged over images. "bad" is the fraction of pixels with error ≥ 3 px (the code accepts
+a 5 % term as an argument and ignores it). D2's EPE is that of the absolute D_{1←2} (disparity +
+disparity_change), not of the change.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The devkit's ``interpolateBackground()`` (io_disp.h / io_flow.h), vectorised.
 
-What the C++ does, per map (specs/kitti.md §3.3):
+What the C++ does, per map (docs/evaluation.md):
 1. Each row: a run of invalid pixels with a valid pixel on *both* sides takes ``min(left, right)``
    (the background, i.e. the smaller disparity; for flow u and v take their own min).
 2. The same row: pixels left of the first valid pixel copy it; pixels right of the last valid copy that.

@@ -1,7 +1,7 @@
 """Per-image devkit metrics: D1, D2, Fl and SF outliers, bg/fg/all, noc/occ, "est" columns.
 
 Follows ``disparityErrorsOutlier``, ``flowErrorsOutlier`` and ``sceneFlowErrorsOutlier`` of the devkit's
-``evaluate_scene_flow.cpp`` (specs/kitti.md §3). The float arithmetic is the C++'s: differences, norms and
+``evaluate_scene_flow.cpp`` (docs/evaluation.md). The float arithmetic is the C++'s: differences, norms and
 ratios in float32, each ratio compared with the *double* 0.05. Under NumPy 2's promotion rules a Python
 float next to a float32 array is cast to float32, and float32(0.05) > 0.05 flips about one pixel in 10^5,
 so the threshold is an explicit ``np.float64``.

@@ -1,4 +1,4 @@
-"""netdef_slim building blocks in PyTorch (specs/teachers.md §1). Tensors are B×C×H×W float32.
+"""netdef_slim building blocks in PyTorch (docs/teachers_netdef.md). Tensors are B×C×H×W float32.
 
 Module attribute names mirror the TF variable scopes so that parameter names map one to one onto the
 checkpoint (teachers/netdef/names.py): ``Conv.weight`` ↔ ``.../kernel``, ``Predict.conv`` ↔ ``.../predict/conv``.

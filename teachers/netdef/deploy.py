@@ -1,4 +1,4 @@
-"""netdef deployment pre- and post-processing (specs/teachers.md §1, "Deployment wrapper").
+"""netdef deployment pre- and post-processing (docs/teachers_netdef.md, deployment wrapper).
 
 In: RGB uint8 → x/255 − 0.4 → bilinear (antialiased) resize to W' = ceil(W/64)·64, H' = ceil(H/64)·64.
 Flow/disparity inputs are resized and their values multiplied by (W'/W, H'/H); occlusion inputs are resized

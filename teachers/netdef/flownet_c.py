@@ -1,5 +1,5 @@
 """Architecture_C: FlowNetC (2-D correlation, 441 ch) / DispNetC (1-D correlation, 81 ch), the first net of a
-CSS stack (specs/teachers.md §2.1-2.2). Output: the raw N-channel level-2 prediction (1/4 resolution, px).
+CSS stack (docs/teachers_netdef.md). Output: the raw N-channel level-2 prediction (1/4 resolution, px).
 
 TF scopes: ``net1/features/conv{1,2,3}`` (Siamese, stored once), ``net1/upper/encoder/...``,
 ``net1/upper/decoder/refine_{5..2}/...``.

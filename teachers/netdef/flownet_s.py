@@ -1,4 +1,4 @@
-"""Architecture_S: FlowNetS on one C_in-channel tensor (specs/teachers.md §2.3).
+"""Architecture_S: FlowNetS on one C_in-channel tensor (docs/teachers_netdef.md).
 
 exit_after=2: the output is the level-2 prediction (1/4 resolution). exit_after=0: two more refine levels,
 refine_1 (skip conv1) and refine_0 (skip ``conv_edges``, a 3×3 conv of the first image to 16 ch at full

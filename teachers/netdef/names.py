@@ -8,7 +8,8 @@ Module attributes mirror the TF scopes (see blocks.py), so the name map is mecha
     TF     net3/decoder/refine_0/deconv/kernel     (kh, kw, out, in)
     torch  <...>.bias  ↔  TF <...>/bias            (C,) copied 1:1
 
-Both kernels convert with transpose(3, 2, 0, 1) and no spatial flip (specs/netdef_verification.md §2).
+Both kernels convert with transpose(3, 2, 0, 1) and no spatial flip (checked against the TF graphs;
+docs/teachers_netdef.md).
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-# Registered teacher name → (stack key in stacks.STACKS, variable list in specs/netdef_variables, file in a weights DIR)
+# Registered teacher name → (stack key in stacks.STACKS, variable list in tests/data/netdef_variables/,
+# file in a weights DIR)
 NETS: dict[str, tuple[str, str, str]] = {
     "netdef-dispnet-css": ("dispnet-css", "dispnet_css.tsv", "dispnet_css.safetensors"),
     "netdef-flownet-css": ("flownet-css", "flownet_css.tsv", "flownet_css.safetensors"),

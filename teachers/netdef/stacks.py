@@ -1,4 +1,4 @@
-"""The deployed stacks (specs/teachers.md §2.4-2.6), in model space: netdef-normalised images at H'×W'
+"""The deployed stacks (docs/teachers_netdef.md), in model space: netdef-normalised images at H'×W'
 (multiples of 64), disparities ≤ 0 and flow in px of that resolution. Pre/post-processing: adapters.py.
 
 Residual stacking: net2/net3 predict residuals; at their output level the previous net's disparity/flow

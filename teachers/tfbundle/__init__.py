@@ -1,6 +1,6 @@
 """TensorFlow V2 checkpoint (tensor bundle) reader and writer without TensorFlow.
 
-Format: specs/tf_checkpoint_format.md. ``read_bundle(prefix)`` / ``BundleReader`` read, ``write_bundle``
+Format: docs/teachers_netdef.md, tfbundle. ``read_bundle(prefix)`` / ``BundleReader`` read, ``write_bundle``
 writes (used by tests to build full-size netdef checkpoints under the real names).
 """
 

@@ -4,7 +4,7 @@
     reader.entries["net1/features/conv1/kernel"]  # BundleEntry(dtype "float32", shape (7, 7, 3, 64), ...)
     w = reader.get("net1/features/conv1/kernel")  # np.ndarray in TF layout (HWIO), data CRC checked
 
-Spec: specs/tf_checkpoint_format.md (§4 protos, §5 data shards, §6 algorithms).
+Format: docs/teachers_netdef.md, tfbundle.
 """
 
 from __future__ import annotations

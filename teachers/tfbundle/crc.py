@@ -1,4 +1,4 @@
-"""CRC32C (Castagnoli) and TF/LevelDB's masking (tf_checkpoint_format.md §2).
+"""CRC32C (Castagnoli) and TF/LevelDB's masking (docs/teachers_netdef.md, tfbundle).
 
 Uses the hardware-accelerated ``crc32c`` package when installed; a table-driven pure-Python fallback
 (about 4 MB/s) keeps the reader working without it.

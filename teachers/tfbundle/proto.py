@@ -1,4 +1,4 @@
-"""A tiny protobuf wire-format codec for BundleHeaderProto / BundleEntryProto (tf_checkpoint_format.md §4).
+"""A tiny protobuf wire-format codec for BundleHeaderProto / BundleEntryProto (docs/teachers_netdef.md, tfbundle).
 
 No protobuf dependency: varints (unsigned LEB128), tags ``(field << 3) | wire_type`` and the wire types
 0 (varint), 1 (64-bit), 2 (length-delimited), 5 (32-bit). proto3 omits default values, so every missing

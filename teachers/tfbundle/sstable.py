@@ -1,4 +1,4 @@
-"""The LevelDB-style SSTable that a bundle's ``.index`` is (tf_checkpoint_format.md §3).
+"""The LevelDB-style SSTable that a bundle's ``.index`` is (docs/teachers_netdef.md, tfbundle).
 
 ``read_table(path)`` returns every (key, value) in order, checking the magic and every block CRC.
 ``build_table(items)`` encodes a table with TF's writer rules (restart interval 16 for data blocks and 1 for
@@ -39,7 +39,7 @@ def _read_block(data: bytes, off: int, size: int, path: Path, what: str) -> byte
         raise DataError(path, f"{what} at offset {off}: block checksum mismatch (stored {stored:#010x})")
     if ctype == 1:
         raise DataError(path, f"{what} at offset {off} is Snappy-compressed; TF never writes bundle indexes "
-                        "compressed (tf_checkpoint_format.md §3.4) and this reader does not decompress")
+                        "compressed (TF never compresses bundle indexes) and this reader does not decompress")
     if ctype != 0:
         raise DataError(path, f"{what} at offset {off}: unknown compression type {ctype}")
     return contents

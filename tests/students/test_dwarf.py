@@ -38,7 +38,7 @@ def test_flops_include_correlations():
 
 
 def test_rz1_width():
-    # specs/dwarf.md §1.5: r_z = 1 gives a 243-channel 3D volume and 24.91 M parameters.
+    # docs/student.md: r_z = 1 gives a 243-channel 3D volume and 24.91 M parameters.
     m = build_student("full", rz=1)
     assert m.corr_channels == 9 + 9 + 243 + 81
     assert round(sum(p.numel() for p in m.parameters()) / 1e6, 2) == 24.91

@@ -1,4 +1,4 @@
-"""students.ft3d.FT3DSource on real FlyingThings3D PFM/PNG samples arranged into the subset layout (kitti.md §5.4).
+"""students.ft3d.FT3DSource on real FlyingThings3D PFM/PNG samples arranged into the subset layout (students/ft3d.py).
 
 The CamLiFlow demo files are from the DispNet/FlowNet2 *subset* (negative left disparities); the RAFT-3D ones from the
 full release (positive). The disparity change and the flow are written here from known values (no real
