@@ -23,6 +23,7 @@ from benchmarks._machine import machine  # noqa: E402
 from distill.generate import GenerateConfig, generate  # noqa: E402
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image, write_disp_png, write_flow_png  # noqa: E402
 from manifests.manifest import inside  # noqa: E402
+from manifests.shard import IMAGE_KEYS  # noqa: E402
 from manifests.store import LabelStore  # noqa: E402
 from teachers.opencv import OpenCVTeacher  # noqa: E402
 
@@ -63,7 +64,7 @@ def teacher_only(store: LabelStore, procs: int) -> float:
     """
     import multiprocessing as mp
 
-    paths = [[str(store.row(sid)[k]) for k in ("l1", "r1", "l2", "r2")] for sid in store.ids()]
+    paths = [[str(store.row(sid)[k]) for k in IMAGE_KEYS] for sid in store.ids()]
     threads = max(1, (mp.cpu_count() or 1) // procs)
     # Fresh processes for 1 and 2 alike (this one has run clusters and holds the tree's arrays).
     with mp.get_context("spawn").Pool(procs) as pool:
