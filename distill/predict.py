@@ -5,6 +5,10 @@ Files are named ``<seq:06d>_<t:02d>.png`` after the first frame of the pair: ``<
 training / testing splits, ``<seq>_<tt>.png`` for the multiview splits. Disparities are clipped at 0 and a
 pixel below 1/256 px is written as 0 (invalid, the devkit interpolates it), as the official writer does; flow is
 valid everywhere.
+
+A pair that cannot be predicted (a missing, truncated or unreadable image, images of different sizes) is not
+skipped in silence: the others are still written, and the summary names each failed pair (``distill predict``
+then exits 3). Pairs past the last frame of a short multiview sequence are not pairs (``distill splits``).
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ OUT_FOLDERS = ("disp_0", "disp_1", "flow")
 
 @dataclass(frozen=True)
 class PredictSummary:
-    """What ``predict_split`` wrote: count, output folder, variant, timing (s per sample, model only)."""
+    """What ``predict_split`` wrote: count, output folder, variant, timing (s per sample, model only), and the
+    pairs it could not predict (``"<sample id>: <why>"``, empty when none failed)."""
 
     written: int
     out: Path
@@ -33,6 +38,7 @@ class PredictSummary:
     device: str
     precision: str
     seconds_per_sample: float
+    failed: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         return {**self.__dict__, "out": str(self.out)}
@@ -92,26 +98,36 @@ def predict_split(
 ) -> PredictSummary:
     """Predict every usable sample of ``split`` under ``root`` and write KITTI submission PNGs into ``out``.
 
-    Raises DataError (missing / corrupt checkpoint, bad root, unreadable image), ConfigError (wrong variant, bad
-    device or precision, unknown split). ``on_progress(done, total, sample_id)`` is called after each sample.
+    Raises DataError (missing / corrupt checkpoint, bad root, a split without pairs), ConfigError (wrong variant,
+    bad device or precision, unknown split). A pair whose images are missing or unreadable is recorded in
+    ``failed`` and the others go on. ``on_progress(done, total, sample_id)`` is called after each sample.
     """
     import torch
 
-    from distill.kitti import list_samples
+    from distill.kitti import list_samples, past_the_end
     from students.checkpoint import load_checkpoint
 
     _check_options(device, precision)
     model, meta = load_checkpoint(checkpoint, variant=variant, map_location=device)
-    samples = list_samples(root, split, sequences)
+    listed = list_samples(root, split, sequences, usable_only=False)
+    past = past_the_end(listed)
+    samples = [s for s in listed if s.sample_id not in past]
     if not samples:
         which = f" for sequences {list(sequences)}" if sequences else ""
-        raise DataError(Path(root), f"no usable {split} samples{which}")
+        raise DataError(Path(root), f"no {split} pairs{which}")
     out = Path(out)
     for folder in OUT_FOLDERS:
         (out / folder).mkdir(parents=True, exist_ok=True)
     model_s = 0.0
+    failed: list[str] = []
     for i, s in enumerate(samples):
-        imgs = _load_images(s)
+        try:  # only the four images matter here (discovery's problems may be about GT, which predict ignores)
+            imgs = _load_images(s)
+        except DataError as e:
+            failed.append(f"{s.sample_id}: {e}")
+            if on_progress is not None:
+                on_progress(i + 1, len(samples), s.sample_id)
+            continue
         x = [torch.from_numpy(im).permute(2, 0, 1)[None].float().div_(255).to(device) for im in imgs]
         t0 = time.perf_counter()
         with torch.inference_mode(), _autocast(device, precision):
@@ -127,4 +143,5 @@ def predict_split(
         write_prediction(out, f"{s.seq:06d}_{s.t:02d}.png", arrs)
         if on_progress is not None:
             on_progress(i + 1, len(samples), s.sample_id)
-    return PredictSummary(len(samples), out, meta["variant"], device, precision, model_s / len(samples))
+    written = len(samples) - len(failed)
+    return PredictSummary(written, out, meta["variant"], device, precision, model_s / max(written, 1), tuple(failed))

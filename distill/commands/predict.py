@@ -29,7 +29,8 @@ def register(app: typer.Typer) -> None:
         """Predict D1, D2 and flow for a split's pairs and write them as KITTI submission PNGs.
 
         One <seq>_<tt>.png per pair in disp_0/ (D1), disp_1/ (D2) and flow/, at the input's size, ready for
-        `distill eval` or the KITTI server; a progress bar on stderr.
+        `distill eval` or the KITTI server; a progress bar on stderr. A pair whose images are missing or broken
+        is named on stderr ("failed: ...") and the command exits 3 after writing the others.
         """
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -68,4 +69,11 @@ def register(app: typer.Typer) -> None:
         else:
             s = summary
             typer.echo(f"wrote {s.written} predictions ({s.variant}, {s.device}, {s.precision}, "
-                       f"{s.seconds_per_sample:.3f} s/sample) to {s.out}")
+                       f"{s.seconds_per_sample:.3f} s/sample) to {s.out}" +
+                       (f"; {len(s.failed)} pairs failed" if s.failed else ""))
+        for e in summary.failed:
+            typer.echo(f"failed: {e}", err=True)
+        if summary.failed:
+            from distill.errors import EXIT_FAILED_SAMPLES
+
+            raise typer.Exit(EXIT_FAILED_SAMPLES)

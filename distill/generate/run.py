@@ -61,19 +61,8 @@ def provenance(cfg: GenerateConfig) -> Provenance:
                       cfg.filters.name, cfg.store_images, __version__)
 
 
-def _past_the_end(listed: list) -> set[str]:
-    """Pairs after the last frame a sequence holds (a short sequence, which `distill splits` reports): skipped,
-    not failed. A gap or a missing/broken file inside the sequence makes its pairs fail, naming the file."""
-    last: dict[int, int] = {}
-    for s in listed:
-        for t, p in ((s.t, s.l1), (s.t, s.r1), (s.t + 1, s.l2), (s.t + 1, s.r2)):
-            if Path(p).exists():
-                last[s.seq] = max(last.get(s.seq, -1), t)
-    return {s.sample_id for s in listed if s.t + 1 > last.get(s.seq, -1)}
-
-
 def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
-    from distill.kitti import list_samples
+    from distill.kitti import list_samples, past_the_end
     from distill.kitti.sequences import check_selection
 
     listed = list_samples(cfg.root, cfg.split, usable_only=False)
@@ -83,7 +72,7 @@ def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
         listed = [s for s in listed if s.seq in wanted]
     samples = [sample_task(s) for s in listed if not s.problems]
     # samples discovery found unusable (a missing or broken file): recorded as failed, naming the file
-    past = _past_the_end(listed)
+    past = past_the_end(listed)
     unusable = [(sample_task(s), "; ".join(s.problems)) for s in listed if s.problems and s.sample_id not in past]
     table, shards = Manifest(cfg.out).read()
     rows = {r["sample_id"]: r for r in table.to_pylist()}

@@ -21,7 +21,7 @@ from distill.kitti.sequences import check_selection, parse_sequences
 from manifests.errors import ConfigError, DataError
 
 __all__ = ["GT_FOLDERS", "REQUIRED_GT", "SPLITS", "Discovery", "Sample", "check_sequences", "discover",
-           "list_samples", "parse_sequences", "sample_id"]
+           "list_samples", "parse_sequences", "past_the_end", "sample_id"]
 
 
 def _check_split(split: str) -> None:
@@ -69,6 +69,19 @@ def list_samples(root: str | Path, split: str, sequences: Sequence[int] | None =
     wanted = None if sequences is None else set(sequences)
     return [s for s in d.splits[split]
             if (wanted is None or s.seq in wanted) and (not usable_only or not s.problems)]
+
+
+def past_the_end(listed: Sequence[Sample]) -> set[str]:
+    """Ids of the multiview pairs after the last frame a sequence holds (a short sequence, which `distill splits`
+    reports): commands skip them. A gap or a missing/broken file inside the sequence makes its pairs fail, naming
+    the file, and so does a missing frame of the one pair of the training and testing splits."""
+    last: dict[int, int] = {}
+    listed = [s for s in listed if s.split.startswith("multiview")]
+    for s in listed:
+        for t, p in ((s.t, s.l1), (s.t, s.r1), (s.t + 1, s.l2), (s.t + 1, s.r2)):
+            if Path(p).exists():
+                last[s.seq] = max(last.get(s.seq, -1), t)
+    return {s.sample_id for s in listed if s.t + 1 > last.get(s.seq, -1)}
 
 
 def check_sequences(root: str | Path, split: str, sequences: Sequence[int], arg: str = "--sequences") -> None:

@@ -90,6 +90,28 @@ def test_predict_errors(tmp_path, ckpt, cli):
     assert r.code == 2 and "precision" in r.stderr
 
 
+def test_predict_reports_unusable_pairs_and_exits_3(tmp_path, ckpt, cli):
+    """A truncated, a missing and a zero-byte image: the other pairs are written, each bad one is named, exit 3."""
+    root = _tree(tmp_path / "kitti", "data_scene_flow/training", (10, 11), seqs=(0, 1, 2, 3))
+    d = root / "data_scene_flow/training"
+    png = d / "image_2/000001_10.png"
+    png.write_bytes(png.read_bytes()[:-40])
+    (d / "image_3/000002_11.png").unlink()
+    (d / "image_2/000003_11.png").write_bytes(b"")
+    out = tmp_path / "pred"
+    r = cli("predict", "--checkpoint", ckpt, "--root", root, "--split", "training", "--out", out)
+    assert r.code == 3, r.stderr
+    assert "wrote 1 predictions" in r.stdout and "3 pairs failed" in r.stdout
+    failed = [ln for ln in r.stderr.splitlines() if ln.startswith("failed: ")]
+    assert len(failed) == 3 and "Traceback" not in r.stderr
+    for sid, name in ((1, "000001_10.png"), (2, "000002_11.png"), (3, "000003_11.png")):
+        assert any(f"kitti15/training/{sid:06d}_10" in ln and name in ln for ln in failed), (name, failed)
+    assert sorted(p.name for p in (out / "flow").iterdir()) == ["000000_10.png"]
+    r = cli("predict", "--checkpoint", ckpt, "--root", root, "--split", "training", "--sequences", "1-3",
+            "--out", tmp_path / "none", "--json")  # nothing usable at all: still a finished run with failures
+    assert r.code == 3 and '"written": 0' in r.stdout
+
+
 def test_student_info_cli(cli):
     import json
 
