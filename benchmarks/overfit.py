@@ -58,7 +58,7 @@ class Case:
 CASES = {
     "one": Case("one", 1, False, 200),
     "four": Case("four", 4, False, 300, batch=2),
-    "one-augmented": Case("one-augmented", 1, True, 300, batch=4),
+    "one-augmented": Case("one-augmented", 1, True, 600, batch=4),
 }
 
 
@@ -84,6 +84,7 @@ def errors(model, samples) -> dict:
     and the devkit outlier rates (%)."""
     import torch
 
+    from manifests.shard import IMAGE_KEYS
     from students.validate import evaluate_model, load_val
 
     sums = {"d1": [0.0, 0], "d2": [0.0, 0], "flow": [0.0, 0]}
@@ -91,7 +92,7 @@ def errors(model, samples) -> dict:
     with torch.no_grad():
         for s in samples:
             imgs, gt, _ = load_val(s)
-            t = [torch.from_numpy(imgs[k]).permute(2, 0, 1)[None].float() / 255 for k in ("l1", "r1", "l2", "r2")]
+            t = [torch.from_numpy(imgs[k]).permute(2, 0, 1)[None].float() / 255 for k in IMAGE_KEYS]
             out = model.predict(*t)
             for key, folder in (("d1", "disp_occ_0"), ("d2", "disp_occ_1")):
                 v, m = gt[folder]

@@ -11,7 +11,6 @@ a training selection that overlaps the validation sequences is refused (ConfigEr
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
@@ -20,6 +19,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
     import tomli as tomllib
 
+from manifests.atomic import write_text_atomic
 from manifests.errors import ConfigError
 from students.data import StoreItem
 from students.schedules import change_points
@@ -269,6 +269,4 @@ def check_run_dir(plan: Plan) -> None:
 def write_run_config(plan: Plan) -> None:
     out = Path(plan.request.out)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".run.json.tmp{os.getpid()}"
-    tmp.write_text(json.dumps(run_config(plan), indent=1))
-    os.replace(tmp, out / "run.json")
+    write_text_atomic(out / "run.json", json.dumps(run_config(plan), indent=1))

@@ -1,6 +1,6 @@
 """KITTI ``calib_cam_to_cam`` files: the rectified intrinsics of camera 2 and the stereo baseline.
 
-Use P_rect_02, not K_02 (K_02 is the unrectified matrix; RAFT-3D's pitfall, specs/kitti.md §1.2).
+Use P_rect_02, not K_02 (K_02 is the unrectified matrix; a known pitfall of KITTI readers).
 Baseline = (P_rect_02[0,3] − P_rect_03[0,3]) / fx, 0.5327 m on 2011_09_26.
 """
 

@@ -1,7 +1,8 @@
 """KITTI 2015 PNG codecs: images, disparity, flow and obj_map (devkit io_disp.h / io_flow.h).
 
 Always OpenCV with ``IMREAD_UNCHANGED``: Pillow opens 16-bit RGB PNGs as 8-bit ``RGB`` and silently
-truncates flow (specs/kitti.md §2.3). Images come back RGB (DESIGN.md), not OpenCV's BGR.
+truncates flow (the devkit's 16-bit PNGs: disparity value/256 px, flow (value − 2^15)/64). Images come back RGB
+(docs/design.md), not OpenCV's BGR.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The label contract every teacher returns and every shard stores (DESIGN.md, Conventions).
+"""The label contract every teacher returns and every shard stores (docs/design.md, Conventions).
 
 Shapes and units (one sample, input resolution, L1 grid):
     d1    H×W float32, positive px: disparity of (L1, R1).

@@ -1,4 +1,4 @@
-"""PFM (Portable Float Map), as FlyingThings3D stores disparity and flow (specs/kitti.md §5.2).
+"""PFM (Portable Float Map), as FlyingThings3D stores disparity and flow (docs/training.md, FlyingThings3D).
 
 Header ``PF`` (3 channels) or ``Pf`` (1 channel), then ``W H``, then a scale whose sign gives the
 endianness (< 0: little-endian). Rows are stored bottom-to-top. Header lines may carry trailing

@@ -2,7 +2,7 @@
 
 The store pickles as its folder path and manifest table only. HDF5 files are opened lazily, once per
 process: the cache is keyed on ``os.getpid()``, so a forked or spawned DataLoader worker never reuses a
-handle opened by its parent (specs/ecosystem.md §3.3).
+handle opened by its parent (an HDF5 handle must not cross a fork).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ OUT=${1:-demo_out}
 D=${DISTILL:-.venv/bin/distill}
 step() { printf '\n== %s\n' "$*" >&2; }
 
-step "1/9 synthetic KITTI tree (4 sequences, 640x192, 21 frames; dense GT for every pair)"
+step "1/9 synthetic KITTI tree (4 sequences, 320x128, 21 frames; dense GT for every pair)"
 $D synth "$OUT/kitti" --preset demo
 step "2/9 what discovery finds"
 $D splits --root "$OUT/kitti"
@@ -19,7 +19,7 @@ step "5/9 the labels: stats, integrity, and their quality against the synthetic 
 $D manifest stats "$OUT/labels/proxies"
 $D manifest verify "$OUT/labels/proxies"
 $D manifest quality "$OUT/labels/proxies"
-INIT=students/pretrained/tiny-synth640.pt
+INIT=students/pretrained/tiny-synth320.pt
 step "6/9 fine-tune the pre-trained tiny student ($INIT): 120 steps on the proxies, then 30 on GT (configs/demo.toml; validation on sequence 3)"
 $D train --schedule px-then-gt --preset smoke --variant tiny --config configs/demo.toml --init "$INIT" \
   --root "$OUT/kitti" --labels "$OUT/labels/proxies" --gt-labels "$OUT/labels/gt" --out "$OUT/run" --workers 1 \

@@ -1,6 +1,6 @@
 """Training schedules as data: a schedule is a tuple of stages; a stage is a selection over manifests.
 
-specs/dwarf.md §3.2 / §4.2 and DESIGN.md Splits:
+The schedules of the paper's ablation (docs/design.md, Splits; docs/training.md):
     gt          GT of the training split (pair 10→11) of the training sequences        (kitti_160)
     px          proxies of every multiview pair 00→01 … 19→20 of those sequences        (kitti_multiview_partial)
     px+gt       the px list with each 10→11 pair replaced by its GT                     (kitti_mixed)
@@ -41,7 +41,7 @@ class Selection:
 
 @dataclass(frozen=True)
 class Augment:
-    """specs/dwarf.md §3.3; sizes are (W, H)."""
+    """The official augmentation's parameters (docs/training.md, Loss, augmentation); sizes are (W, H)."""
 
     pad_to: tuple[int, int] = (1280, 384)
     crop: tuple[int, int] = (896, 320)
@@ -158,6 +158,3 @@ def ft3d_stage(preset: str = "paper", cfg: ScheduleConfig = ScheduleConfig()) ->
     return Stage("ft3d", Selection("ft3d", "train"), steps, cfg.batch or (2 if preset == "smoke" else 4),
                  halvings(lr0, bounds), loss="ft3d", augment=aug)
 
-
-def with_steps(stage: Stage, steps: int) -> Stage:
-    return replace(stage, steps=steps)

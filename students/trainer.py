@@ -1,6 +1,6 @@
 """One explicit training loop over a schedule's stages, with exact resume and optional DDP.
 
-Full state (model, Adam, stage, step, RNG states) goes to ``RUN/state.pt`` (tmp → os.replace)
+Full state (model, Adam, stage, step, RNG states) goes to ``RUN/state.pt`` (atomically, manifests.atomic)
 every ``ckpt_every`` steps, at the end of every stage and when ``stop_at`` is reached. Because the
 data order and the augmentation are functions of (seed, stage, step) (students.data), a resumed
 run replays exactly the batches of an uninterrupted one: same weights, bit for bit, on CPU.

@@ -15,7 +15,7 @@ def register(app: typer.Typer) -> None:
     def synth(
         out: Path = typer.Argument(..., help="Output root (becomes a KITTI root for --root)."),
         preset: SynthPreset = typer.Option(SynthPreset.KITTI, "--preset", help="Defaults to start from: kitti "
-                                           "(4 × 1242×375), demo (4 × 640×192), test (3 × 320×96). Options "
+                                           "(4 × 1242×375), demo (4 × 320×128), test (3 × 320×96). Options "
                                            "below override them."),
         sequences: int = typer.Option(None, "--sequences", help="Number of sequences (000000 … N−1)."),
         width: int = typer.Option(None, "--width", help="Image width in px (the rig scales with it)."),

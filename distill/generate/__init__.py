@@ -1,4 +1,4 @@
-"""Proxy-label generation: plan, dask engine, shard tasks, resume (DESIGN.md data flow)."""
+"""Proxy-label generation: plan, dask engine, shard tasks, resume (docs/design.md, Data flow)."""
 
 from distill.generate.plan import GenerateConfig
 from distill.generate.run import GenerateResult, generate

@@ -1,4 +1,4 @@
-"""KITTI 2015 discovery and splits (DESIGN.md "Splits"; specs/kitti.md §1).
+"""KITTI 2015 discovery and splits (docs/design.md "Splits"; docs/discovery.md).
 
     d = discover("/data/kitti")                # every split, every problem, nothing decoded
     samples = list_samples(root, "multiview", parse_sequences("0-159"))

@@ -1,6 +1,6 @@
 """Which splits a root holds, and where each one's images, GT, calibration and synthetic GT live.
 
-Two layouts (specs/kitti.md §1):
+Two layouts (docs/discovery.md):
 - ``kitti-zips``: ``data_scene_flow/{training,testing}`` (pair 10->11) and/or
   ``data_scene_flow_multiview/{training,testing}`` (frames 00..20), as the zips unpack into a folder of
   their own; calibration in ``<split>/calib_cam_to_cam`` or ``data_scene_flow_calib/<split>/calib_cam_to_cam``.

@@ -7,10 +7,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-# GT folders of data_scene_flow/training (specs/kitti.md §1.1). obj_map is optional: no public copy has it.
+# GT folders of data_scene_flow/training (docs/discovery.md). obj_map is optional: no public copy has it.
 GT_FOLDERS = ("disp_occ_0", "disp_noc_0", "disp_occ_1", "disp_noc_1", "flow_occ", "flow_noc", "obj_map")
 REQUIRED_GT = GT_FOLDERS[:6]
-# The split names of DESIGN.md, in display order.
+# The split names (docs/design.md, Splits), in display order.
 SPLITS = ("training", "testing", "multiview", "multiview-testing")
 GT_PAIR = 10  # the benchmark pair 10 -> 11
 MULTIVIEW_FRAMES = 21  # frames 00..20, pairs 00->01 .. 19->20

@@ -12,7 +12,7 @@ from manifests.kitti_png import png_info
 
 NAME = re.compile(r"^(\d{6})_(\d{2})\.png$")
 SEQ_PREFIX = re.compile(r"^(\d{6})(?:_(\d{2}))?")
-# What each kind of file must be, from its IHDR: bit depth and colour types (specs/kitti.md §2).
+# What each kind of file must be, from its IHDR: bit depth and colour types (docs/discovery.md).
 EXPECT = {
     "image": (8, ("RGB", "RGBA", "palette")),
     "disp": (16, ("gray",)),

@@ -2,20 +2,20 @@
 
 A cell lives in ``OUT/cells/<row>/seed<k>/``: ``train.toml`` (the knobs handed to `distill train`),
 ``run/`` (the training run, resumable), ``pred/`` (KITTI submission PNGs of the held-out sequences) and
-``cell.json``, written last (tmp → os.replace): a cell with ``cell.json`` and the same key is skipped.
+``cell.json``, written last (atomically): a cell with ``cell.json`` and the same key is skipped.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from manifests.atomic import write_text_atomic
+from manifests.atomic import atomic_path, write_text_atomic
 from manifests.errors import ConfigError
+from manifests.shard import sha256_file
 
 
 @dataclass(frozen=True)
@@ -57,14 +57,6 @@ class CellContext:
     labels_key: str  # run keys of the label sets: a change invalidates the cells
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _toml(train: dict, loop: dict) -> str:
     def val(v):
         return json.dumps(v) if not isinstance(v, str) else f'"{v}"'
@@ -77,7 +69,7 @@ def _toml(train: dict, loop: dict) -> str:
 def cell_key(ctx: CellContext, row: Row, seed: int, gt_sequences: tuple[int, ...] | None = None) -> dict:
     key = {"row": row.key, "schedule": row.schedule, "valid_with": row.valid_with, "seed": seed,
            "variant": ctx.variant, "train": ctx.knobs.schedule_config(row.schedule, row.valid_with),
-           "init_sha256": _sha256(ctx.init), "labels": ctx.labels_key,
+           "init_sha256": sha256_file(ctx.init), "labels": ctx.labels_key,
            "train_sequences": list(ctx.train_sequences), "heldout": list(ctx.heldout)}
     if gt_sequences is not None:
         key["gt_sequences"] = list(gt_sequences)
@@ -107,10 +99,8 @@ def final_weights(run_dir: Path, stage: int, name: str, dest: Path) -> Path:
     found = sorted(run_dir.glob(f"stage{stage}_{name}.*"))
     if not found:
         raise ConfigError(f"{run_dir}: training finished without a stage{stage}_{name} export")
-    tmp = dest.with_name(f".{dest.name}.tmp{os.getpid()}")
-    tmp.unlink(missing_ok=True)
-    os.link(found[0], tmp)
-    os.replace(tmp, dest)
+    with atomic_path(dest, fsync=False) as tmp:  # a hard link of a file the run already fsynced
+        os.link(found[0], tmp)
     return dest
 
 
@@ -170,7 +160,7 @@ def run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[int
     rec = {"key": key, "row": row.key, "label": row.label, "seed": seed, "scores": scores(ev),
            "val_during_training": result.get("val", {}), "curve": curve,
            "convergence": convergence(curve, sum(st.steps for st in plan.stages)), "images": len(ev.sequences),
-           "plan": describe(plan), "checkpoint": str(ckpt), "checkpoint_sha256": _sha256(ckpt),
+           "plan": describe(plan), "checkpoint": str(ckpt), "checkpoint_sha256": sha256_file(ckpt),
            "seconds": {"train": t_train, "predict": t_pred, "eval": t_eval},
            "predict_ms_per_pair": 1000 * pred.seconds_per_sample, "eval_notes": list(ev.notes)}
     _atomic_json(done, rec)

@@ -2,7 +2,7 @@
 
 Every step is resumable on its own terms: a synthetic tree is complete when its SYNTH.json exists
 (distill.synth); labels are resumed by their manifest (distill.generate); pre-training resumes from its
-state.pt and is done when ``init.pt`` exists (written last, tmp → os.replace).
+state.pt and is done when ``init.pt`` exists (written last, atomically).
 """
 
 from __future__ import annotations
@@ -87,7 +87,8 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
                          for s in samples])
     bounds = tuple(round(b * cfg.steps / 1_200_000) for b in (400_000, 600_000, 800_000, 1_000_000))
     stage = Stage("pretrain", Selection("gt", "multiview"), cfg.steps, cfg.batch, halvings(cfg.lr0, bounds),
-                  loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p))
+                  loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p,
+                                                                zoom_p=cfg.zoom_p))
     torch.manual_seed(0)
     model = build_student(variant)
     log(f"pre-training {variant} on {len(samples)} dense-GT pairs of {tree}: {cfg.steps} steps")
@@ -126,13 +127,13 @@ def pretrain_student(recipe, out: Path, device: str, log) -> dict:
     measured on this very file), and ``out/<name>.json``: recipe, sha256, held-out rates and the learning curve.
     """
     import copy
-    import hashlib
     import json
 
     import torch
 
     from distill.kitti import list_samples
     from manifests.atomic import write_text_atomic
+    from manifests.shard import sha256_file
     from students.checkpoint import load_checkpoint, save_checkpoint
     from students.curves import CURVE, read_curve
     from students.validate import ValSample, evaluate_model
@@ -151,7 +152,7 @@ def pretrain_student(recipe, out: Path, device: str, log) -> dict:
     vals = [ValSample(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
             for s in list_samples(tree, "multiview", recipe.heldout)]
     rates = evaluate_model(shipped, vals, device)
-    record = {"name": recipe.name, "file": dest.name, "sha256": hashlib.sha256(dest.read_bytes()).hexdigest(),
+    record = {"name": recipe.name, "file": dest.name, "sha256": sha256_file(dest),
               "bytes": dest.stat().st_size, "command": f"distill reproduce pretrain --student {recipe.name} --out OUT",
               "heldout": {"sequences": list(recipe.heldout), "pairs": len(vals),
                           **{k: round(v, 3) for k, v in rates.items()}},

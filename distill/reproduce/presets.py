@@ -1,6 +1,6 @@
 """Presets of `distill reproduce table2`: what data, which student, how many steps, which seeds.
 
-paper  the paper's ablation (specs/dwarf.md §3.2, §4.2): the real KITTI tree, the full model, 50k steps
+paper  the paper's ablation (docs/training.md, docs/design.md): the real KITTI tree, the full model, 50k steps
        (Px→Gt 40k + 10k), lr 3e-5 halved at 25k/35k/45k, crop 896×320, batch 4, initialised from a
        FlyingThings3D run (--init). For a GPU.
 cpu    the same experiment scaled to this 2-core machine: a synthetic KITTI tree of 200 sequences (GT only
@@ -54,6 +54,7 @@ class Pretrain:
     batch: int = 4
     crop: tuple[int, int] = (768, 384)
     color_p: float = 1.0  # FlyingThings3D's colour augmentation (the official pre-training always applies it)
+    zoom_p: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -89,10 +90,10 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu": ReproPreset(
         name="cpu", variant="tiny", train_preset="ablation", seeds=2,
         train=TrainKnobs(steps=240, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 96), lr0=1e-4),
-        synth=SynthConfig(sequences=200, width=640, height=192, seed=2020),
+        synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
         pretrain=Pretrain(SynthConfig(sequences=40, width=320, height=96, seed=9001), steps=500, lr0=5e-4,
                           crop=(256, 64)),
-        teacher_kwargs={"num_disparities": "128"}, gen_workers=2, loader_workers=1,
+        teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
         cost="about an hour on an idle 2-core machine (200 synthetic sequences at 320x96, tiny student)"),
     "paper": ReproPreset(
         name="paper", variant="full", train_preset="ablation", seeds=1,
@@ -122,9 +123,10 @@ class StudentRecipe:
 
 
 STUDENTS: dict[str, StudentRecipe] = {
-    # the demo's and the cpu preset's initialisation: dense synthetic GT at the demo's 640×192, a tree of its own
-    "tiny-synth640": StudentRecipe(
-        name="tiny-synth640", variant="tiny", heldout=(14, 15), val_every=250,
-        pretrain=Pretrain(SynthConfig(sequences=16, width=640, height=192, seed=9001), steps=3000, lr0=1e-3,
-                          batch=4, crop=(256, 64), color_p=0.0), threads=2),
+    # the demo's and the cpu preset's initialisation: dense synthetic GT at their 320×128, on a tree of its own;
+    # random 256×64 crops and no other augmentation (the fastest regime measured to learn on 2 cores)
+    "tiny-synth320": StudentRecipe(
+        name="tiny-synth320", variant="tiny", heldout=(14, 15), val_every=250,
+        pretrain=Pretrain(SynthConfig(sequences=16, width=320, height=128, seed=9001), steps=3000, lr0=1e-3,
+                          batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0), threads=2),
 }

@@ -50,6 +50,6 @@ DEFAULT = SynthConfig()
 # The demo's dataset (`distill synth OUT --preset demo`): small enough for a CPU end-to-end run.
 PRESETS = {
     "kitti": DEFAULT,
-    "demo": SynthConfig(sequences=4, width=640, height=192),
+    "demo": SynthConfig(sequences=4, width=320, height=128),
     "test": SynthConfig(sequences=3, width=320, height=96),
 }
