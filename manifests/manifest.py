@@ -34,6 +34,7 @@ SCHEMA_VERSION = 3  # 2: shard_version 2 (predictor residuals, folded/packed mas
 # to kitti_root (manifests.tree)
 READABLE_VERSIONS = (2, 3)  # schema 2's absolute image paths still resolve (manifests.tree.image_path)
 _META_KEY = b"distill_schema_version"
+READ_ATTEMPTS = 5  # reads of a manifest that a compaction keeps changing under it (one compaction per run)
 
 SAMPLE_SCHEMA = pa.schema([
     ("sample_id", pa.string()), ("split", pa.string()), ("seq", pa.int32()), ("t", pa.int32()),
@@ -123,8 +124,12 @@ def _version_of(t: pa.Table, path: Path) -> int:
 
 
 def _read_table(path: Path, schema: pa.Schema) -> pa.Table:
+    """The table at ``path`` with ``schema``'s columns; DataError for anything but a readable manifest table.
+    FileNotFoundError passes through: a concurrent compaction removes files (Manifest.read reads again)."""
     try:
         t = pq.read_table(path)
+    except FileNotFoundError:
+        raise
     except (OSError, pa.ArrowInvalid) as e:
         raise DataError(path, f"not a readable Parquet file ({e})") from e
     _version_of(t, path)
@@ -188,6 +193,8 @@ class Manifest:
             frag_ids.update(_read_table(frag, SAMPLE_SCHEMA).column("sample_id").to_pylist())
         for t in tables:
             lost = set(_read_table(t, SAMPLE_SCHEMA).column("sample_id").to_pylist()) - frag_ids
+            if lost and cur.is_file():  # a compaction wrote it (and removed its fragments) meanwhile: read again
+                raise FileNotFoundError(f"{cur} appeared while reading")
             if lost:
                 raise DataError(cur, f"is missing, but {t.name} holds {len(lost)} committed samples: the "
                                      f"manifest's commit point was deleted (distill manifest repair "
@@ -216,7 +223,22 @@ class Manifest:
         return None
 
     def read(self) -> tuple[pa.Table, pa.Table]:
-        """(samples, shards): the committed state, one row per sample id, shards referenced by some row."""
+        """(samples, shards): the committed state, one row per sample id, shards referenced by some row.
+
+        Safe while a writer commits and compacts: a file this read listed that a compaction then removed (a
+        folded fragment, an older generation) makes it read again, and the next read sees the new generation.
+        """
+        for _ in range(READ_ATTEMPTS - 1):
+            try:
+                return self._read_once()
+            except FileNotFoundError:
+                continue
+        try:
+            return self._read_once()
+        except FileNotFoundError as e:  # not a compaction: a file the manifest names is gone
+            raise DataError(self.dir, f"a manifest file is missing ({e})") from e
+
+    def _read_once(self) -> tuple[pa.Table, pa.Table]:
         gen = self._current()
         samples, shards = [], []
         if gen is not None:

@@ -7,13 +7,14 @@ forever) when no worker can run the tasks. Results are handed to ``on_result`` a
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 
 from distill.generate.plan import GenerateConfig, ShardTask
 from distill.generate.worker import TaskResult, run_shard
-from manifests.errors import ConfigError
+from manifests.errors import ConfigError, DataError
 
 WAIT_WORKERS_S = 60
 
@@ -116,7 +117,13 @@ def worker_environ(share: str) -> Iterator[None]:
 
 
 def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable[[TaskResult], None]) -> None:
-    """Run every task; each TaskResult (or a failure of the whole task) reaches ``on_result`` once."""
+    """Run every task; each TaskResult (or a failure of the whole task) reaches ``on_result`` once.
+
+    A lost scheduler (``--scheduler``: the LocalCluster's lives in this process) cancels the futures it held:
+    their outcome is unknown, so nothing is committed for them (the samples stay to do, and a shard a worker
+    may have renamed into place is an orphan that the next run removes), and a DataError naming the label set
+    and the scheduler ends the run once the results that did arrive are committed.
+    """
     if cfg.workers == 0 and not cfg.scheduler:
         for t in tasks:
             on_result(_guarded(t))
@@ -124,6 +131,7 @@ def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable
     from distributed import as_completed
 
     resources = {"GPU": 1} if cfg.device.startswith("cuda") else None
+    lost = 0
     with _client(cfg) as client:
         futures = {client.submit(run_shard, t, key=f"distill-{t.name}", retries=cfg.retries, pure=False,
                                  resources=resources): t for t in tasks}
@@ -131,9 +139,17 @@ def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable
             task = futures[fut]
             if fut.status == "finished":
                 on_result(fut.result())
+            elif fut.status == "cancelled":  # nothing here cancels a future: the scheduler is gone
+                lost += len(task.samples)
             else:
                 on_result(failed_result(task, fut.exception()))
             fut.release()
+        if lost:  # closing a client whose scheduler died logs the cancelled reconnect as an ERROR traceback
+            logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
+    if lost:
+        raise DataError(cfg.out, f"lost the dask scheduler {cfg.scheduler or '(LocalCluster)'} mid-run: {lost} "
+                                 "samples were not labelled (the finished shards are committed); run the same "
+                                 "command again")
 
 
 def _guarded(task: ShardTask) -> TaskResult:

@@ -15,7 +15,16 @@ from tests.distill._teacher import DetTeacher
 
 
 class SlowDetTeacher(DetTeacher):
+    """DetTeacher that sleeps DISTILL_TEST_TEACHER_DELAY seconds per batch; with DISTILL_TEST_TEACHER_MARK=DIR it
+    first creates ``DIR/<pid>-<n>`` (its n-th batch in this process), so a drill knows which worker is labelling."""
+
+    calls = 0
+
     def predict(self, l1, r1, l2, r2):
+        mark = os.environ.get("DISTILL_TEST_TEACHER_MARK")
+        if mark:
+            SlowDetTeacher.calls += 1
+            open(os.path.join(mark, f"{os.getpid()}-{SlowDetTeacher.calls}"), "w").close()
         time.sleep(float(os.environ.get("DISTILL_TEST_TEACHER_DELAY", "0")))
         return super().predict(l1, r1, l2, r2)
 
