@@ -15,6 +15,7 @@ def machine() -> dict:
         "python": platform.python_version(),
         "cpu_count": os.cpu_count(),
         "cpu_model": _cpu_model(),
+        "cpu_features": cpu_features(),
         "mem_gib": _mem_gib(),
     }
     try:
@@ -46,3 +47,20 @@ def _mem_gib() -> float | None:
         return round(kb / 2**20, 1)
     except (OSError, ValueError, IndexError):
         return None
+
+
+# the instruction sets that decide CPU defaults: bf16 autocast pays only with AMX (10x slower than fp32 on AVX2-only)
+FEATURES = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16")
+
+
+def cpu_features() -> list[str]:
+    """Which of :data:`FEATURES` this CPU has (from /proc/cpuinfo's flags; [] where unreadable)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
+                    return [x for x in FEATURES if x in flags]
+    except OSError:
+        pass
+    return []

@@ -3,10 +3,11 @@
 paper  the paper's ablation (docs/training.md, docs/design.md): the real KITTI tree, the full model, 50k steps
        (Px→Gt 40k + 10k), lr 3e-5 halved at 25k/35k/45k, crop 896×320, batch 4, initialised from a
        FlyingThings3D run (--init). For a GPU.
-cpu    the same experiment scaled to this 2-core machine: a synthetic KITTI tree of 200 sequences (GT only
-       at 10→11, LiDAR-like sparsity), the tiny variant, a short schedule, ≥ 2 seeds, initialised from
-       a student pre-trained on a *separate* synthetic tree with dense GT on every multiview pair (the
-       stand-in for FlyingThings3D).
+cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of 200 sequences at 320×128
+       (GT only at 10→11, LiDAR-like sparsity; proxies on all 20 pairs: 1 : 20), the tiny variant, 600 steps
+       per cell, 3 seeds, every cell initialised from the shipped student tiny-synth320 (pre-trained on a
+       *separate* synthetic tree with dense GT on every multiview pair: the stand-in for FlyingThings3D;
+       `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
 smoke  the same pipeline on a tree of a few sequences, a handful of steps: for the test suite.
 """
 
@@ -88,13 +89,13 @@ PRESETS: dict[str, ReproPreset] = {
         scarcity_seeds=1,
         cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
     "cpu": ReproPreset(
-        name="cpu", variant="tiny", train_preset="ablation", seeds=2,
-        train=TrainKnobs(steps=240, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 96), lr0=1e-4),
+        name="cpu", variant="tiny", train_preset="ablation", seeds=3,
+        train=TrainKnobs(steps=600, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 128), lr0=1e-4),
         synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
-        pretrain=Pretrain(SynthConfig(sequences=40, width=320, height=96, seed=9001), steps=500, lr0=5e-4,
-                          crop=(256, 64)),
+        shipped_init="tiny-synth320",
         teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
-        cost="about an hour on an idle 2-core machine (200 synthetic sequences at 320x96, tiny student)"),
+        cost="about 1.5 h on an idle 2-core machine (200 synthetic sequences at 320x128, tiny student, 15 cells "
+             "of 600 steps)"),
     "paper": ReproPreset(
         name="paper", variant="full", train_preset="ablation", seeds=1,
         train=TrainKnobs(steps=50_000, gt_fraction=0.2), teacher="netdef-sceneflow", gen_workers=1,

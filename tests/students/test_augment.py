@@ -1,6 +1,6 @@
 import numpy as np
 
-from students.augment import augment, pad_reflect, stack, unstack, zoom
+from students.augment import augment, augment_sample, pad_reflect, stack, unstack, zoom
 from students.stages import Augment
 
 
@@ -229,3 +229,54 @@ def test_take_equals_numpy_reflect_padding_for_every_dtype():
             got = _take(a, y, h, x, w)
             assert got.dtype == a.dtype and got.shape == (h, w) + a.shape[2:]
             assert np.array_equal(got, ref[y + pad:y + pad + h, x + pad:x + pad + w]), (a.dtype, y, x, h, w)
+
+
+def test_augmented_labels_still_warp_the_augmented_images_onto_l1():
+    """Physics, not equality with a reference: after the random crop and zoom of the training chain, warping L2 by
+    the augmented flow, R1 by −D1 and R2 by (u − D2, v) must reproduce the augmented L1 about as well as the GT
+    does on the un-augmented pair, and far better than the identity warp. A label shifted, flipped or scaled
+    differently from its images (the misalignment that would stop a student from learning) fails here."""
+    import cv2
+
+    from distill.synth import SynthConfig
+    from distill.synth.gt import pair_gt
+    from distill.synth.sequence import Sequence
+
+    s = Sequence.build(SynthConfig(sequences=1, width=320, height=128, frames=12, noise_sigma=0, illumination=0,
+                                   seed=3), 0)
+    (l1, r1), (l2, r2) = s.render(4), s.render(5)
+    g = pair_gt(s.scene, s.faces.obj, s.rig, 4, l1, r1, l2, r2)
+    imgs = {"l1": l1.image, "r1": r1.image, "l2": l2.image, "r2": r2.image}
+    cfg = Augment(pad_to=(320, 128), crop=(256, 64), color_p=0.0, zoom_p=1.0)
+
+    def warp_errors(out):
+        """(flow, d1, d2) mean |warped − L1| (DN) over valid pixels whose target stays inside, and identity's."""
+        l1a = out["l1"].transpose(1, 2, 0).astype(np.float32)
+        h, w = l1a.shape[:2]
+        xs, ys = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+        u, v, d1, d2 = out["flow"][0], out["flow"][1], out["d1"][0], out["d2"][0]
+        res = []
+        for key, mx, my, valid in (("l2", xs + u, ys + v, out["valid_flow"][0]),
+                                   ("r1", xs - d1, ys, out["valid_d1"][0]),
+                                   ("r2", xs + u - d2, ys + v, out["valid_d2"][0] & out["valid_flow"][0])):
+            inside = valid & (mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)
+            img = out[key].transpose(1, 2, 0).astype(np.float32)
+            warped = cv2.remap(img, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR)
+            err = np.abs(warped - l1a).mean(-1)[inside].mean()
+            ident = np.abs(img - l1a).mean(-1)[inside].mean()
+            res.append((float(err), float(ident), float(inside.mean())))
+        return res
+
+    # bounds (DN, 0-255): un-augmented GT warps to 0.8-1.1, crops alone to 0.6-1.5, AREA zoom blurs to 1.0-2.8
+    bound = {"flow": 3.2, "d1": 2.5, "d2": 3.2}
+    for seed in range(6):
+        out = augment_sample(imgs, g.d1, g.d2, g.flow, g.noc_d1, g.noc_d2, g.noc_flow, cfg, np.random.default_rng(seed))
+        for name, (err, ident, share) in zip(("flow", "d1", "d2"), warp_errors(out), strict=True):
+            assert share > 0.3, (seed, name, share)
+            assert err < bound[name] and err < 0.45 * ident, (seed, name, err, ident)
+    # the check can fail: flow labels off by 1 px, D1 labels 10 % too large
+    out = augment_sample(imgs, g.d1, g.d2, g.flow, g.noc_d1, g.noc_d2, g.noc_flow, cfg, np.random.default_rng(1))
+    out["flow"][0] += 1.0
+    out["d1"][0] *= 1.1
+    (flow_err, _, _), (d1_err, _, _), _ = warp_errors(out)
+    assert flow_err > bound["flow"] and d1_err > bound["d1"], (flow_err, d1_err)
