@@ -55,26 +55,36 @@ def read_calib_cam_to_cam(path: str | Path) -> Calib:
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "file is missing")
-    fields = parse_calib_text(path.read_text(errors="replace"), path)
+    try:
+        text = path.read_text(errors="replace")
+    except OSError as e:
+        raise DataError(path, f"cannot read ({e.strerror})") from e
+    fields = parse_calib_text(text, path)
     for key in ("P_rect_02", "P_rect_03"):
         if key not in fields or fields[key].size != 12:
             raise DataError(path, f"{key} is missing or does not have 12 numbers")
+        if not np.isfinite(fields[key]).all():
+            raise DataError(path, f"{key} holds a NaN or infinite number")
     p2 = fields["P_rect_02"].reshape(3, 4)
     p3 = fields["P_rect_03"].reshape(3, 4)
-    fx = p2[0, 0]
-    if fx <= 0:
-        raise DataError(path, f"P_rect_02 focal length {fx} is not positive")
-    size = None
-    if "S_rect_02" in fields and fields["S_rect_02"].size == 2:
-        size = (int(round(fields["S_rect_02"][0])), int(round(fields["S_rect_02"][1])))
-    return Calib(
-        fx=float(fx),
-        fy=float(p2[1, 1]),
-        cx=float(p2[0, 2]),
-        cy=float(p2[1, 2]),
-        baseline=float((p2[0, 3] - p3[0, 3]) / fx),
-        size=size,
-    )
+    fx, fy = p2[0, 0], p2[1, 1]
+    if fx <= 0 or fy <= 0:
+        raise DataError(path, f"P_rect_02 focal lengths ({fx}, {fy}) are not positive")
+    baseline = float((p2[0, 3] - p3[0, 3]) / fx)
+    if not baseline > 0:  # camera 3 sits right of camera 2 (P_rect_03[0,3] = -fx·B): else a damaged or swapped rig
+        raise DataError(path, f"stereo baseline {baseline} m (from P_rect_02/03) is not positive")
+    return Calib(fx=float(fx), fy=float(fy), cx=float(p2[0, 2]), cy=float(p2[1, 2]), baseline=baseline,
+                 size=_rect_size(fields, path))
+
+
+def _rect_size(fields: dict[str, np.ndarray], path: Path) -> tuple[int, int] | None:
+    """(width, height) of S_rect_02 when present; DataError unless they are positive whole pixel counts."""
+    s = fields.get("S_rect_02")
+    if s is None or s.size != 2:
+        return None
+    if not (np.isfinite(s).all() and (s >= 1).all() and (s <= 1e6).all()):
+        raise DataError(path, f"S_rect_02 {s.tolist()} is not an image size")
+    return int(round(s[0])), int(round(s[1]))
 
 
 def format_calib_cam_to_cam(calib: Calib) -> str:

@@ -1,4 +1,8 @@
-"""Middlebury ``.flo`` optical flow: float32 magic 202021.25, int32 W, int32 H, H×W×2 float32 (LE)."""
+"""Middlebury ``.flo`` optical flow: float32 magic 202021.25, int32 W, int32 H, H×W×2 float32 (LE).
+
+No checksum: the reader refuses what it can tell, a size that does not match the data exactly (a damaged
+header, a cut or padded file) and NaN values (Middlebury marks unknown flow with 1e9, which is finite).
+"""
 
 from __future__ import annotations
 
@@ -17,7 +21,10 @@ def read_flo(path: str | Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "file is missing")
-    data = path.read_bytes()
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise DataError(path, f"cannot read ({e.strerror})") from e
     if len(data) < 12:
         raise DataError(path, f"file too short for a .flo header ({len(data)} bytes)")
     magic = np.frombuffer(data[:4], "<f4")[0]
@@ -27,9 +34,13 @@ def read_flo(path: str | Path) -> np.ndarray:
     if w <= 0 or h <= 0 or w * h > 1 << 28:
         raise DataError(path, f".flo header gives an impossible size {w}x{h}")
     need = 12 + w * h * 8
-    if len(data) < need:
-        raise DataError(path, f".flo data truncated: {len(data)} bytes, need {need} for {w}x{h}")
-    return np.frombuffer(data[12:need], "<f4").reshape(h, w, 2).astype(np.float32)
+    if len(data) != need:
+        what = "truncated" if len(data) < need else "longer than its header says"
+        raise DataError(path, f".flo data {what}: {len(data)} bytes, need exactly {need} for {w}x{h}")
+    flow = np.frombuffer(data[12:], "<f4").reshape(h, w, 2).astype(np.float32)
+    if np.isnan(flow).any():
+        raise DataError(path, f".flo holds {int(np.isnan(flow).sum())} NaN values")
+    return flow
 
 
 def write_flo(path: str | Path, flow: np.ndarray) -> None:

@@ -29,12 +29,32 @@ def _read_png(path: str | Path) -> np.ndarray:
         raise DataError(path, "file is missing")
     # Header and tail first: a zero-byte, non-PNG or truncated file gets its own message, and a file cut
     # short is never taken for a whole one (some libpng builds decode a PNG that lacks IEND).
-    png_info(path)
+    w, h, depth, colour = png_info(path)
     buf = np.fromfile(path, dtype=np.uint8)
-    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    _check_claimed_size(path, w, h, depth, colour, buf.size)
+    try:
+        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    except cv2.error as e:  # e.g. a size past OpenCV's limit: an assertion, not a None
+        raise DataError(path, f"PNG could not be decoded ({str(e).strip().splitlines()[-1]})") from e
     if img is None:
         raise DataError(path, "PNG could not be decoded (corrupt image data)")
+    if img.shape[:2] != (h, w):
+        raise DataError(path, f"PNG decoded to {img.shape[1]}x{img.shape[0]}, its header says {w}x{h}")
     return img
+
+
+_CHANNELS = {"gray": 1, "RGB": 3, "palette": 1, "gray+alpha": 2, "RGBA": 4}
+DEFLATE_MAX_RATIO = 1032  # zlib's deflate never packs more than 1032 bytes into one
+
+
+def _check_claimed_size(path: Path, w: int, h: int, depth: int, colour: str, size: int) -> None:
+    """DataError when the header claims more pixels than the file's bytes can hold even at deflate's best ratio:
+    a forged or damaged IHDR must not make the decoder allocate gigabytes for a small file."""
+    if w == 0 or h == 0:
+        raise DataError(path, f"PNG header gives an empty image ({w}x{h})")
+    raw = h * (1 + (w * _CHANNELS.get(colour, 4) * max(depth, 1) + 7) // 8)  # each row: a filter byte + pixels
+    if raw > DEFLATE_MAX_RATIO * size + 4096:
+        raise DataError(path, f"PNG header claims {w}x{h} pixels, more than its {size} bytes can hold")
 
 
 def _write_png(path: str | Path, arr: np.ndarray) -> None:

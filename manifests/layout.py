@@ -20,7 +20,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from manifests.codec import Filters, Quant, dequantize, predict, quant_for, quantize, unpredict
+from manifests.codec import (
+    BOOL,
+    F32,
+    PREDICTORS,
+    U8_PROB,
+    U16_DISP,
+    U16_FLOW,
+    UINT8,
+    Filters,
+    Quant,
+    dequantize,
+    predict,
+    quant_for,
+    quantize,
+    unpredict,
+)
 from manifests.labels import COMPONENTS, Labels
 
 
@@ -83,8 +98,80 @@ def wanted(metas: Iterable[str], components: Iterable[str] | None, confidence: b
     return keep
 
 
+_META_KEYS = frozenset({"q", "dtype", "pred", "valid", "bits", "shape", "stored"})
+
+
+def _kinds(name: str) -> tuple[Quant, ...]:
+    """The quantisations :func:`encode_labels` can give an array called ``name`` (ValueError: no such array)."""
+    if name in ("d1", "d2"):
+        return (U16_DISP,)
+    if name == "flow":
+        return (U16_FLOW,)
+    if name.startswith("valid_") and name[6:] in COMPONENTS:
+        return (BOOL,)
+    if (name.startswith("conf_") and name[5:] in COMPONENTS) or (name.startswith("extra_") and len(name) > 6):
+        return (BOOL, UINT8, U8_PROB, F32)
+    raise ValueError(f"unknown array {name[:40]!r}")
+
+
+def _grid(name: str, meta: dict) -> tuple[int, int]:
+    """The H×W label grid an entry's stored shape implies (packed masks: W is ``bits``)."""
+    shape = meta["shape"]
+    if not isinstance(shape, list) or not 2 <= len(shape) <= 3 or not all(type(x) is int and x > 0 for x in shape):
+        raise ValueError(f"{name}: stored shape {shape!r:.40} is not 2 or 3 positive sizes")
+    if "bits" in meta:
+        bits = meta["bits"]
+        if type(bits) is not int or len(shape) != 2 or not 8 * shape[1] - 7 <= bits <= 8 * shape[1]:
+            raise ValueError(f"{name}: {bits!r:.20} bits do not fit {shape[1]} packed bytes")
+        return shape[0], bits
+    if name == "flow" and (len(shape) != 3 or shape[2] != 2):
+        raise ValueError(f"flow: stored shape {shape} is not H×W×2")
+    return shape[0], shape[1]
+
+
+def check_metas(metas: object, expected: dict | None = None) -> None:
+    """ValueError unless ``metas`` (a sample's array table) is one :func:`encode_labels` writes.
+
+    Known array names, each with its kind's quantisation and only the keys its encoding uses, on one H×W grid;
+    with ``expected`` (the manifest row's ``quant``: {array: [dtype, scale, offset]}), exactly those arrays with
+    those quantisations (a folded mask is in the row, not in the table). HDF5 keeps this table without a
+    checksum, so a damaged one must be refused here rather than decode into wrong values.
+    """
+    if not isinstance(metas, dict) or not metas:
+        raise ValueError("the array table is empty or not a mapping")
+    grids, folded = set(), set()
+    for name, meta in metas.items():
+        if not isinstance(meta, dict) or not {"q", "shape", "stored"} <= set(meta) or not set(meta) <= _META_KEYS:
+            raise ValueError(f"{name[:40]!r}: malformed array entry")
+        q = tuple(meta["q"]) if isinstance(meta["q"], list) else ()
+        if not any(q == (k.dtype, k.scale, k.offset) for k in _kinds(name)):
+            raise ValueError(f"{name}: quantisation {meta['q']!r:.60} is not the one of its kind")
+        if "pred" in meta and (name not in COMPONENTS or meta["pred"] not in PREDICTORS[1:]):
+            raise ValueError(f"{name}: predictor {meta['pred']!r:.20}")
+        if "valid" in meta:
+            if name not in ("d1", "d2") or meta["valid"] != "nonzero":
+                raise ValueError(f"{name}: validity {meta['valid']!r:.20}")
+            folded.add(f"valid_{name}")
+        if ("bits" in meta) != (q == (BOOL.dtype, BOOL.scale, BOOL.offset) and meta["stored"] == "uint8"):
+            raise ValueError(f"{name}: packed-mask entry does not match its storage")
+        grids.add(_grid(name, meta))
+    if len(grids) != 1:
+        raise ValueError(f"the arrays are not on one grid: {sorted(grids)}")
+    for c in COMPONENTS:
+        if c in metas and f"valid_{c}" not in metas and f"valid_{c}" not in folded:
+            raise ValueError(f"{c} has no validity mask")
+    if expected is not None:
+        have = {n: tuple(m["q"]) for n, m in metas.items()}
+        have.update({n: (BOOL.dtype, BOOL.scale, BOOL.offset) for n in folded})
+        want = {n: tuple(v) for n, v in expected.items()}
+        if have != want:
+            diff = sorted(n for n in set(have) | set(want) if have.get(n) != want.get(n))
+            raise ValueError(f"the array table differs from the manifest row's ({', '.join(diff)[:80]})")
+
+
 def decode_arrays(metas: dict[str, dict], names: Iterable[str], read: Callable[[str], np.ndarray]) -> Labels:
-    """Stored arrays ``names`` (fetched with ``read(name)``) -> Labels at label precision."""
+    """Stored arrays ``names`` (fetched with ``read(name)``) -> Labels at label precision; ``metas`` has passed
+    :func:`check_metas`."""
     out: dict[str, np.ndarray] = {}
     for name in names:
         meta = metas[name]

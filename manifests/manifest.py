@@ -25,6 +25,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from manifests.errors import DataError
@@ -34,6 +35,9 @@ SCHEMA_VERSION = 3  # 2: shard_version 2 (predictor residuals, folded/packed mas
 # to kitti_root (manifests.tree)
 READABLE_VERSIONS = (2, 3)  # schema 2's absolute image paths still resolve (manifests.tree.image_path)
 _META_KEY = b"distill_schema_version"
+# What every row must hold (first column of the table -> names): the keys that merging and locating rows rely on.
+_REQUIRED = {"sample_id": ("sample_id", "status", "committed_at"),
+             "shard": ("shard", "sha256", "bytes", "committed_at")}
 READ_ATTEMPTS = 5  # reads of a manifest that a compaction keeps changing under it (one compaction per run)
 
 SAMPLE_SCHEMA = pa.schema([
@@ -99,7 +103,7 @@ def _write_table(table: pa.Table, path: Path) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
     try:
         with open(tmp, "wb") as fh:
-            pq.write_table(table, fh, compression="zstd")
+            pq.write_table(table, fh, compression="zstd", write_page_checksum=True)
             fh.flush()
             os.fsync(fh.fileno())
         fault_point("parquet-write")
@@ -127,16 +131,34 @@ def _read_table(path: Path, schema: pa.Schema) -> pa.Table:
     """The table at ``path`` with ``schema``'s columns; DataError for anything but a readable manifest table.
     FileNotFoundError passes through: a concurrent compaction removes files (Manifest.read reads again)."""
     try:
-        t = pq.read_table(path)
+        t = pq.read_table(path, page_checksum_verification=True)
+        t.validate(full=True)  # e.g. strings that are not UTF-8, which would fail later, in to_pylist
     except FileNotFoundError:
         raise
-    except (OSError, pa.ArrowInvalid) as e:
+    except (OSError, pa.ArrowException, ValueError) as e:
         raise DataError(path, f"not a readable Parquet file ({e})") from e
     _version_of(t, path)
     missing = [n for n in schema.names if n not in t.schema.names]
     if missing:
         raise DataError(path, f"manifest lacks columns {missing}")
-    return t.select(schema.names).cast(schema)
+    try:
+        t = t.select(schema.names).cast(schema)
+    except (pa.ArrowException, ValueError, TypeError) as e:
+        raise DataError(path, f"manifest columns of the wrong type ({e})") from e
+    for name in _REQUIRED[schema.names[0]]:
+        if t.column(name).null_count:
+            raise DataError(path, f"manifest rows without a {name}")
+    if schema is SAMPLE_SCHEMA:
+        _check_ok_rows(t, path)
+    return t
+
+
+def _check_ok_rows(t: pa.Table, path: Path) -> None:
+    """DataError when an ok row does not say where its labels are (a shard and an index in it)."""
+    ok = pc.equal(t.column("status"), "ok")
+    for name in ("shard", "shard_index"):
+        if pc.any(pc.and_(ok, pc.is_null(t.column(name)))).as_py():
+            raise DataError(path, f"ok rows without a {name}")
 
 
 def _latest(tables: Iterable[pa.Table], key: str, schema: pa.Schema) -> pa.Table:

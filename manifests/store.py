@@ -7,6 +7,7 @@ handle opened by its parent (an HDF5 handle must not cross a fork).
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,7 +19,15 @@ import pyarrow.compute as pc
 from manifests.errors import DataError
 from manifests.labels import Labels
 from manifests.manifest import Manifest, inside
-from manifests.shard import has_images, open_shard, read_images, read_labels, read_sample
+from manifests.shard import (
+    checksummed_metadata,
+    has_images,
+    open_shard,
+    read_images,
+    read_labels,
+    read_sample,
+    sha256_file,
+)
 
 
 class LabelStore:
@@ -37,7 +46,8 @@ class LabelStore:
         self._index = {sid: i for i, sid in enumerate(ids)}
         self._files: dict[str, object] = {}
         self._pid = os.getpid()
-        self._where: dict[str, tuple] | None = None  # sample_id -> (status, shard, shard_index, error), lazily
+        self._where: dict[str, tuple] | None = None  # sample_id -> (status, shard, shard_index, error, quant), lazily
+        self._sha: dict[str, str] | None = None  # shard -> sha256 from the shard table, lazily
 
     # -- pickling: the path and tables travel, the open files (and the lookup dict) do not
     def __getstate__(self) -> dict:
@@ -86,21 +96,42 @@ class LabelStore:
             self._files, self._pid = {}, os.getpid()
         f = self._files.get(rel)
         if f is None:
-            f = self._files[rel] = open_shard(inside(self.root, rel))
+            path = inside(self.root, rel)
+            self._check_sha256(rel, path)
+            f = self._files[rel] = open_shard(path)
         return f
 
-    def _locate(self, sample_id: str) -> tuple[object, int]:
-        # A dict of the four columns this needs, built once per process: a full row() is ~0.35 ms of pyarrow
+    def _check_sha256(self, rel: str, path: Path) -> None:
+        """For a shard written before HDF5 checksummed its metadata (manifests.shard.checksummed_metadata): DataError
+        unless its bytes are those the manifest recorded, once per shard and process, before HDF5 parses it. Such
+        a shard's headers and heaps have no checksum: a damaged one can decode into wrong values, and libhdf5 can
+        crash on a damaged heap (found by tests/reliability/test_fuzz_parsers.py). The hash costs ~0.7 ms per MB."""
+        if checksummed_metadata(path):
+            return
+        if self._sha is None:
+            self._sha = dict(zip(self._shards.column("shard").to_pylist(), self._shards.column("sha256").to_pylist(),
+                                 strict=True))
+        want = self._sha.get(rel)
+        if want is None:
+            raise DataError(path, "shard is not in the manifest's shard table")
+        if not path.is_file():
+            raise DataError(path, "shard file is missing")
+        if sha256_file(path) != want:
+            raise DataError(path, f"sha256 differs from the manifest: the shard changed or is damaged (distill "
+                                  f"manifest repair {self.root} relabels it)")
+
+    def _locate(self, sample_id: str) -> tuple[object, int, dict | None]:
+        # A dict of the five columns this needs, built once per process: a full row() is ~0.35 ms of pyarrow
         # per call, and a training loader locates every sample twice (labels, images).
         if self._where is None:
-            cols = [self._samples.column(c).to_pylist() for c in ("status", "shard", "shard_index", "error")]
+            cols = [self._samples.column(c).to_pylist() for c in ("status", "shard", "shard_index", "error", "quant")]
             self._where = dict(zip(self._samples.column("sample_id").to_pylist(), zip(*cols, strict=True), strict=True))
         if sample_id not in self._where:
             raise KeyError(f"{sample_id} is not in {self.root}")
-        status, shard, index, error = self._where[sample_id]
-        if status != "ok" or not shard:
+        status, shard, index, error, quant = self._where[sample_id]
+        if status != "ok" or not shard or index is None:
             raise KeyError(f"{sample_id} has no labels (status {status}: {error})")
-        return self._file(shard), int(index)
+        return self._file(shard), int(index), row_quant(quant, self.root, sample_id)
 
     def read(self, sample_id: str, components: Sequence[str] | None = None, confidence: bool = True,
              extras: bool = True) -> Labels:
@@ -109,23 +140,23 @@ class LabelStore:
         ``components`` (subset of d1, d2, flow; None = all) reads only those values and masks (and their
         confidences unless ``confidence=False``); ``extras=False`` skips the extras. Unread arrays cost nothing.
         """
-        f, k = self._locate(sample_id)
-        return read_labels(f, k, sample_id, components, confidence, extras)  # type: ignore[arg-type]
+        f, k, quant = self._locate(sample_id)
+        return read_labels(f, k, sample_id, components, confidence, extras, quant)  # type: ignore[arg-type]
 
     def read_sample(self, sample_id: str, components: Sequence[str] | None = None, confidence: bool = True,
                     extras: bool = True) -> tuple[Labels, dict[str, np.ndarray] | None]:
         """:meth:`read` and :meth:`read_images` in one lookup; the images are None where none are stored."""
-        f, k = self._locate(sample_id)
-        return read_sample(f, k, sample_id, components, confidence, extras)  # type: ignore[arg-type]
+        f, k, quant = self._locate(sample_id)
+        return read_sample(f, k, sample_id, components, confidence, extras, quant)  # type: ignore[arg-type]
 
     def has_images(self, sample_id: str) -> bool:
         """Whether the sample's shard holds its input images (generate --store-images)."""
-        f, k = self._locate(sample_id)
+        f, k, _ = self._locate(sample_id)
         return has_images(f, k, sample_id)  # type: ignore[arg-type]
 
     def read_images(self, sample_id: str) -> dict[str, np.ndarray]:
         """l1/r1/l2/r2 H×W×3 uint8 RGB if stored (generate --store-images), else KeyError."""
-        f, k = self._locate(sample_id)
+        f, k, _ = self._locate(sample_id)
         return read_images(f, k, sample_id)  # type: ignore[arg-type]
 
     def close(self) -> None:
@@ -139,3 +170,17 @@ class LabelStore:
                 self.close()
         except Exception:  # noqa: BLE001  (interpreter shutdown)
             pass
+
+
+def row_quant(text: str | None, root: Path, sample_id: str) -> dict | None:
+    """A row's ``quant`` ({array: [dtype, scale, offset]}): what the sample's array table in its shard must match
+    (manifests.layout.check_metas). None for a row without one."""
+    if not text:
+        return None
+    try:
+        quant = json.loads(text)
+    except ValueError as e:
+        raise DataError(root / "manifest", f"{sample_id}: unreadable quant column ({e})") from e
+    if not isinstance(quant, dict):
+        raise DataError(root / "manifest", f"{sample_id}: quant column is not a mapping")
+    return quant

@@ -9,7 +9,7 @@ from pathlib import Path
 from manifests.errors import DataError
 from manifests.manifest import Manifest, inside, label_set_problem
 from manifests.shard import open_shard, read_labels, sha256_file, verify_shard
-from manifests.store import LabelStore
+from manifests.store import LabelStore, row_quant
 
 SHOW_COLUMNS = ("sample_id", "source", "status", "shard", "shard_index", "valid_d1", "valid_d2", "valid_flow",
                 "error")
@@ -77,13 +77,16 @@ def shard_problems(labels: Path, rel: str, meta: dict | None, srows: list[dict],
             problems.append(f"{path}: size {path.stat().st_size} bytes, manifest says {meta['bytes']}")
         if sha256_file(path) != meta["sha256"]:
             problems.append(f"{path}: sha256 differs from the manifest (file changed or corrupt)")
+        if problems:  # known damaged: not handed to HDF5, which can crash on a damaged heap
+            return problems
     _, chunk_problems = verify_shard(path)
     problems += chunk_problems
     if read_back and not chunk_problems:
         with open_shard(path) as f:
             for r in srows:
                 try:
-                    read_labels(f, int(r["shard_index"]), r["sample_id"])
+                    read_labels(f, int(r["shard_index"]), r["sample_id"],
+                                quant=row_quant(r.get("quant"), labels, r["sample_id"]))
                 except (DataError, OSError) as e:
                     problems.append(f"{r['sample_id']}: does not read back: {e}")
     return problems

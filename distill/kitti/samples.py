@@ -8,6 +8,8 @@ from pathlib import Path
 from distill.kitti.layout import PAIR_TS, SplitSource
 from distill.kitti.model import GT_FOLDERS, GT_PAIR, REQUIRED_GT, Sample, sample_id
 from distill.kitti.scan import Checker, FolderScan, kind_of, scan_folder
+from manifests.calib import read_calib_cam_to_cam
+from manifests.errors import DataError
 
 IMAGE_DIRS = ("image_2", "image_3")
 # Folders KITTI ships beside the images; anything else in a split folder is a stray name.
@@ -99,6 +101,11 @@ def _calib(src: SplitSource, seq: int, checker: Checker, problems: list[str]) ->
         return None
     if path.stat().st_size == 0:
         problems.append(f"{checker.rel(path)}: file is empty (0 bytes); calib = None for sequence {seq:06d}")
+        return None
+    try:  # parsed here, so that `distill splits` reports a garbage file rather than the first reader of it
+        read_calib_cam_to_cam(path)
+    except DataError as e:
+        problems.append(f"{checker.rel(path)}: {e.problem}; calib = None for sequence {seq:06d}")
         return None
     return path
 

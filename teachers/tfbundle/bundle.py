@@ -9,6 +9,7 @@ Format: docs/teachers_netdef.md, tfbundle.
 
 from __future__ import annotations
 
+import math
 import mmap
 import struct
 from collections.abc import Iterable, Mapping
@@ -118,11 +119,15 @@ class BundleReader:
             raise DataError(self.index_path, f"{name}: partitioned variable (slices); not supported")
         buf = self._shard(e.shard_id)
         path = data_filename(self.prefix, e.shard_id, max(self.header.num_shards, 1))
-        if e.offset < 0 or e.offset + e.size > len(buf):
+        if e.offset < 0 or e.size < 0 or e.offset + e.size > len(buf):
             raise DataError(path, f"{name}: bytes [{e.offset}, {e.offset + e.size}) lie past the end "
                             f"({len(buf)} bytes): truncated shard?")
         data = buf[e.offset : e.offset + e.size]
-        if verify and unmask(e.crc32c) != (_string_crc(bytes(data), e.shape) if e.dtype_enum == 7 else crc32c(data)):
+        try:
+            actual = _string_crc(bytes(data), e.shape) if e.dtype_enum == 7 else crc32c(data)
+        except ProtoError as err:  # string lengths that do not parse
+            raise DataError(path, f"{name}: {err}") from err
+        if verify and unmask(e.crc32c) != actual:
             raise DataError(path, f"{name}: data checksum mismatch at offset {e.offset} (corrupt shard)")
         return data
 
@@ -130,9 +135,12 @@ class BundleReader:
         """The tensor as a numpy array (a copy) of its TF shape; strings as an object array of bytes."""
         e = self.entries[name]
         data = self.raw(name, verify)
-        n = int(np.prod(e.shape)) if e.shape else 1
+        n = math.prod(e.shape)  # exact: np.prod would wrap a damaged entry's huge shape round to a small count
         if e.dtype_enum == 7:
-            return _decode_strings(bytes(data), n).reshape(e.shape)
+            try:
+                return _decode_strings(bytes(data), n).reshape(e.shape)
+            except (ProtoError, ValueError) as err:
+                raise DataError(self.index_path, f"{name}: strings do not match shape {list(e.shape)} ({err})") from err
         np_dtype = DTYPES.get(e.dtype_enum, ("", None))[1]
         if np_dtype is None:
             raise DataError(self.index_path, f"{name}: dtype {e.dtype} cannot be read as an array")
@@ -150,10 +158,12 @@ class BundleReader:
 
 def _string_crc(data: bytes, shape: tuple[int, ...]) -> int:
     """A DT_STRING entry's CRC chains over the lengths as uint32 LE (uint64 if huge), their 4 CRC bytes, the bytes."""
-    n = int(np.prod(shape)) if shape else 1
+    n = math.prod(shape)
     crc, pos = 0, 0
-    for _ in range(n):
+    for _ in range(n):  # each length takes a byte at least: a damaged shape ends in "truncated varint"
         v, pos = read_varint(data, pos)
+        if v >= 1 << 64:
+            raise ProtoError(f"string length {v} does not fit 64 bits")
         crc = crc32c(struct.pack("<I" if v <= 0xFFFFFFFF else "<Q", v), crc)
     return crc32c(data[pos:], crc)
 

@@ -78,6 +78,14 @@ def _signed64(v: int) -> int:
     return v - (1 << 64) if v >= 1 << 63 else v
 
 
+def _typed(num: int, wire: int, val: int | bytes, want: int, what: str) -> int | bytes:
+    """``val`` of a known field, once its wire type is the one the proto declares (ProtoError otherwise):
+    a damaged entry must not hand an int where bytes are parsed, or bytes where an int is."""
+    if wire != want:
+        raise ProtoError(f"{what} (field {num}) has wire type {wire}, expected {want}")
+    return val
+
+
 @dataclass(frozen=True)
 class Header:
     """BundleHeaderProto: num_shards #1, endianness #2 (0 LITTLE, 1 BIG), version #3 {producer #1, ...}."""
@@ -104,62 +112,67 @@ class Entry:
 
 def decode_header(buf: bytes) -> Header:
     kw: dict = {}
-    for num, _, val in iter_fields(buf):
+    for num, wire, val in iter_fields(buf):
         if num == 1:
-            kw["num_shards"] = int(val)
+            kw["num_shards"] = _typed(num, wire, val, 0, "num_shards")
         elif num == 2:
-            kw["endianness"] = int(val)
+            kw["endianness"] = _typed(num, wire, val, 0, "endianness")
         elif num == 3:
             bad = []
-            for vnum, vwire, vval in iter_fields(val):  # type: ignore[arg-type]
+            for vnum, vwire, vval in iter_fields(_typed(num, wire, val, 2, "version")):  # type: ignore[arg-type]
                 if vnum == 1:
-                    kw["producer"] = _signed64(int(vval))
+                    kw["producer"] = _signed64(_typed(vnum, vwire, vval, 0, "producer"))  # type: ignore[arg-type]
                 elif vnum == 2:
-                    kw["min_consumer"] = _signed64(int(vval))
+                    kw["min_consumer"] = _signed64(_typed(vnum, vwire, vval, 0, "min_consumer"))  # type: ignore[arg-type]
                 elif vnum == 3:
                     if vwire == 2:  # packed repeated
                         p = 0
-                        while p < len(vval):
-                            v, p = read_varint(vval, p)
+                        while p < len(vval):  # type: ignore[arg-type]
+                            v, p = read_varint(vval, p)  # type: ignore[arg-type]
                             bad.append(v)
                     else:
-                        bad.append(int(vval))
+                        bad.append(_typed(vnum, vwire, vval, 0, "bad_consumers"))
             kw["bad_consumers"] = tuple(bad)
     return Header(**kw)
 
 
 def _decode_shape(buf: bytes) -> tuple[int, ...]:
     dims = []
-    for num, _, val in iter_fields(buf):
+    for num, wire, val in iter_fields(buf):
         if num == 2:
             size = 0
-            for dnum, _, dval in iter_fields(val):  # type: ignore[arg-type]
+            for dnum, dwire, dval in iter_fields(_typed(num, wire, val, 2, "dim")):  # type: ignore[arg-type]
                 if dnum == 1:
-                    size = _signed64(int(dval))
+                    size = _signed64(_typed(dnum, dwire, dval, 0, "dim size"))  # type: ignore[arg-type]
+            if size < 0:
+                raise ProtoError(f"shape has a negative dimension {size}")
             dims.append(size)
-        elif num == 3 and val:
+        elif num == 3 and _typed(num, wire, val, 0, "unknown_rank"):
             raise ProtoError("shape has unknown rank")
     return tuple(dims)
+
+
+# BundleEntryProto field -> (name, wire type): varints, the shape message, the fixed32 crc, the slice messages
+_ENTRY_FIELDS = {1: ("dtype", 0), 2: ("shape", 2), 3: ("shard_id", 0), 4: ("offset", 0), 5: ("size", 0),
+                 6: ("crc32c", 5), 7: ("slices", 2)}
 
 
 def decode_entry(buf: bytes) -> Entry:
     kw: dict = {}
     slices = []
-    for num, _, val in iter_fields(buf):
-        if num == 1:
-            kw["dtype"] = int(val)
-        elif num == 2:
+    for num, wire, val in iter_fields(buf):
+        if num not in _ENTRY_FIELDS:
+            continue
+        name, want = _ENTRY_FIELDS[num]
+        val = _typed(num, wire, val, want, name)
+        if name == "shape":
             kw["shape"] = _decode_shape(val)  # type: ignore[arg-type]
-        elif num == 3:
-            kw["shard_id"] = int(val)
-        elif num == 4:
-            kw["offset"] = _signed64(int(val))
-        elif num == 5:
-            kw["size"] = _signed64(int(val))
-        elif num == 6:
-            kw["crc32c"] = int(val)
-        elif num == 7:
+        elif name == "slices":
             slices.append(val)
+        elif name in ("offset", "size"):
+            kw[name] = _signed64(val)  # type: ignore[arg-type]
+        else:
+            kw[name] = val
     return Entry(**kw, slices=tuple(slices))
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from distill.kitti import discover, list_samples, parse_sequences
 from manifests.errors import ConfigError, DataError
-from tests.distill.kitti_trees import GT6, H, W, gt_file, image, multiview_split, scene_flow_split
+from tests.distill.kitti_trees import CALIB, GT6, H, W, gt_file, image, multiview_split, scene_flow_split
 
 
 def test_discover_real_samples(kitti_a):
@@ -51,7 +51,7 @@ def test_zip_layout_with_calib_folder(tmp_path):
         c = tmp_path / "data_scene_flow_calib" / part / "calib_cam_to_cam"
         c.mkdir(parents=True)
         for seq in seqs:
-            (c / f"{seq:06d}.txt").write_text("P_rect_02: 1 0 0 0 0 1 0 0 0 0 1 0\n")
+            (c / f"{seq:06d}.txt").write_text(CALIB)
     d = discover(tmp_path)
     assert d.layout == "kitti-zips" and list(d.splits) == ["training", "testing", "multiview", "multiview-testing"]
     assert [len(v) for v in d.splits.values()] == [3, 2, 40, 20]
@@ -241,3 +241,15 @@ def test_exit_codes(cli, tmp_path):
     assert r.code == 1 and r.stderr.startswith(f"error: {tmp_path / 'nowhere'}: ")
     (tmp_path / "training" / "image_2").mkdir(parents=True)  # a split with no samples at all
     assert cli("splits", "--root", tmp_path).code == 3
+
+
+def test_garbage_calibration_is_a_split_problem(tmp_path, cli):
+    """A calib_cam_to_cam file is parsed at discovery: garbage is reported by `splits` and the sequence's calib is
+    None, as for a missing file (the pairs stay usable: nothing reads the calibration to label or train)."""
+    scene_flow_split(tmp_path / "training", seqs=(0, 1), calib=True)
+    (tmp_path / "training/calib_cam_to_cam/000001.txt").write_text("P_rect_02: nan 0 0 0 0 1 0 0 0 0 1 0\n")
+    d = discover(tmp_path)
+    assert d.splits["training"][0].calib is not None and d.splits["training"][1].calib is None
+    assert any("000001.txt" in p and "P_rect_02" in p for p in d.split_problems["training"])
+    r = cli("splits", "--root", tmp_path)
+    assert r.code == 0 and "000001.txt: P_rect_02 holds a NaN" in r.stdout.replace("\n", "")

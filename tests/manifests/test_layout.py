@@ -118,7 +118,7 @@ def test_other_shard_versions_and_damaged_tables_are_refused(tmp_path):
         meta = json.loads(f["s/0"].attrs["arrays"])
         meta["d1"]["shape"] = [3, 3]
         f["s/0"].attrs["arrays"] = json.dumps(meta)
-    with open_shard(p) as f, pytest.raises(DataError, match="does not match its array table"):
+    with open_shard(p) as f, pytest.raises(DataError, match="array table"):
         read_labels(f, 0)
 
 
