@@ -170,6 +170,7 @@ class _FakeStore:
         self.labels = Labels(d1=np.full((40, 70), 5.0, np.float32), d2=np.full((40, 70), 4.0, np.float32),
                              flow=np.zeros((40, 70, 2), np.float32), valid={"d1": m, "d2": m, "flow": m})
         self.stored, self.calls = set(stored), []
+        self.root, self.tree = tmp_path / "labels", tmp_path  # LabelStore.root; the KITTI root the rows record
 
     def read(self, sid, components=None, confidence=True, extras=True):
         self.calls.append((confidence, extras))
@@ -185,7 +186,11 @@ class _FakeStore:
         return self.read(sid, components, confidence, extras), imgs
 
     def row(self, sid):
-        return {k: f"{k}.png" for k in ("l1", "r1", "l2", "r2")}
+        """A schema-3 manifest row: image paths relative to kitti_root, their byte sizes as the tree's identity."""
+        import json
+
+        sizes = {k: [(self.tree / f"{k}.png").stat().st_size, 0] for k in ("l1", "r1", "l2", "r2")}
+        return {"kitti_root": str(self.tree), "inputs": json.dumps(sizes), **{k: f"{k}.png" for k in sizes}}
 
 
 def test_dataset_ships_uint8_and_the_main_process_gets_the_reference_floats(tmp_path):
