@@ -8,6 +8,8 @@ cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of
        per cell, 3 seeds, every cell initialised from the shipped student tiny-synth320 (pre-trained on a
        *separate* synthetic tree with dense GT on every multiview pair: the stand-in for FlyingThings3D;
        `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
+cpu-240  a short schedule of the same experiment (240 steps per cell at 320×96, 2 seeds, a 500-step
+       pre-training inside the run): the table it gave is docs/results/table2_cpu_240/.
 smoke  the same pipeline on a tree of a few sequences, a handful of steps: for the test suite.
 """
 
@@ -90,12 +92,21 @@ PRESETS: dict[str, ReproPreset] = {
         cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
     "cpu": ReproPreset(
         name="cpu", variant="tiny", train_preset="ablation", seeds=3,
-        train=TrainKnobs(steps=600, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 128), lr0=1e-4),
+        train=TrainKnobs(steps=600, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 128), lr0=3e-5),
         synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
         shipped_init="tiny-synth320",
         teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
         cost="about 1.5 h on an idle 2-core machine (200 synthetic sequences at 320x128, tiny student, 15 cells "
              "of 600 steps)"),
+    # the short schedule of docs/results/table2_cpu_240/: 240 steps from a 500-step pre-training done in the run
+    "cpu-240": ReproPreset(
+        name="cpu-240", variant="tiny", train_preset="ablation", seeds=2,
+        train=TrainKnobs(steps=240, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 96), lr0=1e-4),
+        synth=SynthConfig(sequences=200, width=320, height=96, seed=2020),
+        pretrain=Pretrain(SynthConfig(sequences=40, width=320, height=96, seed=9001), steps=500, lr0=5e-4,
+                          crop=(256, 64)),
+        teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
+        cost="38 min of training plus 10 min of synthesis on a 2-core machine"),
     "paper": ReproPreset(
         name="paper", variant="full", train_preset="ablation", seeds=1,
         train=TrainKnobs(steps=50_000, gt_fraction=0.2), teacher="netdef-sceneflow", gen_workers=1,
@@ -127,7 +138,7 @@ STUDENTS: dict[str, StudentRecipe] = {
     # the demo's and the cpu preset's initialisation: dense synthetic GT at their 320×128, on a tree of its own;
     # random 256×64 crops and no other augmentation (the fastest regime measured to learn on 2 cores)
     "tiny-synth320": StudentRecipe(
-        name="tiny-synth320", variant="tiny", heldout=(14, 15), val_every=250,
-        pretrain=Pretrain(SynthConfig(sequences=16, width=320, height=128, seed=9001), steps=3000, lr0=1e-3,
+        name="tiny-synth320", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
+        pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=2000, lr0=1e-3,
                           batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0), threads=2),
 }
