@@ -11,6 +11,7 @@ import numpy as np
 
 from manifests.errors import DataError
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image
+from manifests.tree import image_path
 from students.metrics.interpolate import interpolate_disparity, interpolate_flow
 from students.viz import disp_error_image, disp_to_color, flow_error_image, flow_to_color
 
@@ -90,7 +91,8 @@ def tiles_from_labels(labels_dir: str | Path, sample_id: str) -> Tiles:
     try:
         images = store.read_images(sample_id)
     except KeyError:
-        images = {k: read_image(row[k]) for k in ("l1", "l2") if row.get(k) and Path(row[k]).is_file()}
+        paths = {k: image_path(row, k) for k in ("l1", "l2") if row.get(k)}  # relative to kitti_root (schema 3)
+        images = {k: read_image(p) for k, p in paths.items() if p.is_file()}
     for k in ("l1", "l2"):
         if k in images:
             tiles.append((k.upper(), images[k]))

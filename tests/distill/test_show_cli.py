@@ -56,3 +56,35 @@ def test_show_from_labels(cli, tmp_path):
     assert img[22 + 5, 5].tolist() == [0, 0, 0]  # L1 is black (value 0)
     assert "D1 (opencv)" in r.stderr
     assert cli("show", "--labels", labels, "--id", "nope", "--out", out).code == 2
+
+
+def test_show_from_labels_reads_unstored_images_relative_to_the_recorded_root(cli, tmp_path):
+    """A shard without stored images: L1/L2 come from the row's image paths, relative to its kitti_root (schema 3)."""
+    from manifests.kitti_png import write_image
+    from manifests.labels import Labels
+    from manifests.manifest import Manifest
+    from manifests.shard import ShardEntry, write_shard
+
+    h, w = 24, 40
+    d = np.full((h, w), 10.0, np.float32)
+    ones = np.ones((h, w), bool)
+    lab = Labels(d1=d, d2=d, flow=np.zeros((h, w, 2), np.float32), valid={"d1": ones, "d2": ones, "flow": ones})
+    root = tmp_path / "kitti"
+    (root / "mv").mkdir(parents=True)
+    write_image(root / "mv" / "l1.png", np.full((h, w, 3), 200, np.uint8))
+    write_image(root / "mv" / "l2.png", np.full((h, w, 3), 100, np.uint8))
+    labels = tmp_path / "labels"
+    (labels / "shards").mkdir(parents=True)
+    sid = "kitti15/multiview/000001_04"
+    info = write_shard(labels / "shards" / "s.h5", [ShardEntry(sid, lab)])
+    Manifest(labels).commit(
+        [{"sample_id": sid, "split": "multiview", "seq": 1, "t": 4, "source": "opencv", "status": "ok",
+          "shard": "shards/s.h5", "shard_index": 0, "height": h, "width": w, "kitti_root": str(root),
+          "l1": "mv/l1.png", "l2": "mv/l2.png"}],
+        {"shard": "shards/s.h5", "sha256": info.sha256, "bytes": info.bytes, "samples": 1, "codec": "x"},
+    )
+    out = tmp_path / "l.png"
+    r = cli("show", "--labels", labels, "--id", sid, "--out", out)
+    assert r.code == 0, r.stderr
+    img = read_image(out)
+    assert img[22 + 5, 5].tolist() == [200, 200, 200] and img[22 + 5, w + 5].tolist() == [100, 100, 100]
