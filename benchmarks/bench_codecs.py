@@ -1,6 +1,6 @@
 """Shard codec choice on real teacher output (an HDF5 codec comparison run on opencv labels).
 
-Labels: the opencv teacher on the real KITTI pairs of shared/kitti_samples/A (1242×375), repeated to
+Labels: the opencv teacher on the real KITTI pairs of tests/data/kitti_samples/A (1242×375), repeated to
 ``--n`` samples. For each layout + filter chain, through manifests.shard: bytes per sample (all arrays, and
 only d1/d2/flow with their masks, which is what KITTI PNGs hold), ms to write a sample, median ms to read one
 sample at random (everything; only the three maps and masks). The shard_version 1 layout (no predictor,
@@ -117,7 +117,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=12)
     ap.add_argument("--reads", type=int, default=25, help="read rounds over all chains")
-    ap.add_argument("--root", default=str(Path(__file__).resolve().parents[2] / "shared/kitti_samples/A"))
+    ap.add_argument("--root", default=str(Path(__file__).resolve().parents[1] / "tests/data/kitti_samples/A"))
     args = ap.parse_args()
     base = teacher_labels(Path(args.root))
     labels = [base[i % len(base)] for i in range(args.n)]

@@ -22,7 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks._machine import machine  # noqa: E402
 
-KITTI_A = Path(__file__).resolve().parents[2] / "shared" / "kitti_samples" / "A" / "training"
+KITTI_A = Path(__file__).resolve().parents[1] / "tests" / "data" / "kitti_samples" / "A" / "training"
 
 
 def job(reps: int, threads: int = 2) -> float:

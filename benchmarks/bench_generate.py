@@ -1,6 +1,6 @@
 """End-to-end generate vs teacher-only time, bytes vs KITTI PNGs, random-access read vs PNG decode.
 
-Input: a multiview tree at 1242×375 built from the real KITTI pairs of shared/kitti_samples/A
+Input: a multiview tree at 1242×375 built from the real KITTI pairs of tests/data/kitti_samples/A
 (frames 00, 01, 02, ... cycle the 10/11 images), labelled by the opencv teacher. Prints JSON with machine().
 
     .venv/bin/python benchmarks/bench_generate.py [--seqs 4 --frames 16 --rounds 3] [--storage-only]
@@ -27,7 +27,7 @@ from manifests.shard import IMAGE_KEYS  # noqa: E402
 from manifests.store import LabelStore  # noqa: E402
 from teachers.opencv import OpenCVTeacher  # noqa: E402
 
-KITTI_A = Path(__file__).resolve().parents[2] / "shared" / "kitti_samples" / "A"
+KITTI_A = Path(__file__).resolve().parents[1] / "tests" / "data" / "kitti_samples" / "A"
 
 
 def build_tree(root: Path, seqs: int, frames: int) -> Path:

@@ -3,9 +3,9 @@
 #   run: bash benchmarks/device_check.sh        (writes JSON and logs to $OUT, default ./device_out)
 # Uses the machine's own python with torch (the device machine reaches no package index): it checks that
 # CUDA works, then times the student's forward at 1280x384 (the
-# issue's goal: the full model under 20 ms on an H100; CUDA graphs and torch.compile allowed), a training step
+# goal: the full model under 20 ms on an H100; CUDA graphs and torch.compile allowed), a training step
 # per variant at 896x320 batch 4, and the teachers. Each step has its own time limit so one slow part
-# cannot eat the whole lease; the rest still runs. The limits add up to 520 s: one device call may run 600 s
+# cannot eat the whole device slot; the rest still runs. The limits add up to 520 s: one device call may run 600 s
 # (give the run timeout_s=590). Checked on the CPU with the device's package set (no hdf5plugin, dask,
 # crc32c): every bench imports and runs there; the CUDA-only paths (graphs, fp16, compile on CUDA) never ran.
 set -u

@@ -19,6 +19,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
     import tomli as tomllib
 
+from distill.kitti.sequences import format_sequences as _ranges  # "0-159,170"
 from manifests.atomic import write_text_atomic
 from manifests.errors import ConfigError
 from students.data import StoreItem
@@ -108,17 +109,6 @@ def split_sequences(tree_sequences: list[int], preset: str) -> tuple[tuple[int, 
         val = tuple(seqs[-k:])
         note = f"validation on the last fifth of this tree's sequences: {_ranges(val)} ({len(val)} of {len(seqs)})"
     return tuple(s for s in seqs if s not in val), val, note
-
-
-def _ranges(seqs) -> str:
-    seqs, out, i = sorted(seqs), [], 0
-    while i < len(seqs):
-        j = i
-        while j + 1 < len(seqs) and seqs[j + 1] == seqs[j] + 1:
-            j += 1
-        out.append(f"{seqs[i]}" if i == j else f"{seqs[i]}-{seqs[j]}")
-        i = j + 1
-    return ",".join(out) or "none"
 
 
 def _store(path: Path | None, what: str, schedule: str):

@@ -52,6 +52,18 @@ def run_cli(*args: str) -> CliResult:
 
 
 @pytest.fixture
+def one_thread():
+    """One torch thread for the test: pytest -n 2 runs two processes on two cores (2 threads each oversubscribe them:
+    a tiny training run measured 68-88 s instead of 11 s)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture
 def cli():
     """``cli("splits", "--root", path)`` → CliResult(code, stdout, stderr)."""
     return run_cli

@@ -44,15 +44,6 @@ def workdir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture
-def one_thread():
-    """One torch thread: the suite runs two processes on two cores."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture
 def ran(workdir, monkeypatch, one_thread) -> dict:
     """The namespace the README block leaves behind, run in ``workdir``."""
     monkeypatch.chdir(workdir)

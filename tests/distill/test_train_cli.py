@@ -17,15 +17,6 @@ TINY = ["--preset", "smoke", "--variant", "tiny", "--workers", "0", "--seed", "1
 
 
 @pytest.fixture
-def one_thread():
-    """One torch thread: on 2 shared cores, 2 threads per process measured 68-88 s for the run below, 1 thread 11 s."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture
 def tree(tmp_path_factory, one_thread):
     from distill.synth import SynthConfig, generate_tree
 

@@ -256,7 +256,7 @@ def test_real_pfm_round_trip(path, tmp_path):
     a = read_pfm(path)
     assert a.shape == PFM_SHAPE and a.dtype == np.float32 and np.isfinite(a).all()
     assert np.array_equal(a, _independent_pfm(path))
-    # FlyingThings3D full release: positive disparity; the DispNet subset (CamLiFlow): negative (specs §5.4).
+    # FlyingThings3D full release: positive disparity; the DispNet subset (CamLiFlow): negative.
     assert (a < 0).all() if "camliflow" in str(path) else (a > 0).all()
     for little in (True, False):
         write_pfm(tmp_path / "x.pfm", a, little_endian=little)

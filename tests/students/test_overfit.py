@@ -9,19 +9,13 @@ The ``four`` and ``one-augmented`` cases take minutes; their figures are in docs
 from __future__ import annotations
 
 import pytest
-import torch
 
 
 @pytest.mark.slow
-def test_training_path_memorises_one_sample(tmp_path):
+def test_training_path_memorises_one_sample(tmp_path, one_thread):
     from benchmarks.overfit import CASES, run_case
 
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # pytest -n 2 on 2 cores
-    try:
-        r = run_case(CASES["one"], tmp_path)
-    finally:
-        torch.set_num_threads(threads)
+    r = run_case(CASES["one"], tmp_path)
     before, after = r["before"], r["after"]
     assert before["d1"] > 2.0 and before["flow"] > 2.0, before  # the untrained student is far off
     assert after["d1"] <= 0.5 and after["d2"] <= 0.5, after  # measured 0.09 / 0.10 px

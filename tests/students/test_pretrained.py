@@ -50,7 +50,7 @@ def test_a_tampered_file_is_refused(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_heldout_error_of_the_shipped_student(tmp_path):
+def test_heldout_error_of_the_shipped_student(tmp_path, one_thread):
     from distill.kitti import list_samples
     from distill.reproduce.presets import STUDENTS
     from distill.synth.writer import write_sequence
@@ -64,13 +64,8 @@ def test_heldout_error_of_the_shipped_student(tmp_path):
     vals = [ValSample(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
             for s in list_samples(tmp_path, "multiview", (seq,))][::4]
     assert len(vals) == 5
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        model, record = load_pretrained(NAME)
-        rates = evaluate_model(model, vals)
-    finally:
-        torch.set_num_threads(threads)
+    model, record = load_pretrained(NAME)
+    rates = evaluate_model(model, vals)
     # the record's figures pool both held-out sequences' 40 pairs; one sequence's 5 pairs stay near them
     assert rates["D1-all"] <= 1.5 * record["heldout"]["D1-all"] + 1.0, (rates, record["heldout"])
     assert rates["Fl-all"] <= 1.5 * record["heldout"]["Fl-all"] + 1.0, (rates, record["heldout"])
