@@ -58,7 +58,7 @@ class Case:
 CASES = {
     "one": Case("one", 1, False, 200),
     "four": Case("four", 4, False, 300, batch=2),
-    "one-augmented": Case("one-augmented", 1, True, 600, batch=4),
+    "one-augmented": Case("one-augmented", 1, True, 1200, batch=4),
 }
 
 

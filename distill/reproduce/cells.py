@@ -153,7 +153,7 @@ def _run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[in
     curve = read_curve(run_dir / CURVE)
     rec = {"key": key, "row": row.key, "label": row.label, "seed": seed, "scores": scores(ev),
            "val_during_training": result.get("val", {}), "curve": curve,
-           "convergence": convergence(curve, sum(st.steps for st in plan.stages)), "images": len(ev.sequences),
+           "convergence": convergence(curve, [st.steps for st in plan.stages]), "images": len(ev.sequences),
            "plan": describe(plan), "checkpoint": str(ckpt), "checkpoint_sha256": sha256_file(ckpt),
            "seconds": {"train": t_train, "predict": t_pred, "eval": t_eval},
            "predict_ms_per_pair": 1000 * pred.seconds_per_sample, "eval_notes": list(ev.notes)}

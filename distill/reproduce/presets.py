@@ -35,6 +35,7 @@ class TrainKnobs:
     val_points: int = 10  # held-out validations per cell (the learning curve; students.curves judges convergence)
     color_p: float | None = None  # None: the schedule's (the paper's KITTI augmentation)
     zoom_p: float | None = None
+    ema: float | None = None  # decay of the weights' moving average (None: none, as the official code)
 
     def schedule_config(self, schedule: str, valid_with: str | None = None) -> dict:
         """The [train] TOML table for ``schedule``."""
@@ -46,7 +47,8 @@ class TrainKnobs:
             out["steps"] = self.steps
         if valid_with:
             out["proxy_valid_with"] = valid_with
-        out.update({k: v for k, v in (("color_p", self.color_p), ("zoom_p", self.zoom_p)) if v is not None})
+        out.update({k: v for k, v in (("color_p", self.color_p), ("zoom_p", self.zoom_p), ("ema", self.ema))
+                    if v is not None})
         return out
 
 
@@ -61,6 +63,7 @@ class Pretrain:
     crop: tuple[int, int] = (768, 384)
     color_p: float = 1.0  # FlyingThings3D's colour augmentation (the official pre-training always applies it)
     zoom_p: float = 0.5
+    ema: float = 0.0  # decay of the weights' moving average (Stage.ema; 0: none)
 
 
 @dataclass(frozen=True)
@@ -96,7 +99,7 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu": ReproPreset(
         name="cpu", variant="tiny", train_preset="ablation", seeds=3,
         train=TrainKnobs(steps=300, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 128), lr0=1e-4,
-                         color_p=0.0, zoom_p=0.0),
+                         color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99),
         synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
         shipped_init="tiny-synth320",
         teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
@@ -136,6 +139,7 @@ class StudentRecipe:
     heldout: tuple[int, ...]
     val_every: int
     threads: int = 2  # torch threads of the training process
+    init: str | None = None  # a shipped student to continue from (None: a seeded random initialisation)
 
 
 STUDENTS: dict[str, StudentRecipe] = {
@@ -145,4 +149,9 @@ STUDENTS: dict[str, StudentRecipe] = {
         name="tiny-synth320", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
         pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=2000, lr0=1e-3,
                           batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0), threads=2),
+    # tiny-synth320 trained on for 2000 more steps on the same tree, with a moving average of its weights
+    "tiny-synth320-4k": StudentRecipe(
+        name="tiny-synth320-4k", variant="tiny", heldout=(44, 45, 46, 47), val_every=250, init="tiny-synth320",
+        pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=2000, lr0=3e-4,
+                          batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0, ema=0.995), threads=1),
 }

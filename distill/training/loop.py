@@ -8,6 +8,11 @@ run's configuration, so a resume needs nothing beside state.pt). Because the
 data order and the augmentation are functions of (seed, stage, step) (students.data), a resumed
 run replays exactly the batches of an uninterrupted one: same weights, bit for bit, on CPU.
 Each stage starts a fresh Adam (the official second stage is a new run restoring the weights).
+
+A stage with ``ema`` > 0 keeps a moving average of the weights (torch.optim.swa_utils.AveragedModel, seeded
+with the stage's starting weights, updated after every step; its state is in ``trainer_state["ema"]``):
+validation sees the average, and at the stage's end the model takes it, so the export, state.pt and the next
+stage start from the averaged weights.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from types import MappingProxyType
 
 import torch
 import torch.distributed as dist
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from distill.training.lr import lr_at
 from distill.training.stages import Stage
@@ -59,10 +65,11 @@ def rank_world() -> tuple[int, int]:
 
 
 def save_state(path: Path, model, optimizer, stage: int, step: int, provenance: Mapping,
-               done: tuple[str, ...] = ()) -> None:
+               done: tuple[str, ...] = (), ema: AveragedModel | None = None) -> None:
     """Write the resume state (see the module docstring); ``optimizer`` None at a stage's end (fresh Adam next)."""
     position = {"stage": stage, "step": step, "torch_rng": torch.get_rng_state(),
-                "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None, "done": list(done)}
+                "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None, "done": list(done),
+                "ema": ema.state_dict() if ema is not None else None}
     save_checkpoint(path, model, provenance=dict(provenance), optimizer=optimizer, trainer_state=position)
 
 
@@ -80,6 +87,18 @@ def finished_stages(run_dir: Path) -> int:
     if not path.exists():
         return 0
     return int(read_state(path)["trainer_state"]["stage"])
+
+
+def _average(model: torch.nn.Module, stage: Stage, saved: Mapping | None) -> AveragedModel | None:
+    """The stage's weight average: restored from ``saved`` (a resume), else seeded with the current weights."""
+    if not stage.ema:
+        return None
+    ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(stage.ema))
+    if saved is not None:
+        ema.load_state_dict(saved)
+    else:
+        ema.update_parameters(model)  # the first update copies: the average starts at the stage's start
+    return ema
 
 
 def _to(batch: dict, device) -> dict:
@@ -115,13 +134,14 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
         stage = stages[si]
         loss_cfg = LossConfig(form=stage.loss)
         optim = torch.optim.Adam(model.parameters(), lr=lr_at(stage.lr, 0), betas=(0.9, 0.999), eps=1e-8)
-        step = 0
+        step, saved_ema = 0, None
         if state and state["stage"] == si:
             if blob["optimizer"] is not None:
                 optim.load_state_dict(blob["optimizer"])
             torch.set_rng_state(state["torch_rng"])
-            step = state["step"]
+            step, saved_ema = state["step"], state.get("ema")
             state = None
+        ema = _average(model, stage, saved_ema)
         ds = datasets(si, stage)
         model.train()
         for batch in _loader(ds, stage, cfg.seed, si, step, cfg.workers):
@@ -138,6 +158,8 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
             optim.zero_grad(set_to_none=True)
             loss.backward()
             optim.step()
+            if ema is not None:
+                ema.update_parameters(model)
             step += 1
             logs.update(loss=float(loss.detach()), lr=lr)
             if rank == 0:
@@ -146,16 +168,18 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
                 if hooks.on_batch and (step % max(cfg.log_every * 10, 1) == 0 or step == stage.steps):
                     hooks.on_batch(si, offset + step, b, [p.detach() for p in preds])
                 if cfg.ckpt_every and step % cfg.ckpt_every == 0 and step < stage.steps:
-                    save_state(run_dir / STATE, model, optim, si, step, provenance)
+                    save_state(run_dir / STATE, model, optim, si, step, provenance, ema=ema)
                 fault_point("train-step")
                 if hooks.validate and cfg.val_every and step % cfg.val_every == 0 and step < stage.steps:
-                    last_val = hooks.validate(model, si, step)
+                    last_val = hooks.validate(ema.module if ema is not None else model, si, step)
                     model.train()
         if step < stage.steps:  # stopped early (stop_at): checkpoint where we are and return
             if rank == 0:
-                save_state(run_dir / STATE, model, optim, si, step, provenance)
+                save_state(run_dir / STATE, model, optim, si, step, provenance, ema=ema)
             _barrier()
             return {"stage": si, "step": step, "finished": False, "val": last_val}
+        if ema is not None:  # the stage's result is its average
+            model.load_state_dict(ema.module.state_dict())
         if rank == 0:
             if hooks.validate:
                 last_val = hooks.validate(model, si, step)

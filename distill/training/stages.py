@@ -51,6 +51,13 @@ class Stage:
     lr: LRSchedule
     loss: str = "kitti"  # "kitti" (level 2 at full res, α2 = 0.001) or "ft3d" (pyramid)
     augment: Augment = field(default_factory=Augment)
+    # decay of an exponential moving average of the weights (0: none, the official code). With it, validation,
+    # the stage's export and the next stage's start are the averaged weights: w̄ ← ema·w̄ + (1 − ema)·w per step.
+    ema: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.ema < 1.0:
+            raise ConfigError(f"stage {self.name!r}: ema must be in [0, 1), got {self.ema}")
 
 
 @dataclass(frozen=True)
@@ -71,6 +78,8 @@ class ScheduleConfig:
     # probabilities of the colour and zoom augmentations (0 turns each off; the crop is then the only randomness)
     color_p: float | None = None
     zoom_p: float | None = None
+    # decay of the weights' moving average (Stage.ema); 0 or None: the plain weights, as the official code
+    ema: float | None = None
 
     def __post_init__(self) -> None:  # sizes as tuples whether given as tuples or as TOML / JSON lists
         for key in ("crop", "pad_to"):
@@ -118,13 +127,14 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     if name != "px-then-gt":
         sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with)}[name]
         steps = cfg.steps or one
-        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug),)
+        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug, ema=cfg.ema or 0.0),)
     steps, gt_steps = cfg.steps or two[0], cfg.gt_steps or two[1]
     # ablation: one 50k budget split 40k + 10k (Table 2), so the halvings sit at 25k/35k/45k of the whole;
     # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
     base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset)
-    first = Stage("px", px_sel, steps, batch, base, augment=aug)
-    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug)
+    first = Stage("px", px_sel, steps, batch, base, augment=aug, ema=cfg.ema or 0.0)
+    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug,
+                   ema=cfg.ema or 0.0)
     return (first, second)
 
 
@@ -153,5 +163,5 @@ def ft3d_stage(preset: str = "paper", cfg: ScheduleConfig = ScheduleConfig()) ->
     crop = tuple(cfg.crop or ((256, 128) if preset == "smoke" else (768, 384)))
     aug = Augment(pad_to=crop, crop=crop, color_p=1.0)
     return Stage("ft3d", Selection("ft3d", "train"), steps, cfg.batch or (2 if preset == "smoke" else 4),
-                 ft3d_lr(lr0, steps), loss="ft3d", augment=aug)
+                 ft3d_lr(lr0, steps), loss="ft3d", augment=aug, ema=cfg.ema or 0.0)
 

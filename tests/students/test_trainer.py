@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from distill.training.loop import LoopConfig, train
+from distill.training.loop import Hooks, LoopConfig, train
 from distill.training.stages import ScheduleConfig, build_schedule
 from students.data import StepSampler, TrainDataset
 from tests.students._fake import WarpedTexture
@@ -65,6 +65,56 @@ def test_resume_after_a_stop_gives_identical_weights(tmp_path):
     assert not torch.equal(m1.state_dict()["encoder.convs.0.0.weight"] if "encoder.convs.0.0.weight" in
                            m1.state_dict() else next(iter(m1.state_dict().values())),
                            next(iter(_model().state_dict().values())))
+
+
+def test_ema_stage_ends_at_the_moving_average_of_its_weights(tmp_path):
+    """ema = d: the stage's result is ē_k = d·ē_(k−1) + (1 − d)·w_k over its steps, seeded with the start weights;
+    the plain weights w_k come from runs of the same batches without the average, stopped after k steps."""
+    one = build_schedule("px", "smoke", ScheduleConfig(steps=3, batch=2, crop=(128, 64), pad_to=(128, 64),
+                                                       lr0=1e-3))
+    d = 0.6
+    ws = [_model().state_dict()]
+    for k in (1, 2, 3):
+        m = _model()
+        train(m, one, _ds, tmp_path / f"plain{k}", LoopConfig(seed=3, workers=0, ckpt_every=0, stop_at=k))
+        ws.append(m.state_dict())
+    expect = {n: t.clone() for n, t in ws[0].items()}
+    for w in ws[1:]:
+        expect = {n: d * expect[n] + (1 - d) * w[n] for n in expect}
+    avg = build_schedule("px", "smoke", ScheduleConfig(steps=3, batch=2, crop=(128, 64), pad_to=(128, 64),
+                                                       lr0=1e-3, ema=d))
+    m = _model()
+    seen = []
+    hooks = Hooks(validate=lambda model, si, step: seen.append({n: t.clone() for n, t in model.state_dict().items()})
+                  or {})
+    train(m, avg, _ds, tmp_path / "ema", LoopConfig(seed=3, workers=0, ckpt_every=0), hooks)
+    name = "encoder.convs.0.0.weight" if "encoder.convs.0.0.weight" in expect else next(iter(expect))
+    assert not torch.allclose(expect[name], ws[3][name])  # the average is not the last weights
+    for n, t in m.state_dict().items():
+        assert torch.allclose(t, expect[n], atol=1e-6), n
+    assert all(torch.allclose(seen[-1][n], expect[n], atol=1e-6) for n in expect)  # validation saw the average
+
+
+def test_resume_with_ema_gives_identical_weights(tmp_path):
+    stages = build_schedule("px-then-gt", "smoke", ScheduleConfig(steps=3, gt_steps=2, batch=2, crop=(128, 64),
+                                                                  pad_to=(128, 64), ema=0.8))
+    cfg = LoopConfig(seed=3, workers=0, ckpt_every=0)
+    m1 = _model()
+    train(m1, stages, _ds, tmp_path / "a", cfg)
+    m2 = _model()
+    assert not train(m2, stages, _ds, tmp_path / "b", LoopConfig(seed=3, workers=0, ckpt_every=0, stop_at=2))[
+        "finished"]
+    m3 = _model()
+    assert train(m3, stages, _ds, tmp_path / "b", cfg, resume=True)["finished"]
+    for (k, p), q in zip(m1.state_dict().items(), m3.state_dict().values(), strict=True):
+        assert torch.equal(p, q), k
+
+
+def test_ema_out_of_range_is_refused():
+    from manifests.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="ema must be in"):
+        build_schedule("gt", "smoke", ScheduleConfig(ema=1.0))
 
 
 @pytest.mark.slow
