@@ -83,7 +83,8 @@ def register(app: typer.Typer) -> None:
                 lrs = ", ".join(f"{lr:.3g} from step {s}" for s, lr in st["lr"])
                 typer.echo(f"stage {i} {st['name']}: {st['samples']} samples ({st['of_which_gt']} GT) of "
                            f"{st['labels']}/{st['split']}, {st['steps']} steps, batch {st['batch']}, "
-                           f"crop {st['crop'][0]}x{st['crop'][1]}, loss {st['loss']}, lr {lrs}")
+                           f"crop {st['crop'][0]}x{st['crop'][1]}, loss {st['loss']}, lr {lrs}"
+                           + (f", weights averaged (ema {st['ema']:g})" if st["ema"] else ""))
             return
         from rich.console import Console
 

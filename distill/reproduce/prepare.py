@@ -57,10 +57,8 @@ def ensure_labels(root: Path, out: Path, split: str, teacher: str, sequences, pr
 
 
 def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, workers: int, log,
-             heldout: tuple[int, ...] = (), val_every: int = 0, init: Path | None = None) -> dict:
+             heldout: tuple[int, ...] = (), val_every: int = 0) -> dict:
     """Pre-train ``variant`` on every multiview pair of ``tree`` (dense GT) with the FT3D loss form.
-
-    ``init``: start from these weights (a students.checkpoint file) instead of a seeded random initialisation.
 
     ``heldout`` sequences of ``tree`` are left out of training; every 4th of their multiview pairs is
     validated every ``val_every`` steps and at the end, into ``out/val.jsonl`` (students.curves).
@@ -96,13 +94,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
                   loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p,
                                                                 zoom_p=cfg.zoom_p), ema=cfg.ema)
     torch.manual_seed(0)
-    if init is not None:
-        from students.checkpoint import load_checkpoint
-
-        model = load_checkpoint(init, variant=variant)[0].float()
-        info["init"] = str(init)
-    else:
-        model = build_student(variant)
+    model = build_student(variant)
     log(f"pre-training {variant} on {len(samples)} dense-GT pairs of {tree}: {cfg.steps} steps")
     t0 = time.perf_counter()
 
@@ -148,15 +140,13 @@ def pretrain_student(recipe, out: Path, device: str, log) -> dict:
     from manifests.shard import sha256_file
     from students.checkpoint import load_checkpoint, save_checkpoint
     from students.curves import CURVE, read_curve
-    from students.pretrained import pretrained_path
     from students.validate import ValSample, evaluate_model
 
     torch.set_num_threads(recipe.threads)
     tree = out / "tree"
     tree_info = ensure_tree(tree, recipe.pretrain.synth, log)
-    init = pretrained_path(recipe.init)[0] if recipe.init else None  # sha256 checked
     info = pretrain(tree, out / "pretrain", recipe.variant, recipe.pretrain, device, 1, log,
-                    heldout=recipe.heldout, val_every=recipe.val_every, init=init)
+                    heldout=recipe.heldout, val_every=recipe.val_every)
     model, _ = load_checkpoint(out / "pretrain" / "init.pt", variant=recipe.variant)
     dest = out / f"{recipe.name}.pt"
     save_checkpoint(dest, copy.deepcopy(model).half(), provenance={
@@ -170,8 +160,7 @@ def pretrain_student(recipe, out: Path, device: str, log) -> dict:
               "bytes": dest.stat().st_size, "command": f"distill reproduce pretrain --student {recipe.name} --out OUT",
               "heldout": {"sequences": list(recipe.heldout), "pairs": len(vals),
                           **{k: round(v, 3) for k, v in rates.items()}},
-              "pretrain": {k: v for k, v in info.items() if k not in ("path", "init")}, "tree": tree_info["config"],
-              "init": {"student": recipe.init, "sha256": sha256_file(init)} if init else None,
+              "pretrain": {k: v for k, v in info.items() if k != "path"}, "tree": tree_info["config"],
               "curve": read_curve(out / "pretrain" / CURVE)}
     write_text_atomic(out / f"{recipe.name}.json", json.dumps(record, indent=1))
     log(f"{dest}: sha256 {record['sha256']}, held-out ({len(vals)} pairs) "

@@ -5,7 +5,8 @@ paper  the paper's ablation (docs/training.md, docs/design.md): the real KITTI t
        FlyingThings3D run (--init). For a GPU.
 cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of 200 sequences at 320×128
        (GT only at 10→11, LiDAR-like sparsity; proxies on all 20 pairs: 1 : 20), the tiny variant, 300 steps
-       per cell, 3 seeds, every cell initialised from the shipped student tiny-synth320 (pre-trained on a
+       per cell with a moving average of the weights (ema 0.99), 3 seeds, every cell initialised from the
+       shipped student tiny-synth320 (pre-trained on a
        *separate* synthetic tree with dense GT on every multiview pair: the stand-in for FlyingThings3D;
        `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
 cpu-240  a short schedule of the same experiment (240 steps per cell at 320×96, 2 seeds, a 500-step
@@ -139,7 +140,6 @@ class StudentRecipe:
     heldout: tuple[int, ...]
     val_every: int
     threads: int = 2  # torch threads of the training process
-    init: str | None = None  # a shipped student to continue from (None: a seeded random initialisation)
 
 
 STUDENTS: dict[str, StudentRecipe] = {
@@ -149,9 +149,4 @@ STUDENTS: dict[str, StudentRecipe] = {
         name="tiny-synth320", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
         pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=2000, lr0=1e-3,
                           batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0), threads=2),
-    # tiny-synth320 trained on for 2000 more steps on the same tree, with a moving average of its weights
-    "tiny-synth320-4k": StudentRecipe(
-        name="tiny-synth320-4k", variant="tiny", heldout=(44, 45, 46, 47), val_every=250, init="tiny-synth320",
-        pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=2000, lr0=3e-4,
-                          batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0, ema=0.995), threads=1),
 }

@@ -69,11 +69,18 @@ def _has_masks(labels: Path) -> bool:
     return bool(ids) and any(k.startswith(f"{MASK_PREFIX}_") for k in store.read(ids[0]).extras)
 
 
-def conclusions(rows: list[dict]) -> dict:
-    """The paper's claims checked on our means, and whether the consistency masks helped Px→Gt."""
+def conclusions(rows: list[dict], quality: list[dict] = ()) -> dict:
+    """The paper's claims checked on our means, whether the consistency masks helped Px→Gt, and how far the Px
+    student is from its proxies (``quality``: proxy_quality's rows; the first is the unmasked label set)."""
     by = {r["label"]: r["stats"] for r in rows}
     mean = lambda lab, c: by[lab][c]["mean"]  # noqa: E731
     out = {}
+    if "Px" in by and quality:
+        # the student on the held-out pairs against its labels on the training pairs they cover
+        ratio = {c: mean("Px", c) / quality[0]["scores"][c] for c in ("F1-All", "D1-All")
+                 if quality[0]["scores"].get(c)}
+        out["px_over_proxies"] = {c: round(v, 3) for c, v in ratio.items()}
+        out["px_within_1_5x_of_proxies"] = bool(ratio) and all(v <= 1.5 for v in ratio.values())
     if all(k in by for k in PAPER_TABLE2):
         out["px_then_gt_best_on"] = {c: all(mean("Px→Gt", c) <= mean(k, c) for k in PAPER_TABLE2)
                                      for c in ("F1-All", "D2-All", "SF-All")}
@@ -192,7 +199,7 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
     results = {
         "preset": preset.name, "variant": preset.variant, "seeds": list(range(seeds)), "root": str(root),
         "train_sequences": list(train_seqs), "heldout": list(heldout), "split_note": note, "teacher": teacher,
-        "paper": PAPER_TABLE2, "rows": rows, "ranking": ranking(rows), "conclusions": conclusions(rows),
+        "paper": PAPER_TABLE2, "rows": rows, "ranking": ranking(rows), "conclusions": conclusions(rows, quality),
         "label_quality": quality, "cells": cells, "provenance": prov, "notes": notes,
         "seconds": {"total_this_invocation": time.perf_counter() - t_start, "quality": t_quality,
                     "cells_train": sum(c["seconds"]["train"] for c in cells)},

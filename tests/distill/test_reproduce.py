@@ -37,6 +37,11 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
     raw, msk = res["label_quality"]
     assert raw["scored"] == msk["scored"] == 33 and msk["density"] < raw["density"] <= 1.0
     assert "filtering" in res["conclusions"]
+    px = next(row for row in res["rows"] if row["label"] == "Px")["stats"]
+    ratio = res["conclusions"]["px_over_proxies"]
+    for col in ("F1-All", "D1-All"):  # the Px student's held-out error over its proxies' own
+        assert ratio[col] == round(px[col]["mean"] / raw["scores"][col], 3)
+    assert res["conclusions"]["px_within_1_5x_of_proxies"] == all(v <= 1.5 for v in ratio.values())
     # stdout: the table in the paper's layout with the paper's numbers beside ours
     assert "| Px→Gt |" in r.stdout and "| 16.75 |" in r.stdout and "| 19.0 |" in r.stdout
     md = (out / "table.md").read_text()

@@ -187,6 +187,7 @@ BAD_CONFIGS = {
     "crop-wrong-type": ('[train]\ncrop = [1, "a"]\n', "[train] crop"),
     "lr0-zero": ("[train]\nlr0 = 0\n", "[train] lr0"),
     "zoom_p-above-1": ("[train]\nzoom_p = 2\n", "[train] zoom_p"),
+    "ema-one": ("[train]\nema = 1.0\n", "[train] ema"),
     "stage2_lr-bool": ("[train]\nstage2_lr = true\n", "[train] stage2_lr"),
     "seed-wrong-type": ('[loop]\nseed = "a"\n', "[loop] seed"),
     "ckpt_every-negative": ("[loop]\nckpt_every = -1\n", "[loop] ckpt_every"),

@@ -101,13 +101,14 @@ def test_resume_with_ema_gives_identical_weights(tmp_path):
     cfg = LoopConfig(seed=3, workers=0, ckpt_every=0)
     m1 = _model()
     train(m1, stages, _ds, tmp_path / "a", cfg)
-    m2 = _model()
-    assert not train(m2, stages, _ds, tmp_path / "b", LoopConfig(seed=3, workers=0, ckpt_every=0, stop_at=2))[
-        "finished"]
-    m3 = _model()
-    assert train(m3, stages, _ds, tmp_path / "b", cfg, resume=True)["finished"]
-    for (k, p), q in zip(m1.state_dict().items(), m3.state_dict().values(), strict=True):
-        assert torch.equal(p, q), k
+    for stop in (2, 4):  # inside stage 0, then inside stage 1
+        run = tmp_path / f"b{stop}"
+        assert not train(_model(), stages, _ds, run, LoopConfig(seed=3, workers=0, ckpt_every=0, stop_at=stop))[
+            "finished"]
+        m3 = _model()
+        assert train(m3, stages, _ds, run, cfg, resume=True)["finished"]
+        for (k, p), q in zip(m1.state_dict().items(), m3.state_dict().values(), strict=True):
+            assert torch.equal(p, q), k
 
 
 def test_ema_out_of_range_is_refused():

@@ -1,0 +1,108 @@
+"""Where a student's optical flow fails, against the OpenCV teacher's on the same pairs.
+
+    .venv/bin/python benchmarks/flow_errors.py --root KITTI --sequences 160-199 [--checkpoint CKPT ...] [--json OUT]
+
+For every pair 10→11 of ``--sequences`` with flow GT (``flow_occ``), the pixels are binned by the length of
+their GT flow; per bin and source (each ``--checkpoint``, default the shipped ``tiny-synth320``, and the
+teacher's DIS flow, ``teachers.opencv_flow.dense_flow`` with its default config: the proxies' flow) it
+reports the share of the GT pixels, the devkit outlier rate (> 3 px and > 5 %), the mean end-point error,
+the mean length of the estimate along the GT direction over the GT length (1 = right length) and the mean
+error across it (px). Prints a markdown table; ``--json`` writes every number with the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+BINS = (0.0, 2.0, 5.0, 10.0, 20.0, 40.0, float("inf"))  # |GT flow| in px
+
+
+def bin_stats(est: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Per bin of |gt|: [pixels, outliers, Σ EPE, Σ along/|gt|, Σ |across|]. est, gt: H×W×2 px; valid: H×W."""
+    mag = np.linalg.norm(gt, axis=-1)
+    err = np.linalg.norm(est - gt, axis=-1)
+    out = (err > 3.0) & (err > 0.05 * mag)
+    unit = gt / np.maximum(mag, 1e-6)[..., None]
+    along = (est * unit).sum(-1) / np.maximum(mag, 1e-6)
+    across = np.abs(est[..., 0] * unit[..., 1] - est[..., 1] * unit[..., 0])
+    rows = []
+    for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
+        m = valid & (mag >= lo) & (mag < hi)
+        rows.append([m.sum(), out[m].sum(), err[m].sum(), along[m].sum(), across[m].sum()])
+    return np.asarray(rows, dtype=np.float64)
+
+
+def summarise(acc: np.ndarray) -> list[dict]:
+    n = acc[:, 0]
+    total = n.sum()
+    out = []
+    for (lo, hi), (pix, outl, epe, along, across) in zip(zip(BINS[:-1], BINS[1:], strict=True), acc, strict=True):
+        d = max(pix, 1.0)
+        out.append({"bin_px": [lo, hi], "share_%": 100 * pix / total, "outliers_%": 100 * outl / d,
+                    "epe_px": epe / d, "length_ratio": along / d, "across_px": across / d})
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", type=Path, required=True, help="KITTI tree with data_scene_flow/training")
+    ap.add_argument("--sequences", required=True, help="e.g. 160-199")
+    ap.add_argument("--checkpoint", type=Path, action="append", default=[], help="student weights (repeatable)")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+
+    import torch
+
+    from benchmarks._machine import machine
+    from distill.kitti.sequences import parse_sequences
+    from manifests.kitti_png import read_flow_png, read_image
+    from students import load_checkpoint, predict_pair
+    from students.pretrained import load_pretrained, pretrained_path
+    from teachers.opencv_flow import FlowConfig, dense_flow
+
+    torch.set_num_threads(args.threads)
+    seqs = parse_sequences(args.sequences)
+    base = args.root / "data_scene_flow" / "training"
+    students = {str(c): load_checkpoint(c, map_location="cpu")[0] for c in args.checkpoint}
+    if not students:
+        students = {str(pretrained_path("tiny-synth320")[0]): load_pretrained("tiny-synth320")[0]}
+    acc = {name: np.zeros((len(BINS) - 1, 5)) for name in [*students, "teacher (DIS)"]}
+    pairs = 0
+    for s in seqs:
+        img = {(c, f): base / f"image_{c}" / f"{s:06d}_{f}.png" for c in (2, 3) for f in (10, 11)}
+        gt_file = base / "flow_occ" / f"{s:06d}_10.png"
+        if not gt_file.exists():
+            continue
+        gt, valid = read_flow_png(gt_file)
+        for name, model in students.items():
+            est = predict_pair(model, img[2, 10], img[3, 10], img[2, 11], img[3, 11])["flow"]
+            acc[name] += bin_stats(est, gt, valid)
+        acc["teacher (DIS)"] += bin_stats(dense_flow(read_image(img[2, 10]), read_image(img[2, 11]), FlowConfig()),
+                                          gt, valid)
+        pairs += 1
+    result = {"root": str(args.root), "sequences": args.sequences, "pairs": pairs, "machine": machine(),
+              "sources": {name: {"Fl-all_%": 100 * a[:, 1].sum() / a[:, 0].sum(), "bins": summarise(a)}
+                          for name, a in acc.items()}}
+    print(f"{pairs} pairs of {args.root}, sequences {args.sequences}\n")
+    print("| source | Fl-all | |GT flow| px | share of pixels | outliers | EPE px | length ratio | across px |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, r in result["sources"].items():
+        for i, b in enumerate(r["bins"]):
+            first = (Path(name).name, f"{r['Fl-all_%']:.1f} %") if i == 0 else ("", "")
+            lo, hi = b["bin_px"]
+            print(f"| {first[0]} | {first[1]} | {lo:g}–{hi:g} | {b['share_%']:.1f} % | {b['outliers_%']:.1f} % | "
+                  f"{b['epe_px']:.2f} | {b['length_ratio']:.2f} | {b['across_px']:.2f} |")
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
