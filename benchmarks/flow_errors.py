@@ -96,7 +96,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     for name, r in result["sources"].items():
         for i, b in enumerate(r["bins"]):
-            first = (Path(name).name, f"{r['Fl-all_%']:.1f} %") if i == 0 else ("", "")
+            first = ("/".join(Path(name).parts[-3:]), f"{r['Fl-all_%']:.1f} %") if i == 0 else ("", "")
             lo, hi = b["bin_px"]
             print(f"| {first[0]} | {first[1]} | {lo:g}–{hi:g} | {b['share_%']:.1f} % | {b['outliers_%']:.1f} % | "
                   f"{b['epe_px']:.2f} | {b['length_ratio']:.2f} | {b['across_px']:.2f} |")
