@@ -48,7 +48,7 @@ def register(app: typer.Typer) -> None:
     def table2(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
         preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke (about a minute: a "
-                                               "check that it runs), cpu (about an hour with two processes: 200 "
+                                               "check that it runs), cpu (about 1.5 h with two processes: 200 "
                                                "synthetic sequences, tiny student), paper (real KITTI, full "
                                                "student, 50k steps per cell: days of GPU time)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),

@@ -104,8 +104,9 @@ PRESETS: dict[str, ReproPreset] = {
         synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
         shipped_init="tiny-synth320",
         teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
-        cost="67 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the 8 "
-             "gt-scarcity cells, after 8 min of synthesis and labelling (200 synthetic sequences at 320x128, tiny)"),
+        cost="96 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the 8 "
+             "gt-scarcity cells (other jobs shared the cores for about a third of it), after 8 min of synthesis and "
+             "labelling (200 synthetic sequences at 320x128, tiny)"),
     # the short schedule of docs/results/table2_cpu_240/: 240 steps from a 500-step pre-training done in the run
     "cpu-240": ReproPreset(
         name="cpu-240", variant="tiny", train_preset="ablation", seeds=2,
