@@ -26,9 +26,10 @@ BINS = (0.0, 2.0, 5.0, 10.0, 20.0, 40.0, float("inf"))  # |GT flow| in px
 
 def bin_stats(est: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Per bin of |gt|: [pixels, outliers, Σ EPE, Σ along/|gt|, Σ |across|]. est, gt: H×W×2 px; valid: H×W."""
+    from students.metrics import flow_outliers
+
+    out, err = flow_outliers(gt, est)  # the devkit's rule and end-point distance
     mag = np.linalg.norm(gt, axis=-1)
-    err = np.linalg.norm(est - gt, axis=-1)
-    out = (err > 3.0) & (err > 0.05 * mag)
     unit = gt / np.maximum(mag, 1e-6)[..., None]
     along = (est * unit).sum(-1) / np.maximum(mag, 1e-6)
     across = np.abs(est[..., 0] * unit[..., 1] - est[..., 1] * unit[..., 0])

@@ -31,7 +31,6 @@ def main() -> None:
     ap.add_argument("--val", type=int, default=20, help="training sequences held out for validation")
     ap.add_argument("--steps", type=int, default=0, help="steps of the cell (0: the preset's)")
     ap.add_argument("--ema", type=float, default=None, help="decay of the weights' average (default: the preset's)")
-    ap.add_argument("--init", type=Path, default=None, help="initial weights (default: the preset's)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
 
@@ -48,15 +47,13 @@ def main() -> None:
     ctx = dataclasses.replace(prep.ctx, train_sequences=train[:-args.val], heldout=train[-args.val:],
                               knobs=dataclasses.replace(preset.train, lr0=args.lr,
                                                         steps=args.steps or preset.train.steps,
-                                                        ema=preset.train.ema if args.ema is None else args.ema),
-                              init=args.init or prep.ctx.init)
+                                                        ema=preset.train.ema if args.ema is None else args.ema))
     row = next(r for r in ROWS if r.key == args.row)
     name = f"lr{args.lr:g}_steps{ctx.knobs.steps}_ema{ctx.knobs.ema or 0:g}"
-    name += f"_{args.init.stem}" if args.init else ""
     cell = args.out / "lr_check" / row.key / name
     rec = run_cell(ctx, row, 0, print, cell=cell)
     print(json.dumps({"row": row.key, "lr0": args.lr, "steps": ctx.knobs.steps, "ema": ctx.knobs.ema,
-                      "init": str(ctx.init), "validation": list(ctx.heldout), "scores": rec["scores"],
+                      "validation": list(ctx.heldout), "scores": rec["scores"],
                       "convergence": rec["convergence"]}, indent=1))
 
 

@@ -124,17 +124,17 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     aug = replace(aug, color_p=aug.color_p if cfg.color_p is None else cfg.color_p,
                   zoom_p=aug.zoom_p if cfg.zoom_p is None else cfg.zoom_p)
     px_sel = replace(PX, valid_with=cfg.proxy_valid_with)
+    ema = cfg.ema or 0.0
     if name != "px-then-gt":
         sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with)}[name]
         steps = cfg.steps or one
-        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug, ema=cfg.ema or 0.0),)
+        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug, ema=ema),)
     steps, gt_steps = cfg.steps or two[0], cfg.gt_steps or two[1]
     # ablation: one 50k budget split 40k + 10k (Table 2), so the halvings sit at 25k/35k/45k of the whole;
     # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
     base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset)
-    first = Stage("px", px_sel, steps, batch, base, augment=aug, ema=cfg.ema or 0.0)
-    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug,
-                   ema=cfg.ema or 0.0)
+    first = Stage("px", px_sel, steps, batch, base, augment=aug, ema=ema)
+    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug, ema=ema)
     return (first, second)
 
 
