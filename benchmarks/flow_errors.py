@@ -7,7 +7,9 @@ their GT flow; per bin and source (each ``--checkpoint``, default the shipped ``
 teacher's DIS flow, ``teachers.opencv_flow.dense_flow`` with its default config: the proxies' flow) it
 reports the share of the GT pixels, the devkit outlier rate (> 3 px and > 5 %), the mean end-point error,
 the mean length of the estimate along the GT direction over the GT length (1 = right length) and the mean
-error across it (px). Prints a markdown table; ``--json`` writes every number with the machine.
+error across it (px). It also splits the outliers by where the pixels lie: 8 bands of rows and 10 of columns,
+each with the share of uniform random training crops of ``--crop W H`` (default 256 64, the cpu preset's) that
+contain it. Prints markdown tables; ``--json`` writes every number with the machine.
 """
 
 from __future__ import annotations
@@ -40,6 +42,35 @@ def bin_stats(est: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.asarray(rows, dtype=np.float64)
 
 
+def band_stats(est: np.ndarray, gt: np.ndarray, valid: np.ndarray, bands: tuple[int, int] = (8, 10)):
+    """Per band of rows and of columns: ([pixels, outliers] × row bands, [pixels, outliers] × column bands)."""
+    from students.metrics import flow_outliers
+
+    out = flow_outliers(gt, est)[0] & valid
+    per_axis = []
+    for axis, n in zip((1, 0), bands, strict=True):  # sum over columns → per row; over rows → per column
+        px, ol = valid.sum(axis), out.sum(axis)
+        edges = np.linspace(0, px.size, n + 1).round().astype(int)
+        per_axis.append(np.asarray([[px[a:b].sum(), ol[a:b].sum()] for a, b in zip(edges[:-1], edges[1:], strict=True)],
+                                   dtype=np.float64))
+    return per_axis[0], per_axis[1]
+
+
+def crop_coverage(size: int, crop: int) -> np.ndarray:
+    """P(index i lies in a uniform random window of ``crop`` of ``size``) for i = 0..size−1 (1 when crop ≥ size)."""
+    offsets = max(size - crop, 0) + 1
+    i = np.arange(size)
+    return (np.minimum(i, offsets - 1) - np.maximum(0, i - crop + 1) + 1) / offsets
+
+
+def summarise_bands(acc: np.ndarray, coverage: np.ndarray) -> list[dict]:
+    """Rows of ``band_stats`` with each band's pixel span and its mean crop coverage."""
+    edges = np.linspace(0, coverage.size, len(acc) + 1).round().astype(int)
+    return [{"span_px": [int(a), int(b)], "share_%": 100 * pix / max(acc[:, 0].sum(), 1.0),
+             "outliers_%": 100 * outl / max(pix, 1.0), "crop_coverage": float(coverage[a:b].mean())}
+            for (a, b), (pix, outl) in zip(zip(edges[:-1], edges[1:], strict=True), acc, strict=True)]
+
+
 def summarise(acc: np.ndarray) -> list[dict]:
     n = acc[:, 0]
     total = n.sum()
@@ -58,6 +89,8 @@ def main() -> None:
     ap.add_argument("--checkpoint", type=Path, action="append", default=[], help="student weights (repeatable)")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--crop", type=int, nargs=2, default=(256, 64), metavar=("W", "H"),
+                    help="the training crop whose coverage of each band is reported")
     args = ap.parse_args()
 
     import torch
@@ -76,6 +109,9 @@ def main() -> None:
     if not students:
         students = {str(pretrained_path("tiny-synth320")[0]): load_pretrained("tiny-synth320")[0]}
     acc = {name: np.zeros((len(BINS) - 1, 5)) for name in [*students, "teacher (DIS)"]}
+    rows = {name: np.zeros((8, 2)) for name in acc}
+    cols = {name: np.zeros((10, 2)) for name in acc}
+    size = None
     pairs = 0
     for s in seqs:
         img = {(c, f): base / f"image_{c}" / f"{s:06d}_{f}.png" for c in (2, 3) for f in (10, 11)}
@@ -83,14 +119,26 @@ def main() -> None:
         if not gt_file.exists():
             continue
         gt, valid = read_flow_png(gt_file)
-        for name, model in students.items():
-            est = predict_pair(model, img[2, 10], img[3, 10], img[2, 11], img[3, 11])["flow"]
+        if size not in (None, gt.shape[:2]):
+            sys.exit(f"{gt_file}: {gt.shape[1]}x{gt.shape[0]}, the other pairs are {size[1]}x{size[0]}")
+        size = gt.shape[:2]
+        ests = {name: predict_pair(model, img[2, 10], img[3, 10], img[2, 11], img[3, 11])["flow"]
+                for name, model in students.items()}
+        ests["teacher (DIS)"] = dense_flow(read_image(img[2, 10]), read_image(img[2, 11]), FlowConfig())
+        for name, est in ests.items():
             acc[name] += bin_stats(est, gt, valid)
-        acc["teacher (DIS)"] += bin_stats(dense_flow(read_image(img[2, 10]), read_image(img[2, 11]), FlowConfig()),
-                                          gt, valid)
+            r, c = band_stats(est, gt, valid)
+            rows[name] += r
+            cols[name] += c
         pairs += 1
+    if not pairs:
+        sys.exit(f"{base}: no flow_occ GT for sequences {args.sequences}")
+    cover_rows, cover_cols = crop_coverage(size[0], args.crop[1]), crop_coverage(size[1], args.crop[0])
     result = {"root": str(args.root), "sequences": args.sequences, "pairs": pairs, "machine": machine(),
-              "sources": {name: {"Fl-all_%": 100 * a[:, 1].sum() / a[:, 0].sum(), "bins": summarise(a)}
+              "crop": list(args.crop),
+              "sources": {name: {"Fl-all_%": 100 * a[:, 1].sum() / a[:, 0].sum(), "bins": summarise(a),
+                                 "row_bands": summarise_bands(rows[name], cover_rows),
+                                 "column_bands": summarise_bands(cols[name], cover_cols)}
                           for name, a in acc.items()}}
     print(f"{pairs} pairs of {args.root}, sequences {args.sequences}\n")
     print("| source | Fl-all | |GT flow| px | share of pixels | outliers | EPE px | length ratio | across px |")
@@ -101,6 +149,16 @@ def main() -> None:
             lo, hi = b["bin_px"]
             print(f"| {first[0]} | {first[1]} | {lo:g}–{hi:g} | {b['share_%']:.1f} % | {b['outliers_%']:.1f} % | "
                   f"{b['epe_px']:.2f} | {b['length_ratio']:.2f} | {b['across_px']:.2f} |")
+    for kind in ("row_bands", "column_bands"):
+        spans = next(iter(result["sources"].values()))[kind]
+        print(f"\n| outliers by {kind.replace('_', ' ')} | " + " | ".join(f"{b['span_px'][0]}–{b['span_px'][1]}"
+                                                                       for b in spans) + " |")
+        print("|---" * (len(spans) + 1) + "|")
+        print(f"| crop {args.crop[0]}×{args.crop[1]} coverage | " + " | ".join(f"{b['crop_coverage']:.2f}"
+                                                                          for b in spans) + " |")
+        for name, r in result["sources"].items():
+            print(f"| {'/'.join(Path(name).parts[-3:])} | " + " | ".join(f"{b['outliers_%']:.1f} %" for b in r[kind])
+                  + " |")
     if args.json:
         args.json.write_text(json.dumps(result, indent=1))
 

@@ -41,6 +41,7 @@ class TrainPreset(Choice):
 class ReproducePreset(Choice):
     SMOKE = "smoke"
     CPU = "cpu"
+    CPU_CROP256 = "cpu-crop256"
     CPU_240 = "cpu-240"
     PAPER = "paper"
 

@@ -62,8 +62,11 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
 
     ``heldout`` sequences of ``tree`` are left out of training; every 4th of their multiview pairs is
     validated every ``val_every`` steps and at the end, into ``out/val.jsonl`` (students.curves).
-    Returns provenance; the weights are ``out/init.pt``. Deterministic for a given seed 0.
+    Returns provenance; the weights are ``out/init.pt``, and ``out/info.json`` keeps the provenance of the run
+    that trained them, so a later call on a finished folder returns the same record. Deterministic for seed 0.
     """
+    import json
+
     import torch
 
     from distill.kitti import list_samples
@@ -78,7 +81,8 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     info = {"path": str(final), "tree": str(tree), "variant": variant, "steps": cfg.steps, "lr0": cfg.lr0,
             "batch": cfg.batch, "crop": list(cfg.crop), "loss": "ft3d", "ema": cfg.ema, "synth": asdict(cfg.synth)}
     if final.exists():
-        return {**info, "trained_now": False}
+        done = out / "info.json"
+        return {**(json.loads(done.read_text()) if done.is_file() else info), "trained_now": False}
     from students.curves import CURVE, append_curve, convergence, read_curve
     from students.validate import ValSample, evaluate_model
 
@@ -120,6 +124,9 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     if vals:
         info["validation"] = {"pairs": len(vals), "last": read_curve(out / CURVE)[-1],
                               "convergence": convergence(read_curve(out / CURVE), cfg.steps)}
+    from manifests.atomic import write_text_atomic
+
+    write_text_atomic(out / "info.json", json.dumps(info, indent=1))  # before init.pt: a finished run has both
     save_checkpoint(final, model, provenance={"reproduce": "pretrain", **{k: str(v) for k, v in info.items()}})
     return info
 
@@ -160,7 +167,8 @@ def pretrain_student(recipe, out: Path, device: str, log) -> dict:
               "bytes": dest.stat().st_size, "command": f"distill reproduce pretrain --student {recipe.name} --out OUT",
               "heldout": {"sequences": list(recipe.heldout), "pairs": len(vals),
                           **{k: round(v, 3) for k, v in rates.items()}},
-              "pretrain": {k: v for k, v in info.items() if k != "path"}, "tree": tree_info["config"],
+              "pretrain": {k: v for k, v in info.items() if k not in ("path", "trained_now")},
+              "tree": tree_info["config"],
               "curve": read_curve(out / "pretrain" / CURVE)}
     write_text_atomic(out / f"{recipe.name}.json", json.dumps(record, indent=1))
     log(f"{dest}: sha256 {record['sha256']}, held-out ({len(vals)} pairs) "

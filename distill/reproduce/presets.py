@@ -5,10 +5,12 @@ paper  the paper's ablation (docs/training.md, docs/design.md): the real KITTI t
        FlyingThings3D run (--init). For a GPU.
 cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of 200 sequences at 320×128
        (GT only at 10→11, LiDAR-like sparsity; proxies on all 20 pairs: 1 : 20), the tiny variant, 300 steps
-       per cell with a moving average of the weights (ema 0.99), 3 seeds, every cell initialised from the
-       shipped student tiny-synth320 (pre-trained on a
+       per cell on whole frames (batch 2) with a moving average of the weights (ema 0.99), 3 seeds, every cell
+       initialised from the shipped student tiny-synth320-frame (pre-trained on a
        *separate* synthetic tree with dense GT on every multiview pair: the stand-in for FlyingThings3D;
        `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
+cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
+       the table it gave is docs/results/table2_cpu_crop256/.
 cpu-240  a short schedule of the same experiment (240 steps per cell at 320×96, 2 seeds, a 500-step
        pre-training inside the run): the table it gave is docs/results/table2_cpu_240/.
 smoke  the same pipeline on a tree of a few sequences, a handful of steps: for the test suite.
@@ -99,6 +101,14 @@ PRESETS: dict[str, ReproPreset] = {
         cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
     "cpu": ReproPreset(
         name="cpu", variant="tiny", train_preset="ablation", seeds=3,
+        train=TrainKnobs(steps=300, gt_fraction=0.2, batch=2, crop=(320, 128), pad_to=(320, 128), lr0=1e-4,
+                         color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99),
+        synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
+        shipped_init="tiny-synth320-frame",
+        teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
+        cost="(measured in docs/reproduce.md)"),
+    "cpu-crop256": ReproPreset(
+        name="cpu-crop256", variant="tiny", train_preset="ablation", seeds=3,
         train=TrainKnobs(steps=300, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 128), lr0=1e-4,
                          color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99),
         synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
@@ -150,4 +160,11 @@ STUDENTS: dict[str, StudentRecipe] = {
         name="tiny-synth320", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
         pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=2000, lr0=1e-3,
                           batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0), threads=2),
+    # the same tree and loss on whole 320×128 frames (batch 2, about the pixels of four 256×64 crops) with the
+    # weights averaged: a random 256×64 crop holds the bottom row or the side columns, where the flow is longest,
+    # in 1 of 65 draws (docs/training.md, "Crops and the image border")
+    "tiny-synth320-frame": StudentRecipe(
+        name="tiny-synth320-frame", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
+        pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=3000, lr0=1e-3,
+                          batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0, ema=0.99), threads=1),
 }

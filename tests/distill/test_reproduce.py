@@ -77,6 +77,8 @@ def _gt_scarcity_on_the_same_out(cli, out, table2):
     sc = json.loads((out / "scarcity.json").read_text())
     assert sc["provenance"]["init"]["trained_now"] is False  # table2's initial student, reused
     assert sc["provenance"]["init"]["path"] == table2["provenance"]["init"]["path"]
+    # the record of the run that trained it (its time and samples), not a bare "already there"
+    assert {**sc["provenance"]["init"], "trained_now": True} == table2["provenance"]["init"]
     subsets = {int(n): s for n, s in sc["gt_subsets"].items()}
     assert set(subsets[1]) < set(subsets[2]) <= {0, 1, 2}  # nested subsets of the training sequences
     for cell in sc["cells"]:

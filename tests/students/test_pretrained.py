@@ -1,4 +1,4 @@
-"""The shipped pre-trained student (students/pretrained/): its file, its record and its held-out error.
+"""The shipped pre-trained students (students/pretrained/): their files, records and held-out errors.
 
 The held-out sequence is re-rendered from the recipe's synthetic config (everything in a synthetic tree is a
 function of (seed, sequence)), so the check needs nothing but the repository: a file whose weights drifted from
@@ -13,22 +13,37 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 import torch
 
-NAME = "tiny-synth320"
+from students.pretrained import names
+
+NAME = "tiny-synth320"  # the cpu preset's initialisation
 
 
-def test_shipped_file_matches_its_record():
-    from students.pretrained import HERE, names, pretrained_path
+def test_every_shipped_student_has_its_recipe():
+    from distill.reproduce.presets import PRESETS, STUDENTS
 
-    assert NAME in names()
-    path, record = pretrained_path(NAME)  # checks the sha256
+    assert NAME in names() and set(names()) == set(STUDENTS)
+    assert {p.shipped_init for p in PRESETS.values()} - {None} <= set(names())
+
+
+@pytest.mark.parametrize("name", names())
+def test_shipped_file_matches_its_record(name):
+    from students.pretrained import HERE, pretrained_path
+
+    path, record = pretrained_path(name)  # checks the sha256
     assert path.stat().st_size == record["bytes"] <= 8 * 2**20
-    assert record["command"] == f"distill reproduce pretrain --student {NAME} --out OUT"
+    assert record["command"] == f"distill reproduce pretrain --student {name} --out OUT"
     blob = torch.load(path, weights_only=True)
     assert blob["variant"] == "tiny" and blob["optimizer"] is None and blob["trainer_state"] is None
     assert {v.dtype for v in blob["model"].values() if v.is_floating_point()} == {torch.float16}
+    from distill.reproduce.presets import STUDENTS
+
+    cfg = STUDENTS[name].pretrain  # the recipe that rebuilds it is the one that made it
+    assert (record["pretrain"]["steps"], record["pretrain"]["batch"], record["pretrain"]["crop"]) == (
+        cfg.steps, cfg.batch, list(cfg.crop))
+    assert record["pretrain"]["lr0"] == cfg.lr0 and record["pretrain"].get("ema", 0.0) == cfg.ema
     curve = record["curve"]
     assert curve[-1]["global_step"] == record["pretrain"]["steps"]  # the curve ends at the weights' step
-    assert json.loads((HERE / f"{NAME}.json").read_text()) == record
+    assert json.loads((HERE / f"{name}.json").read_text()) == record
 
 
 def test_a_tampered_file_is_refused(tmp_path, monkeypatch):
@@ -50,21 +65,22 @@ def test_a_tampered_file_is_refused(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_heldout_error_of_the_shipped_student(tmp_path, one_thread):
+@pytest.mark.parametrize("name", names())
+def test_heldout_error_of_the_shipped_student(name, tmp_path, one_thread):
     from distill.kitti import list_samples
     from distill.reproduce.presets import STUDENTS
     from distill.synth.writer import write_sequence
     from students.pretrained import load_pretrained
     from students.validate import ValSample, evaluate_model
 
-    recipe = STUDENTS[NAME]
+    recipe = STUDENTS[name]
     seq = recipe.heldout[-1]
     with ThreadPoolExecutor(2) as pool:
         write_sequence(tmp_path, recipe.pretrain.synth, seq, pool)
     vals = [ValSample(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
             for s in list_samples(tmp_path, "multiview", (seq,))][::4]
     assert len(vals) == 5
-    model, record = load_pretrained(NAME)
+    model, record = load_pretrained(name)
     rates = evaluate_model(model, vals)
     # the record's figures pool both held-out sequences' 40 pairs; one sequence's 5 pairs stay near them
     assert rates["D1-all"] <= 1.5 * record["heldout"]["D1-all"] + 1.0, (rates, record["heldout"])
