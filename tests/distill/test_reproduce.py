@@ -78,7 +78,11 @@ def _gt_scarcity_on_the_same_out(cli, out, table2):
     assert sc["provenance"]["init"]["trained_now"] is False  # table2's initial student, reused
     assert sc["provenance"]["init"]["path"] == table2["provenance"]["init"]["path"]
     # the record of the run that trained it (its time and samples), not a bare "already there"
-    assert {**sc["provenance"]["init"], "trained_now": True} == table2["provenance"]["init"]
+    def run_record(init):  # tree_info says whether this call synthesised the tree
+        return {k: v for k, v in init.items() if k not in ("trained_now", "tree_info")}
+
+    assert run_record(sc["provenance"]["init"]) == run_record(table2["provenance"]["init"])
+    assert sc["provenance"]["init"]["seconds"] == table2["provenance"]["init"]["seconds"] > 0
     subsets = {int(n): s for n, s in sc["gt_subsets"].items()}
     assert set(subsets[1]) < set(subsets[2]) <= {0, 1, 2}  # nested subsets of the training sequences
     for cell in sc["cells"]:
