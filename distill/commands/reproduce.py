@@ -49,8 +49,9 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
         preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke (about a minute: a "
                                                "check that it runs), cpu (about 1.5 h with two processes: 200 "
-                                               "synthetic sequences, tiny student), paper (real KITTI, full "
-                                               "student, 50k steps per cell: days of GPU time)."),
+                                               "synthetic sequences, tiny student, whole frames), cpu-crop256 (the "
+                                               "same on 256x64 crops), cpu-240 (a short schedule), paper (real "
+                                               "KITTI, full student, 50k steps per cell: days of GPU time)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
         teacher: str = typer.Option(None, "--teacher", help="Proxy teacher (registry name or module:Class)."),
         teacher_weights: Path = typer.Option(None, "--teacher-weights", help="Weights file for a netdef teacher "

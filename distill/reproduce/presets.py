@@ -106,7 +106,9 @@ PRESETS: dict[str, ReproPreset] = {
         synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
         shipped_init="tiny-synth320-frame",
         teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
-        cost="(measured in docs/reproduce.md)"),
+        cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
+             "run shared the cores for 20 min of it), after 8 min of synthesis and labelling (200 synthetic "
+             "sequences at 320x128, tiny)"),
     "cpu-crop256": ReproPreset(
         name="cpu-crop256", variant="tiny", train_preset="ablation", seeds=3,
         train=TrainKnobs(steps=300, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 128), lr0=1e-4,
