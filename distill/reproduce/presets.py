@@ -18,7 +18,7 @@ smoke  the same pipeline on a tree of a few sequences, a handful of steps: for t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from distill.synth import SynthConfig
 from manifests.errors import ConfigError
@@ -89,6 +89,17 @@ class ReproPreset:
     cost: str = ""
 
 
+CPU = ReproPreset(
+    name="cpu", variant="tiny", train_preset="ablation", seeds=3,
+    train=TrainKnobs(steps=300, gt_fraction=0.2, batch=2, crop=(320, 128), pad_to=(320, 128), lr0=1e-4,
+                     color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99),
+    synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
+    shipped_init="tiny-synth320-frame",
+    teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
+    cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
+         "run shared the cores for 20 min of it), then 26 min for the 8 more gt-scarcity cells, after 8 min of "
+         "synthesis and labelling (200 synthetic sequences at 320x128, tiny)")
+
 PRESETS: dict[str, ReproPreset] = {
     "smoke": ReproPreset(
         name="smoke", variant="tiny", train_preset="smoke", seeds=1,
@@ -99,23 +110,10 @@ PRESETS: dict[str, ReproPreset] = {
         heldout=(3,), teacher_kwargs={"num_disparities": "32"}, loader_workers=0, scarcity_counts=(1, 3),
         scarcity_seeds=1,
         cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
-    "cpu": ReproPreset(
-        name="cpu", variant="tiny", train_preset="ablation", seeds=3,
-        train=TrainKnobs(steps=300, gt_fraction=0.2, batch=2, crop=(320, 128), pad_to=(320, 128), lr0=1e-4,
-                         color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99),
-        synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
-        shipped_init="tiny-synth320-frame",
-        teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
-        cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
-             "run shared the cores for 20 min of it), after 8 min of synthesis and labelling (200 synthetic "
-             "sequences at 320x128, tiny)"),
-    "cpu-crop256": ReproPreset(
-        name="cpu-crop256", variant="tiny", train_preset="ablation", seeds=3,
-        train=TrainKnobs(steps=300, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 128), lr0=1e-4,
-                         color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99),
-        synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
-        shipped_init="tiny-synth320",
-        teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
+    "cpu": CPU,
+    # the same experiment on random crops from the student pre-trained on such crops (docs/results/table2_cpu_crop256/)
+    "cpu-crop256": replace(
+        CPU, name="cpu-crop256", train=replace(CPU.train, batch=4, crop=(256, 64)), shipped_init="tiny-synth320",
         cost="96 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the 8 "
              "gt-scarcity cells (other jobs shared the cores for about a third of it), after 8 min of synthesis and "
              "labelling (200 synthetic sequences at 320x128, tiny)"),
@@ -155,18 +153,20 @@ class StudentRecipe:
     threads: int = 2  # torch threads of the training process
 
 
+PRETRAIN_TREE = SynthConfig(sequences=48, width=320, height=128, seed=9001)  # the shipped students' own tree
+
 STUDENTS: dict[str, StudentRecipe] = {
-    # the demo's and the cpu preset's initialisation: dense synthetic GT at their 320×128, on a tree of its own;
+    # the demo's and cpu-crop256's initialisation: dense synthetic GT at their 320×128, on a tree of its own;
     # random 256×64 crops and no other augmentation (the fastest regime measured to learn on 2 cores)
     "tiny-synth320": StudentRecipe(
         name="tiny-synth320", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
-        pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=2000, lr0=1e-3,
-                          batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0), threads=2),
+        pretrain=Pretrain(PRETRAIN_TREE, steps=2000, lr0=1e-3, batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0),
+        threads=2),
     # the same tree and loss on whole 320×128 frames (batch 2, about the pixels of four 256×64 crops) with the
     # weights averaged: a random 256×64 crop holds the bottom row or the side columns, where the flow is longest,
     # in 1 of 65 draws (docs/training.md, "Crops and the image border")
     "tiny-synth320-frame": StudentRecipe(
         name="tiny-synth320-frame", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
-        pretrain=Pretrain(SynthConfig(sequences=48, width=320, height=128, seed=9001), steps=3000, lr0=1e-3,
-                          batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0, ema=0.99), threads=1),
+        pretrain=Pretrain(PRETRAIN_TREE, steps=3000, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
+                          ema=0.99), threads=1),
 }
