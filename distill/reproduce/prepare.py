@@ -71,6 +71,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
 
     from distill.kitti import list_samples
     from distill.training.loop import STATE, Hooks, LoopConfig, train
+    from distill.training.lr import halvings
     from distill.training.stages import Selection, Stage, ft3d_lr
     from students.augment import Augment
     from students.checkpoint import save_checkpoint
@@ -79,7 +80,10 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
 
     final = out / "init.pt"
     info = {"path": str(final), "tree": str(tree), "variant": variant, "steps": cfg.steps, "lr0": cfg.lr0,
-            "batch": cfg.batch, "crop": list(cfg.crop), "loss": "ft3d", "ema": cfg.ema, "synth": asdict(cfg.synth)}
+            "batch": cfg.batch, "crop": list(cfg.crop), "loss": "ft3d", "ema": cfg.ema,
+            **({"match_steps": cfg.match_steps, "match_batch": cfg.match_batch, "match_crop": list(cfg.match_crop)}
+               if cfg.match_steps else {}),
+            "synth": asdict(cfg.synth), **({"model": dict(cfg.model)} if cfg.model else {})}
     if final.exists():
         done = out / "info.json"
         return {**(json.loads(done.read_text()) if done.is_file() else info), "trained_now": False}
@@ -96,18 +100,30 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
                          for s in samples])
     stage = Stage("pretrain", Selection("gt", "multiview"), cfg.steps, cfg.batch, ft3d_lr(cfg.lr0, cfg.steps),
                   loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p,
-                                                                zoom_p=cfg.zoom_p), ema=cfg.ema)
+                                               zoom_p=cfg.zoom_p), ema=cfg.ema)
+    stages, sources = (stage,), (src,)
+    if cfg.match_steps:  # first: pure translations of the training sequences' left images (students.translations)
+        from students.translations import TranslationSource
+
+        frames = sorted({p for s in samples for p in (s.l1, s.l2)})
+        match = Stage("match", Selection("gt", "multiview"), cfg.match_steps, cfg.match_batch, halvings(cfg.lr0, ()),
+                      loss="ft3d", augment=Augment(pad_to=cfg.synth_size, crop=cfg.match_crop, color_p=0.0,
+                                                   zoom_p=0.0))
+        stages, sources = (match, stage), (TranslationSource(frames), src)
     torch.manual_seed(0)
-    model = build_student(variant)
-    log(f"pre-training {variant} on {len(samples)} dense-GT pairs of {tree}: {cfg.steps} steps")
+    model = build_student(variant, **cfg.model)
+    log(f"pre-training {variant} on {len(samples)} dense-GT pairs of {tree}: "
+        + (f"{cfg.match_steps} steps on translations, then " if cfg.match_steps else "") + f"{cfg.steps} steps")
     t0 = time.perf_counter()
 
     def on_step(si, step, logs):
-        log(f"  pretrain step {step}/{cfg.steps} loss {logs['loss']:.4g}")
+        log(f"  {stages[si].name} step {step}/{stages[si].steps} loss {logs['loss']:.4g}")
 
     cache: dict = {}
 
     def validate(model_, si, step):
+        if stages[si] is not stage:  # the curve (and its convergence) is the tree stage's
+            return {}
         rates = evaluate_model(model_, vals, device, cache)
         append_curve(out / CURVE, {"stage": si, "stage_name": stage.name, "step": step, "global_step": step,
                                    **{k: round(v, 4) for k, v in rates.items()}})
@@ -115,7 +131,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
                                                                if k.endswith("-all")))
         return rates
 
-    train(model, (stage,), lambda si, st: TrainDataset(src, st.augment, 0, si), out,
+    train(model, stages, lambda si, st: TrainDataset(sources[si], st.augment, 0, si), out,
           LoopConfig(seed=0, workers=workers, ckpt_every=100, log_every=max(1, cfg.steps // 10),
                      val_every=val_every if vals else 0),
           Hooks(on_step=on_step, validate=validate if vals else None), resume=(out / STATE).exists(), device=device)
@@ -123,12 +139,22 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     info = {**info, "samples": len(samples), "seconds": dt, "trained_now": True, "heldout": list(heldout)}
     if vals:
         info["validation"] = {"pairs": len(vals), "last": read_curve(out / CURVE)[-1],
-                              "convergence": convergence(read_curve(out / CURVE), cfg.steps)}
+                              "convergence": convergence(read_curve(out / CURVE), cfg.steps),
+                              "views": held_out_views(model, vals, cache)}
     from manifests.atomic import write_text_atomic
 
     write_text_atomic(out / "info.json", json.dumps(info, indent=1))  # before init.pt: a finished run has both
     save_checkpoint(final, model, provenance={"reproduce": "pretrain", **{k: str(v) for k, v in info.items()}})
     return info
+
+
+def held_out_views(model, vals, cache: dict, pairs: int = 8) -> dict:
+    """students.views' probes on the first ``pairs`` validation pairs (0: the views matched, 1: ignored)."""
+    from students.validate import load_val
+    from students.views import view_reliance
+
+    images = [(cache[v.sample_id] if v.sample_id in cache else load_val(v))[0] for v in vals[:pairs]]
+    return {k: round(x, 4) for k, x in view_reliance(model, images).items()}
 
 
 def pretrain_student(recipe, out: Path, device: str, log) -> dict:

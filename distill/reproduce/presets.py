@@ -67,6 +67,21 @@ class Pretrain:
     color_p: float = 1.0  # FlyingThings3D's colour augmentation (the official pre-training always applies it)
     zoom_p: float = 0.5
     ema: float = 0.0  # decay of the weights' moving average (Stage.ema; 0: none)
+    # a first stage on pure translations of the tree's own training images (students.translations), at lr0
+    # constant on random match_crop windows: it teaches the correlations to carry the answer (0: none)
+    match_steps: int = 0
+    match_batch: int = 4
+    match_crop: tuple[int, int] = (128, 64)
+    model: dict = field(default_factory=dict)  # DwarfConfig overrides of the variant (build_student(variant, **model))
+
+    @property
+    def synth_size(self) -> tuple[int, int]:
+        return (self.synth.width, self.synth.height)
+
+
+# the tiny variant before it took He init and the correlation of unit features (students/dwarf/variants.py): the
+# students trained that way ignore R1, L2 and R2 (students/views.py)
+OFFICIAL_TINY = {"init": "xavier", "cosine": False}
 
 
 @dataclass(frozen=True)
@@ -106,7 +121,7 @@ PRESETS: dict[str, ReproPreset] = {
         train=TrainKnobs(steps=4, gt_fraction=0.5, batch=2, crop=(128, 64), pad_to=(192, 64), lr0=1e-4),
         synth=SynthConfig(sequences=4, width=192, height=64, seed=7, frames=12),
         pretrain=Pretrain(SynthConfig(sequences=1, width=192, height=64, seed=1007, frames=12), steps=3, batch=2,
-                          crop=(128, 64)),
+                          crop=(128, 64), match_steps=2),
         heldout=(3,), teacher_kwargs={"num_disparities": "32"}, loader_workers=0, scarcity_counts=(1, 3),
         scarcity_seeds=1,
         cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
@@ -117,13 +132,17 @@ PRESETS: dict[str, ReproPreset] = {
         cost="96 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the 8 "
              "gt-scarcity cells (other jobs shared the cores for about a third of it), after 8 min of synthesis and "
              "labelling (200 synthetic sequences at 320x128, tiny)"),
+    # the cpu experiment from the student that matches (tiny-synth320-match): the cpu preset's successor
+    "cpu-match": replace(
+        CPU, name="cpu-match", shipped_init="tiny-synth320-match",
+        cost="as cpu: about 75 min on a 2-core machine with two processes on one --out for the 15 cells"),
     # the short schedule of docs/results/table2_cpu_240/: 240 steps from a 500-step pre-training done in the run
     "cpu-240": ReproPreset(
         name="cpu-240", variant="tiny", train_preset="ablation", seeds=2,
         train=TrainKnobs(steps=240, gt_fraction=0.2, batch=4, crop=(256, 64), pad_to=(320, 96), lr0=1e-4),
         synth=SynthConfig(sequences=200, width=320, height=96, seed=2020),
         pretrain=Pretrain(SynthConfig(sequences=40, width=320, height=96, seed=9001), steps=500, lr0=5e-4,
-                          crop=(256, 64)),
+                          crop=(256, 64), model=OFFICIAL_TINY),
         teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
         cost="38 min of training plus 10 min of synthesis on a 2-core machine"),
     "paper": ReproPreset(
@@ -160,13 +179,20 @@ STUDENTS: dict[str, StudentRecipe] = {
     # random 256×64 crops and no other augmentation (the fastest regime measured to learn on 2 cores)
     "tiny-synth320": StudentRecipe(
         name="tiny-synth320", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
-        pretrain=Pretrain(PRETRAIN_TREE, steps=2000, lr0=1e-3, batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0),
-        threads=2),
+        pretrain=Pretrain(PRETRAIN_TREE, steps=2000, lr0=1e-3, batch=4, crop=(256, 64), color_p=0.0, zoom_p=0.0,
+                          model=OFFICIAL_TINY), threads=2),
     # the same tree and loss on whole 320×128 frames (batch 2, about the pixels of four 256×64 crops) with the
     # weights averaged: a random 256×64 crop holds the bottom row or the side columns, where the flow is longest,
     # in 1 of 65 draws (docs/training.md, "Crops and the image border")
     "tiny-synth320-frame": StudentRecipe(
         name="tiny-synth320-frame", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
         pretrain=Pretrain(PRETRAIN_TREE, steps=3000, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
-                          ema=0.99), threads=1),
+                          ema=0.99, model=OFFICIAL_TINY), threads=1),
+    # the tiny variant as it stands (He init, correlation of unit features), first taught to match on pure
+    # translations of the tree's images (Pretrain.match_steps): it uses R1, L2 and R2 (students/views.py), which
+    # the two above, trained from scratch on the tree alone, do not
+    "tiny-synth320-match": StudentRecipe(
+        name="tiny-synth320-match", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
+        pretrain=Pretrain(PRETRAIN_TREE, steps=1500, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
+                          ema=0.99, match_steps=400), threads=2),
 }

@@ -35,15 +35,16 @@ def _init_distributed(device: str) -> tuple[str, int]:
 
 
 def build_model(plan: Plan):
-    from students.dwarf import build_student
-
-    model = build_student(plan.request.variant)
+    """A fresh network of the variant, or with --init the stored one: its own config (an older checkpoint of a
+    variant whose definition changed since, e.g. DwarfConfig.cosine, keeps the network it was trained as)."""
     if plan.request.init is not None:
         from students.checkpoint import load_checkpoint
 
-        init, _ = load_checkpoint(plan.request.init, variant=plan.request.variant)
-        model.load_state_dict(init.state_dict())
-    return model
+        model, _ = load_checkpoint(plan.request.init, variant=plan.request.variant)
+        return model.train()
+    from students.dwarf import build_student
+
+    return build_student(plan.request.variant)
 
 
 def _datasets(plan: Plan):

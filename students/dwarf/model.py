@@ -63,19 +63,25 @@ class DWARF(nn.Module):
         self._backend = check_backend(name)
 
     def reset_parameters(self) -> None:
-        """Xavier-uniform weights, zero biases (slim defaults)."""
+        """Zero biases; weights Xavier-uniform (the slim default) or He-uniform for LeakyReLU(0.1) (config.init)."""
         for m in self.modules():
             if isinstance(m, nn.Conv2d | nn.ConvTranspose2d):
-                nn.init.xavier_uniform_(m.weight)
+                if self.config.init == "kaiming":
+                    nn.init.kaiming_uniform_(m.weight, a=0.1, nonlinearity="leaky_relu")
+                else:
+                    nn.init.xavier_uniform_(m.weight)
                 nn.init.zeros_(m.bias)
 
     def cost_volume(self, phi_l1, phi_r1, phi_l2, phi_r2) -> torch.Tensor:
         """[C_D1, C_D2, C_3D, C_F] (C_3D only with config.corr3d), each LeakyReLU(0.1)'d: B×corr_channels×h×w.
 
-        Inputs are the level's features, R1, L2 and R2 already warped (levels 5..2) or raw (level 6).
+        Inputs are the level's features, R1, L2 and R2 already warped (levels 5..2) or raw (level 6); with
+        config.cosine each pixel's feature vector is scaled to unit length first.
         """
         c = self.config
         act = nn.functional.leaky_relu
+        if c.cosine:  # unit feature vectors: a match is a direction, whatever the features' scale
+            phi_l1, phi_r1, phi_l2, phi_r2 = (F.normalize(x, dim=1) for x in (phi_l1, phi_r1, phi_l2, phi_r2))
         c_d1 = act(corr1d(phi_l1, phi_r1, c.radius, c.corr_impl), 0.1)  # stereo at t: L1 against R1
         c_d2 = act(corr1d(phi_l2, phi_r2, c.radius, c.corr_impl), 0.1)  # stereo at t+1: L2 against R2
         c_f = act(corr2d(phi_l1, phi_l2, c.radius, c.corr_impl), 0.1)  # optical flow: L1 against L2

@@ -20,7 +20,8 @@ VARIANTS: dict[str, DwarfConfig] = {
     "dense-3dcorr": DwarfConfig(name="dense-3dcorr", refine=False),
     "dense": DwarfConfig(name="dense", corr3d=False, refine=False),
     "baseline": DwarfConfig(name="baseline", dense=False, corr3d=False, refine=False),
-    # CPU experiments and tests: every switch of `full` on, widths ~1/4, search radius 3 (7 / 49 shifts).
+    # CPU experiments and tests: every switch of `full` on, widths ~1/4, search radius 3 (7 / 49 shifts), He init
+    # and the correlation of unit features (DwarfConfig.cosine: without it, short runs ignore R1, L2 and R2)
     "tiny": DwarfConfig(
         name="tiny",
         enc_channels=(8, 12, 16, 24, 32, 48),
@@ -28,6 +29,8 @@ VARIANTS: dict[str, DwarfConfig] = {
         head_channels=(16, 8),
         refine_channels=(32, 32, 32, 24, 16, 8),
         radius=3,
+        init="kaiming",
+        cosine=True,
     ),
 }
 

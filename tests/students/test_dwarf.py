@@ -181,8 +181,8 @@ def test_tiny_trains():
 # backends reproduce them up to float summation order (the fused heads and the banded correlation reorder sums);
 # tests/students/test_dwarf_pinned.py pins the default backend's exact bits.
 REF = Path(__file__).parent / "data" / "dwarf_ref_outputs.pt"
-_REF_BUILD = {
-    "tiny": lambda: build_student("tiny"),
+_REF_BUILD = {  # "tiny" in the official formulation (Xavier init, raw-feature correlation) the file was made with
+    "tiny": lambda: build_student("tiny", init="xavier", cosine=False),
     "full": lambda: build_student("full"),
     "baseline_small": lambda: build_student("baseline", enc_channels=(8, 12, 16, 24, 32, 48), est_channels=(32, 32, 24),
                                             head_channels=(16, 8), radius=3),
@@ -255,3 +255,28 @@ def test_every_conv_runs_channels_last_on_nchw_inputs(variant, monkeypatch):
         outs = model(*imgs)
     assert len(seen) > 20 and all(seen)
     assert all(o.is_contiguous(memory_format=torch.channels_last) for o in outs)
+
+
+def test_cosine_correlation_ignores_the_feature_scale():
+    """DwarfConfig.cosine: the cost volume of unit feature vectors, so scaling a view's features changes nothing;
+    the raw (official) volume scales with them. Both backends agree on the cosine network."""
+    torch.manual_seed(0)
+    feats = [torch.randn(1, 12, 8, 16) for _ in range(4)]
+    for cosine in (True, False):
+        m = build_student("tiny", cosine=cosine)
+        base = m.cost_volume(*feats)
+        scaled = m.cost_volume(feats[0], feats[1] * 10, feats[2] * 10, feats[3] * 10)
+        same = torch.allclose(base, scaled, atol=1e-6)
+        assert same == cosine, cosine
+    unit = [torch.nn.functional.normalize(f, dim=1) for f in feats]
+    torch.testing.assert_close(build_student("tiny", cosine=True).cost_volume(*feats),
+                               build_student("tiny", cosine=False).cost_volume(*unit))
+    m = build_student("tiny")
+    assert m.config.cosine and m.config.init == "kaiming"
+    outs = {}
+    for backend in BACKENDS:
+        m.backend = backend
+        with torch.no_grad():
+            outs[backend] = m(*_ref_inputs())[0]
+    a, b = outs.values()
+    torch.testing.assert_close(a, b, rtol=0, atol=2e-5 * float(b.abs().max()))

@@ -24,7 +24,8 @@ REF = Path(__file__).parent / "data" / "dwarf_pinned.pt"
 TINY_WIDTHS = {"enc_channels": (8, 12, 16, 24, 32, 48), "est_channels": (32, 32, 24), "head_channels": (16, 8),
                "refine_channels": (32, 32, 32, 24, 16, 8), "radius": 3}
 CASES = {  # name -> (variant, overrides)
-    "tiny": ("tiny", {}),
+    "tiny": ("tiny", {"init": "xavier", "cosine": False}),  # the official formulation at tiny widths
+    "tiny_cosine": ("tiny", {}),  # the variant as defined: He init, correlation of unit features
     "baseline_small": ("baseline", {k: v for k, v in TINY_WIDTHS.items() if k != "refine_channels"}),
     "full": ("full", {}),
 }

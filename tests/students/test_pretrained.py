@@ -41,6 +41,11 @@ def test_shipped_file_matches_its_record(name):
     assert (record["pretrain"]["steps"], record["pretrain"]["batch"], record["pretrain"]["crop"]) == (
         cfg.steps, cfg.batch, list(cfg.crop))
     assert record["pretrain"]["lr0"] == cfg.lr0 and record["pretrain"].get("ema", 0.0) == cfg.ema
+    assert record["pretrain"].get("match_steps", 0) == cfg.match_steps
+    from students.dwarf import DwarfConfig, variant_config
+
+    # the network it holds is the one its recipe builds (a variant redefined since is pinned by Pretrain.model)
+    assert DwarfConfig.from_dict(blob["config"]) == variant_config(STUDENTS[name].variant, **cfg.model)
     curve = record["curve"]
     assert curve[-1]["global_step"] == record["pretrain"]["steps"]  # the curve ends at the weights' step
     assert json.loads((HERE / f"{name}.json").read_text()) == record
@@ -85,3 +90,13 @@ def test_heldout_error_of_the_shipped_student(name, tmp_path, one_thread):
     # the record's figures pool both held-out sequences' 40 pairs; one sequence's 5 pairs stay near them
     assert rates["D1-all"] <= 1.5 * record["heldout"]["D1-all"] + 1.0, (rates, record["heldout"])
     assert rates["Fl-all"] <= 1.5 * record["heldout"]["Fl-all"] + 1.0, (rates, record["heldout"])
+    # does it look at R1, L2 and R2? (students.views: 0 matched, 1 ignored). The students of the official
+    # formulation read L1 alone; the one taught to match first must keep using its other views.
+    from students.validate import load_val
+    from students.views import view_reliance
+
+    views = view_reliance(model, [load_val(v)[0] for v in vals])
+    if recipe.pretrain.match_steps:
+        assert views["static_flow"] < 0.6 and views["same_view_d1"] < 0.95, views
+    else:
+        assert views["static_flow"] > 0.95 and views["same_view_d1"] > 0.95, views
