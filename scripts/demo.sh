@@ -20,7 +20,7 @@ $D manifest stats "$OUT/labels/proxies"
 $D manifest verify "$OUT/labels/proxies"
 $D manifest quality "$OUT/labels/proxies"
 INIT=students/pretrained/tiny-synth320-match.pt
-step "6/9 fine-tune the pre-trained tiny student ($INIT): 120 steps on the proxies, then 30 on GT (configs/demo.toml; validation on sequence 3)"
+step "6/9 fine-tune the pre-trained tiny student ($INIT): 100 steps on the proxies, then 25 on GT (configs/demo.toml; validation on sequence 3)"
 $D train --schedule px-then-gt --preset smoke --variant tiny --config configs/demo.toml --init "$INIT" \
   --root "$OUT/kitti" --labels "$OUT/labels/proxies" --gt-labels "$OUT/labels/gt" --out "$OUT/run" --workers 1 \
   --device cpu --resume > "$OUT/train.json"
