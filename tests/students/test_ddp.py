@@ -30,7 +30,10 @@ def _model():
     from students.dwarf import build_student
 
     torch.manual_seed(0)
-    return build_student("tiny")
+    # the official formulation: Adam's first steps move each weight by about ±lr whatever its gradient's size, so a
+    # gradient near 0 flips with float rounding; with unit features (the tiny default) one weight here ends 7.8 %
+    # of a step away from the one-process run, which compares rounding rather than the gradient averaging
+    return build_student("tiny", init="xavier", cosine=False)
 
 
 def _fit(run_dir, stages) -> dict:
