@@ -9,6 +9,8 @@ cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of
        initialised from the shipped student tiny-synth320-frame (pre-trained on a
        *separate* synthetic tree with dense GT on every multiview pair: the stand-in for FlyingThings3D;
        `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
+cpu-match  the cpu experiment from tiny-synth320-match, the student that matches its views (tiny-synth320-frame
+       reads D1 and the flow off L1 alone: students/views.py); the cpu preset's successor.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
        the table it gave is docs/results/table2_cpu_crop256/.
 cpu-240  a short schedule of the same experiment (240 steps per cell at 320×96, 2 seeds, a 500-step
