@@ -78,8 +78,12 @@ def batch(draw, rng, n: int = 4):
     """(l1, r1, l2, r2), d1 B×1×H×W, flow B×2×H×W (px): the moves of one texture each."""
     import torch
 
+    from students.translations import Moves
+
+    m = Moves()  # the ranges of the pre-training's matching stage
     tex = draw(rng, n)
-    d, u, v = (torch.from_numpy(rng.uniform(lo, hi, n).astype(np.float32)) for lo, hi in ((0, 8), (-6, 6), (-4, 4)))
+    d, u, v = (torch.from_numpy(rng.uniform(lo, hi, n).astype(np.float32))
+               for lo, hi in (m.disparity, (-m.flow_x, m.flow_x), (-m.flow_y, m.flow_y)))
     zero = torch.zeros(n)
     # a point at x in L1 is at x − d in R1 and at x + u in L2: those views sample the texture at x + d, x − u
     views = (moved(tex, zero, zero), moved(tex, d, zero), moved(tex, -u, -v), moved(tex, d - u, -v))

@@ -23,12 +23,9 @@ import numpy as np
 import torch
 
 from manifests.shard import IMAGE_KEYS
+from students.inference import to_tensor
 
 PROBES = ("static_flow", "same_view_d1")
-
-
-def _t(img: np.ndarray, device) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1)[None].float().div(255).to(device)
 
 
 def _mean_abs(x: torch.Tensor) -> float:
@@ -48,7 +45,7 @@ def view_reliance(model: torch.nn.Module, pairs: Sequence[Mapping[str, np.ndarra
     device = next(model.parameters()).device
     sums = {"flow": 0.0, "static_flow": 0.0, "d1": 0.0, "same_view_d1": 0.0}
     for pair in pairs:
-        l1, r1, l2, r2 = (_t(pair[k], device) for k in IMAGE_KEYS)
+        l1, r1, l2, r2 = (to_tensor(pair[k], device) for k in IMAGE_KEYS)
         ordinary = model.predict(l1, r1, l2, r2)
         sums["flow"] += _mean_abs(ordinary["flow"])
         sums["d1"] += _mean_abs(ordinary["d1"])

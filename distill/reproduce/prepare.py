@@ -107,7 +107,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
 
         frames = sorted({p for s in samples for p in (s.l1, s.l2)})
         match = Stage("match", Selection("gt", "multiview"), cfg.match_steps, cfg.match_batch, halvings(cfg.lr0, ()),
-                      loss="ft3d", augment=Augment(pad_to=cfg.synth_size, crop=cfg.match_crop, color_p=0.0,
+                      loss="ft3d", augment=Augment(pad_to=cfg.match_crop, crop=cfg.match_crop, color_p=0.0,
                                                    zoom_p=0.0))
         stages, sources = (match, stage), (TranslationSource(frames), src)
     torch.manual_seed(0)

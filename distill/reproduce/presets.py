@@ -76,10 +76,6 @@ class Pretrain:
     match_crop: tuple[int, int] = (128, 64)
     model: dict = field(default_factory=dict)  # DwarfConfig overrides of the variant (build_student(variant, **model))
 
-    @property
-    def synth_size(self) -> tuple[int, int]:
-        return (self.synth.width, self.synth.height)
-
 
 # the tiny variant before it took He init and the correlation of unit features (students/dwarf/variants.py): the
 # students trained that way ignore R1, L2 and R2 (students/views.py)
