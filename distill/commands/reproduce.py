@@ -49,8 +49,8 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
         preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke (about a minute: a "
                                                "check that it runs), cpu (about 1.5 h with two processes: 200 "
-                                               "synthetic sequences, tiny student, whole frames), cpu-match (the "
-                                               "same from the student that matches), cpu-crop256 (the "
+                                               "synthetic sequences, tiny student, whole frames), cpu-frame (the "
+                                               "same from a monocular student), cpu-crop256 (the "
                                                "same on 256x64 crops), cpu-240 (a short schedule), paper (real "
                                                "KITTI, full student, 50k steps per cell: days of GPU time)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
@@ -97,7 +97,7 @@ def register(app: typer.Typer) -> None:
     def pretrain_cmd(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable): tree/, pretrain/ and the weights."),
         student: str = typer.Option("tiny-synth320", "--student", help="Which shipped student to rebuild "
-                                    "(students/pretrained/): tiny-synth320, tiny-synth320-frame."),
+                                    "(students/pretrained/): tiny-synth320-match, tiny-synth320-frame, tiny-synth320."),
         device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the student trains. {DEVICE_HELP}"),
     ) -> None:
         """Rebuild a pre-trained student the repository ships, with the exact recipe behind it.

@@ -6,11 +6,11 @@ paper  the paper's ablation (docs/training.md, docs/design.md): the real KITTI t
 cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of 200 sequences at 320×128
        (GT only at 10→11, LiDAR-like sparsity; proxies on all 20 pairs: 1 : 20), the tiny variant, 300 steps
        per cell on whole frames (batch 2) with a moving average of the weights (ema 0.99), 3 seeds, every cell
-       initialised from the shipped student tiny-synth320-frame (pre-trained on a
+       initialised from the shipped student tiny-synth320-match (pre-trained on a
        *separate* synthetic tree with dense GT on every multiview pair: the stand-in for FlyingThings3D;
        `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
-cpu-match  the cpu experiment from tiny-synth320-match, the student that matches its views (tiny-synth320-frame
-       reads D1 and the flow off L1 alone: students/views.py); the cpu preset's successor.
+cpu-frame  the cpu experiment from tiny-synth320-frame, a student that reads D1 and the flow off L1 alone
+       (students/views.py): the table of monocular students it gave is docs/results/table2_cpu_frame/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
        the table it gave is docs/results/table2_cpu_crop256/.
 cpu-240  a short schedule of the same experiment (240 steps per cell at 320×96, 2 seeds, a 500-step
@@ -107,7 +107,7 @@ CPU = ReproPreset(
     train=TrainKnobs(steps=300, gt_fraction=0.2, batch=2, crop=(320, 128), pad_to=(320, 128), lr0=1e-4,
                      color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99),
     synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
-    shipped_init="tiny-synth320-frame",
+    shipped_init="tiny-synth320-match",
     teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
     cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
          "run shared the cores for 20 min of it), then 26 min for the 8 more gt-scarcity cells, after 8 min of "
@@ -130,10 +130,8 @@ PRESETS: dict[str, ReproPreset] = {
         cost="96 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the 8 "
              "gt-scarcity cells (other jobs shared the cores for about a third of it), after 8 min of synthesis and "
              "labelling (200 synthetic sequences at 320x128, tiny)"),
-    # the cpu experiment from the student that matches (tiny-synth320-match): the cpu preset's successor
-    "cpu-match": replace(
-        CPU, name="cpu-match", shipped_init="tiny-synth320-match",
-        cost="as cpu: about 75 min on a 2-core machine with two processes on one --out for the 15 cells"),
+    # the cpu experiment from the monocular student tiny-synth320-frame (docs/results/table2_cpu_frame/)
+    "cpu-frame": replace(CPU, name="cpu-frame", shipped_init="tiny-synth320-frame"),
     # the short schedule of docs/results/table2_cpu_240/: 240 steps from a 500-step pre-training done in the run
     "cpu-240": ReproPreset(
         name="cpu-240", variant="tiny", train_preset="ablation", seeds=2,
