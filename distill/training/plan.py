@@ -112,6 +112,22 @@ def _check_stored_images(stores: dict, items: tuple[tuple[StoreItem, ...], ...],
                               "or train with --images auto)")
 
 
+def _check_valid_with(stages: tuple[Stage, ...], stores: dict, items: tuple[tuple[StoreItem, ...], ...],
+                      req: TrainRequest) -> None:
+    """[train] proxy_valid_with = PREFIX: the proxy labels must carry boolean extras PREFIX_<component> (the
+    opencv-raw teacher's consistent_d1/_d2/_flow); checked on the first proxy row, before any step."""
+    for stage, chosen in zip(stages, items, strict=True):
+        prefix = stage.selection.valid_with
+        first = next((i for i in chosen if i.store == "proxy"), None)
+        if not prefix or first is None:
+            continue
+        extras = stores["proxy"].read(first.sample_id).extras
+        if not any(k.startswith(f"{prefix}_") for k in extras):
+            raise ConfigError(f"--labels {req.labels}: the labels carry no '{prefix}_<component>' extras, which "
+                              f"[train] proxy_valid_with = {prefix!r} needs (teacher opencv-raw writes "
+                              "consistent_*); drop proxy_valid_with or label with that teacher")
+
+
 def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainRequest) -> tuple[StoreItem, ...]:
     sel = stage.selection
     gt_seqs = req.gt_sequences if req.gt_sequences is not None else train
@@ -183,6 +199,7 @@ def make_plan(req: TrainRequest) -> Plan:
         stores["gt"] = _store(req.gt_labels, "--gt-labels GTLABELS (distill generate --teacher gt)", req.schedule)
         _check_gt_source(stores["gt"], req.gt_labels)
     items = tuple(_select(st, stores, train, req) for st in stages)
+    _check_valid_with(stages, stores, items, req)
     if req.images == "shard":
         _check_stored_images(stores, items, req)
     return Plan(req, stages, items, train, val, note, loop, stores)

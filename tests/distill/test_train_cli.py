@@ -50,6 +50,7 @@ def test_train_cli_end_to_end(tree):
     """One test, so that pytest -n 2 builds the tree once (a module fixture is built per xdist worker)."""
     _dry_run(tree)
     _overlap_refused(tree)
+    _masks_missing_refused(tree)
     finished = _train(tree)
     _exports_and_validation(finished)
     _resume_is_a_no_op(tree, finished)
@@ -116,6 +117,19 @@ def _overlap_refused(tree):
     r = run_cli(*_args(tree, out, "--train-sequences", "0-4"))
     assert r.code == 2
     assert "overlap the validation sequences: 4" in r.stderr
+    assert not out.exists()
+
+
+def _masks_missing_refused(tree):
+    """proxy_valid_with on labels without the masks it names: one line before any step, not a traceback."""
+    cfg = tree["base"] / "masked.toml"
+    cfg.write_text('[train]\nproxy_valid_with = "consistent"\n')
+    out = tree["base"] / "masked"
+    r = run_cli("train", "--schedule", "px", "--root", tree["root"], "--labels", tree["px"], "--out", out,
+                "--config", cfg, *TINY)
+    assert r.code == 2, r.stderr[-3000:]
+    assert f"--labels {tree['px']}: the labels carry no 'consistent_<component>' extras" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()
 
 
