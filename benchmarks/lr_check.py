@@ -25,12 +25,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, n
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="the table's OUT (prepared tree and labels)")
+    ap.add_argument("--root", type=Path, default=None, help="the table's --root (default: the tree in OUT)")
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--row", default="px", help="a Table 2 row key (gt, px, px+gt, px-then-gt)")
     ap.add_argument("--lr", type=float, required=True, help="lr0 of the cell")
     ap.add_argument("--val", type=int, default=20, help="training sequences held out for validation")
     ap.add_argument("--steps", type=int, default=0, help="steps of the cell (0: the preset's)")
     ap.add_argument("--ema", type=float, default=None, help="decay of the weights' average (default: the preset's)")
+    ap.add_argument("--stage2-lr", default=None, help="Px→Gt's GT-stage lr: continue, restart or a factor "
+                    "(default: the preset's)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
 
@@ -42,17 +45,19 @@ def main() -> None:
 
     torch.set_num_threads(args.threads)
     preset = get_preset(args.preset)
-    prep = prepare(Table2Request(preset=args.preset, out=args.out), preset, print)
+    prep = prepare(Table2Request(preset=args.preset, out=args.out, root=args.root), preset, print)
     train = prep.ctx.train_sequences
     ctx = dataclasses.replace(prep.ctx, train_sequences=train[:-args.val], heldout=train[-args.val:],
                               knobs=dataclasses.replace(preset.train, lr0=args.lr,
                                                         steps=args.steps or preset.train.steps,
-                                                        ema=preset.train.ema if args.ema is None else args.ema))
+                                                        ema=preset.train.ema if args.ema is None else args.ema,
+                                                        stage2_lr=args.stage2_lr or preset.train.stage2_lr))
     row = next(r for r in ROWS if r.key == args.row)
-    name = f"lr{args.lr:g}_steps{ctx.knobs.steps}_ema{ctx.knobs.ema or 0:g}"
+    name = f"lr{args.lr:g}_steps{ctx.knobs.steps}_ema{ctx.knobs.ema or 0:g}_stage2{ctx.knobs.stage2_lr}"
     cell = args.out / "lr_check" / row.key / name
     rec = run_cell(ctx, row, 0, print, cell=cell)
     print(json.dumps({"row": row.key, "lr0": args.lr, "steps": ctx.knobs.steps, "ema": ctx.knobs.ema,
+                      "stage2_lr": ctx.knobs.stage2_lr,
                       "validation": list(ctx.heldout), "scores": rec["scores"],
                       "convergence": rec["convergence"]}, indent=1))
 

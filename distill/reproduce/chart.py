@@ -14,6 +14,15 @@ from manifests.atomic import atomic_path
 COLOURS = ((180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148), (75, 86, 140))
 
 
+def _title(img: np.ndarray, text: str, at: tuple[int, int], scale: float) -> None:
+    """``text`` at ``at``, its font shrunk until it fits the image's width (a long teacher name would be cut)."""
+    import cv2
+
+    font, room = cv2.FONT_HERSHEY_SIMPLEX, img.shape[1] - at[0] - 10
+    width = cv2.getTextSize(text, font, scale, 1)[0][0]
+    cv2.putText(img, text, at, font, scale * min(1.0, room / width), (0, 0, 0), 1, cv2.LINE_AA)
+
+
 def render(rows: list[dict], title: str, size: tuple[int, int] = (1100, 520)) -> np.ndarray:
     """H×W×3 uint8 BGR image of the chart."""
     import cv2
@@ -26,7 +35,7 @@ def render(rows: list[dict], title: str, size: tuple[int, int] = (1100, 520)) ->
     vmax = max(vals + [1.0]) * 1.1
     y_of = lambda v: int(h - bottom - (h - top - bottom) * v / vmax)  # noqa: E731
     font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(img, title, (left, 30), font, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    _title(img, title, (left, 30), 0.6)
     step = 10 ** int(np.floor(np.log10(vmax / 2)))
     for t in np.arange(0, vmax, step * (2 if vmax / step > 10 else 1)):
         y = y_of(t)
@@ -74,7 +83,7 @@ def render_curves(series: list[dict], title: str, size: tuple[int, int] = (1100,
     w, h = size
     img = np.full((h, w, 3), 255, np.uint8)
     font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(img, title, (20, 24), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    _title(img, title, (20, 24), 0.55)
     top, legend_h = 40, 40
     pw, ph = (w - 40) // 2, (h - top - legend_h) // 2
     steps = [p["global_step"] for s in series for p in s["points"]] or [1]

@@ -1,0 +1,29 @@
+"""distill.reproduce.chart: a long title is shrunk to fit the figure, not cut at its right edge."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from distill.reproduce.chart import render, render_curves
+
+ROWS = [{"label": "Gt", "stats": {c: {"mean": 5.0, "min": 4.0, "max": 6.0} for c in ("F1-All", "D1-All", "D2-All",
+                                                                                       "SF-All")}, "paper": None}]
+SERIES = [{"label": "Gt", "colour": 0, "points": [{"global_step": s, "D1-all": 2.0 - s / 100, "D2-all": 2.0,
+                                                    "Fl-all": 9.0, "SF-all": 9.5} for s in (0, 50, 100)]}]
+
+
+def _title_ink(img: np.ndarray) -> tuple[int, int]:
+    """(leftmost, rightmost) column with dark pixels in the title band (the top 34 rows)."""
+    cols = np.flatnonzero((img[:34] < 128).any(axis=(0, 2)))
+    return int(cols[0]), int(cols[-1])
+
+
+def test_long_titles_fit_and_short_ones_keep_their_size():
+    long = "Table 2 reproduction, preset cpu: tiny student, 3 seed(s), 40 held-out pairs, teacher " * 2
+    for img in (render(ROWS, long), render_curves(SERIES, long)):
+        left, right = _title_ink(img)
+        assert right < img.shape[1] - 5  # nothing cut
+        assert right - left > 0.8 * img.shape[1]  # and it still spans the figure
+    short_a, short_b = render_curves(SERIES, "held-out"), render_curves(SERIES, "held-out curves of every cell")
+    a, b = _title_ink(short_a), _title_ink(short_b)
+    assert a[0] == b[0] and 40 < a[1] - a[0] < b[1] - b[0] < 400  # the default scale: width grows with the text
