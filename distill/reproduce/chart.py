@@ -14,7 +14,14 @@ from manifests.atomic import atomic_path
 COLOURS = ((180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148), (75, 86, 140))
 
 
-def _title(img: np.ndarray, text: str, at: tuple[int, int], scale: float) -> None:
+def ticks(vmax: float) -> np.ndarray:
+    """Round grid values in [0, vmax): steps of 1, 2, 10, 20 … × a power of ten, at most about ten of them."""
+    step = 10.0 ** np.floor(np.log10(vmax / 2))
+    step *= 2 if vmax / step > 10 else 1
+    return np.round(np.arange(0, vmax, step), 10)
+
+
+def put_title(img: np.ndarray, text: str, at: tuple[int, int], scale: float) -> None:
     """``text`` at ``at``, its font shrunk until it fits the image's width (a long teacher name would be cut)."""
     import cv2
 
@@ -35,9 +42,8 @@ def render(rows: list[dict], title: str, size: tuple[int, int] = (1100, 520)) ->
     vmax = max(vals + [1.0]) * 1.1
     y_of = lambda v: int(h - bottom - (h - top - bottom) * v / vmax)  # noqa: E731
     font = cv2.FONT_HERSHEY_SIMPLEX
-    _title(img, title, (left, 30), 0.6)
-    step = 10 ** int(np.floor(np.log10(vmax / 2)))
-    for t in np.arange(0, vmax, step * (2 if vmax / step > 10 else 1)):
+    put_title(img, title, (left, 30), 0.6)
+    for t in ticks(vmax):
         y = y_of(t)
         cv2.line(img, (left, y), (w - right, y), (225, 225, 225), 1)
         cv2.putText(img, f"{t:g}", (8, y + 4), font, 0.4, (90, 90, 90), 1, cv2.LINE_AA)
@@ -83,7 +89,7 @@ def render_curves(series: list[dict], title: str, size: tuple[int, int] = (1100,
     w, h = size
     img = np.full((h, w, 3), 255, np.uint8)
     font = cv2.FONT_HERSHEY_SIMPLEX
-    _title(img, title, (20, 24), 0.55)
+    put_title(img, title, (20, 24), 0.55)
     top, legend_h = 40, 40
     pw, ph = (w - 40) // 2, (h - top - legend_h) // 2
     steps = [p["global_step"] for s in series for p in s["points"]] or [1]
@@ -116,8 +122,7 @@ def _curve_panel(img: np.ndarray, box: tuple[int, int, int, int], metric: str, s
         return int(left + (right - left) * step / smax), int(down - (down - up) * v / vmax)
 
     cv2.putText(img, f"held-out {metric} (%)", (left, oy + 14), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    tick = 10 ** int(np.floor(np.log10(vmax / 2)))
-    for t in np.arange(0, vmax, tick * (2 if vmax / tick > 10 else 1)):
+    for t in ticks(vmax):
         y = xy(0, t)[1]
         cv2.line(img, (left, y), (right, y), (230, 230, 230), 1)
         cv2.putText(img, f"{t:g}", (ox + 2, y + 4), font, 0.35, (90, 90, 90), 1, cv2.LINE_AA)

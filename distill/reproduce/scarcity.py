@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from distill.reproduce.cells import ROWS, run_cell
-from distill.reproduce.chart import COLOURS, write_png
+from distill.reproduce.chart import COLOURS, put_title, ticks, write_png
 from distill.reproduce.lock import run_when_free
 from distill.reproduce.presets import get_preset
 from manifests.atomic import write_text_atomic
@@ -67,7 +67,7 @@ def render(points: list[dict], title: str, size: tuple[int, int] = (1000, 420)) 
     w, h = size
     img = np.full((h, w, 3), 255, np.uint8)
     font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(img, title, (20, 24), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    put_title(img, title, (20, 24), 0.5)
     counts = sorted({p["gt_count"] for p in points}) or [1]
     lx0, lx1 = np.log(counts[0]) - 0.3, np.log(counts[-1]) + 0.3
     pw = (w - 40) // 2
@@ -80,11 +80,10 @@ def render(points: list[dict], title: str, size: tuple[int, int] = (1000, 420)) 
 
         cv2.putText(img, f"held-out {metric} (%)", (left, up - 10), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
         cv2.rectangle(img, (left, up), (right, down), (160, 160, 160), 1)
-        for t in np.linspace(0, vmax, 6)[:-1]:
+        for t in ticks(vmax):
             y = xy(counts[0], t)[1]
             cv2.line(img, (left, y), (right, y), (230, 230, 230), 1)
-            label = f"{t:.1f}" if vmax < 10 else f"{t:.0f}"  # ticks of a panel below 10 % are fractional
-            cv2.putText(img, label, (left - 35, y + 4), font, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
+            cv2.putText(img, f"{t:g}", (left - 35, y + 4), font, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
         for n in counts:
             x = xy(n, 0)[0]
             cv2.putText(img, str(n), (x - 8, down + 16), font, 0.4, (60, 60, 60), 1, cv2.LINE_AA)

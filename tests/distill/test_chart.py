@@ -1,10 +1,10 @@
-"""distill.reproduce.chart: a long title is shrunk to fit the figure, not cut at its right edge."""
+"""distill.reproduce.chart: round grid values, and a long title shrunk to fit the figure, not cut at its edge."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from distill.reproduce.chart import render, render_curves
+from distill.reproduce.chart import render, render_curves, ticks
 
 ROWS = [{"label": "Gt", "stats": {c: {"mean": 5.0, "min": 4.0, "max": 6.0} for c in ("F1-All", "D1-All", "D2-All",
                                                                                        "SF-All")}, "paper": None}]
@@ -27,3 +27,10 @@ def test_long_titles_fit_and_short_ones_keep_their_size():
     short_a, short_b = render_curves(SERIES, "held-out"), render_curves(SERIES, "held-out curves of every cell")
     a, b = _title_ink(short_a), _title_ink(short_b)
     assert a[0] == b[0] and 40 < a[1] - a[0] < b[1] - b[0] < 400  # the default scale: width grows with the text
+
+
+def test_ticks_are_round_values_below_the_top():
+    assert ticks(12.6).tolist() == [0, 2, 4, 6, 8, 10, 12]  # a grid line at 7.56 labelled "8" misleads
+    assert ticks(1.4).tolist() == [0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2]
+    assert ticks(5.5).tolist() == [0, 1, 2, 3, 4, 5]
+    assert ticks(80.0).tolist() == [0, 10, 20, 30, 40, 50, 60, 70]
