@@ -109,9 +109,9 @@ CPU = ReproPreset(
     synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
     shipped_init="tiny-synth320-match",
     teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
-    cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
-         "run shared the cores for 20 min of it), then 26 min for the 8 more gt-scarcity cells, after 8 min of "
-         "synthesis and labelling (200 synthetic sequences at 320x128, tiny)")
+    cost="about 45 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (87 min of "
+         "cell training), then 23 min for the 8 more gt-scarcity cells, after 8 min of synthesis and labelling "
+         "(200 synthetic sequences at 320x128, tiny)")
 
 PRESETS: dict[str, ReproPreset] = {
     "smoke": ReproPreset(
@@ -131,7 +131,11 @@ PRESETS: dict[str, ReproPreset] = {
              "gt-scarcity cells (other jobs shared the cores for about a third of it), after 8 min of synthesis and "
              "labelling (200 synthetic sequences at 320x128, tiny)"),
     # the cpu experiment from the monocular student tiny-synth320-frame (docs/results/table2_cpu_frame/)
-    "cpu-frame": replace(CPU, name="cpu-frame", shipped_init="tiny-synth320-frame"),
+    "cpu-frame": replace(
+        CPU, name="cpu-frame", shipped_init="tiny-synth320-frame",
+        cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
+             "run shared the cores for 20 min of it), then 26 min for the 8 more gt-scarcity cells, after 8 min of "
+             "synthesis and labelling (200 synthetic sequences at 320x128, tiny)"),
     # the short schedule of docs/results/table2_cpu_240/: 240 steps from a 500-step pre-training done in the run
     "cpu-240": ReproPreset(
         name="cpu-240", variant="tiny", train_preset="ablation", seeds=2,
