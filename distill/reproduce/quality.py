@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from distill.reproduce.cells import COLUMNS
+from distill.reproduce.lock import cell_lock, run_when_free
+from manifests.atomic import write_text_atomic
 from teachers.opencv_raw import MASK_PREFIX
+
+QUALITY = "quality.json"  # OUT/quality.json: the rows of proxy_quality for one label set (its run key)
 
 
 def _row(label: str, results: list[dict], scored: int) -> dict:
@@ -35,3 +40,29 @@ def proxy_quality(labels: Path, masked: bool) -> list[dict]:
         m = masked_quality(labels)
         out.append(_row("proxies, masked (label quality)", m["results"], sum(m["scored"].values())))
     return out
+
+
+def shared_proxy_quality(out: Path, labels: Path, masked: bool, key: str, log, poll_s: float = 30.0) -> list[dict]:
+    """proxy_quality, computed once per label set (``key``: its run key) for every process on ``out``: the first
+    to get here scores the proxies under a lock and writes OUT/quality.json; the others wait for it and read it."""
+    path = out / QUALITY
+
+    def stored() -> list[dict] | None:
+        if not path.exists():
+            return None
+        rec = json.loads(path.read_text())
+        return rec["rows"] if rec["key"] == key and rec["masked"] == masked else None
+
+    def task() -> list[dict] | None:
+        if (rows := stored()) is not None:
+            return rows
+        with cell_lock(out / "quality") as mine:
+            if not mine:
+                return None
+            if (rows := stored()) is None:  # another process may have finished it meanwhile
+                log("scoring the proxies themselves (manifest quality)")
+                rows = proxy_quality(labels, masked)
+                write_text_atomic(path, json.dumps({"key": key, "masked": masked, "rows": rows}))
+            return rows
+
+    return run_when_free([task], log, poll_s)[0]

@@ -171,7 +171,7 @@ def shipped_student(name: str) -> tuple[Path, dict]:
 
 def reproduce_table2(req: Table2Request, log=None) -> dict:
     """Run (or resume) the whole table; returns the results dict also written to OUT/results.json."""
-    from distill.reproduce.quality import proxy_quality
+    from distill.reproduce.quality import shared_proxy_quality
 
     log = log or (lambda s: print(s, file=sys.stderr))
     preset = get_preset(req.preset)
@@ -189,9 +189,8 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
             continue
         tasks += [partial(run_cell, ctx, row, seed, log) for seed in range(seeds)]
     cells = run_when_free(tasks, log)
-    log("scoring the proxies themselves (manifest quality)")
     t0 = time.perf_counter()
-    quality = proxy_quality(labels, masked=masks)
+    quality = shared_proxy_quality(out, labels, masks, ctx.labels_key, log)
     t_quality = time.perf_counter() - t0
     rows = aggregate(cells)
     header = (f"Table 2 reproduction, preset {preset.name}: {preset.variant} student, {seeds} seed(s), "

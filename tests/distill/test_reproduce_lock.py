@@ -65,3 +65,34 @@ def test_waiting_is_logged_when_nothing_can_run(tmp_path):
 
     assert run_when_free([task], log.append, poll_s=0) == [{"ok": True}]
     assert log == ["waiting for 1 cell(s) another process is running"] * 2
+
+
+def test_the_proxies_are_scored_once_for_every_process_on_one_out(tmp_path, monkeypatch):
+    import threading
+
+    from distill.reproduce import quality
+
+    calls = []
+
+    def scored(labels, masked):
+        calls.append((labels, masked))
+        return [{"label": "proxies (label quality)", "scores": {"F1-All": 12.5}, "n": len(calls)}]
+
+    monkeypatch.setattr(quality, "proxy_quality", scored)
+    out, log = tmp_path / "out", []
+    first = quality.shared_proxy_quality(out, tmp_path / "labels", True, "k1", log.append)
+    again = quality.shared_proxy_quality(out, tmp_path / "labels", True, "k1", log.append)
+    assert first == again and calls == [(tmp_path / "labels", True)]  # the second reads OUT/quality.json
+    other = quality.shared_proxy_quality(out, tmp_path / "labels", True, "k2", log.append)  # relabelled: rescored
+    assert other[0]["n"] == 2 and len(calls) == 2
+    # another process holds the lock: this one waits, then reads what the holder wrote instead of scoring again
+    with cell_lock(out / "quality"):
+        waiter = threading.Thread(target=lambda: log.append(
+            quality.shared_proxy_quality(out, tmp_path / "labels", False, "k3", log.append, poll_s=0.05)))
+        waiter.start()
+        time.sleep(0.3)
+        assert waiter.is_alive() and len(calls) == 2
+        (out / quality.QUALITY).write_text('{"key": "k3", "masked": false, "rows": [{"label": "theirs"}]}')
+    waiter.join(5)
+    assert log[-1] == [{"label": "theirs"}] and len(calls) == 2
+    assert "waiting for 1 cell(s) another process is running" in log
