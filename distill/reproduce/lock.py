@@ -31,9 +31,9 @@ def cell_lock(folder: Path) -> Iterator[bool]:
         lock.release()
 
 
-def run_when_free(tasks: list[Callable[[], dict | None]], log, poll_s: float = 30.0) -> list[dict]:
+def run_when_free(tasks: list[Callable[[], dict | None]], log, poll_s: float = 30.0, what: str = "cell(s)") -> list:
     """Run every task in order; one that returns None (its cell is another process's) is retried after the rest,
-    waiting ``poll_s`` between passes in which nothing could be run."""
+    waiting ``poll_s`` between passes in which nothing could be run (logged as waiting for ``what``)."""
     results: list[dict | None] = [None] * len(tasks)
     pending = list(range(len(tasks)))
     while pending:
@@ -45,7 +45,7 @@ def run_when_free(tasks: list[Callable[[], dict | None]], log, poll_s: float = 3
             else:
                 results[i] = out
         if left and len(left) == len(pending):
-            log(f"waiting for {len(left)} cell(s) another process is running")
+            log(f"waiting for another process to finish {len(left)} {what}")
             time.sleep(poll_s)
         pending = left
     return results  # type: ignore[return-value]

@@ -65,4 +65,4 @@ def shared_proxy_quality(out: Path, labels: Path, masked: bool, key: str, log, p
                 write_text_atomic(path, json.dumps({"key": key, "masked": masked, "rows": rows}))
             return rows
 
-    return run_when_free([task], log, poll_s)[0]
+    return run_when_free([task], log, poll_s, what="proxy scoring")[0]

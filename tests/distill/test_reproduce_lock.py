@@ -64,7 +64,7 @@ def test_waiting_is_logged_when_nothing_can_run(tmp_path):
         return None if calls["n"] < 3 else {"ok": True}
 
     assert run_when_free([task], log.append, poll_s=0) == [{"ok": True}]
-    assert log == ["waiting for 1 cell(s) another process is running"] * 2
+    assert log == ["waiting for another process to finish 1 cell(s)"] * 2
 
 
 def test_the_proxies_are_scored_once_for_every_process_on_one_out(tmp_path, monkeypatch):
@@ -95,4 +95,4 @@ def test_the_proxies_are_scored_once_for_every_process_on_one_out(tmp_path, monk
         (out / quality.QUALITY).write_text('{"key": "k3", "masked": false, "rows": [{"label": "theirs"}]}')
     waiter.join(5)
     assert log[-1] == [{"label": "theirs"}] and len(calls) == 2
-    assert "waiting for 1 cell(s) another process is running" in log
+    assert "waiting for another process to finish 1 proxy scoring" in log
