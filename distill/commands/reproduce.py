@@ -48,7 +48,7 @@ def register(app: typer.Typer) -> None:
     def table2(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
         preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke (about a minute: a "
-                                               "check that it runs), cpu (about 1.5 h with two processes: 200 "
+                                               "check that it runs), cpu (about 1 h with two processes: 200 "
                                                "synthetic sequences, tiny student, whole frames), cpu-frame (the "
                                                "same from a monocular student), cpu-crop256 (the "
                                                "same on 256x64 crops), cpu-240 (a short schedule), paper (real "
@@ -96,7 +96,7 @@ def register(app: typer.Typer) -> None:
     @group.command("pretrain")
     def pretrain_cmd(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable): tree/, pretrain/ and the weights."),
-        student: str = typer.Option("tiny-synth320", "--student", help="Which shipped student to rebuild "
+        student: str = typer.Option("tiny-synth320-match", "--student", help="Which shipped student to rebuild "
                                     "(students/pretrained/): tiny-synth320-match, tiny-synth320-frame, tiny-synth320."),
         device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the student trains. {DEVICE_HELP}"),
     ) -> None:

@@ -26,7 +26,7 @@ def put_title(img: np.ndarray, text: str, at: tuple[int, int], scale: float) -> 
     import cv2
 
     font, room = cv2.FONT_HERSHEY_SIMPLEX, img.shape[1] - at[0] - 10
-    width = cv2.getTextSize(text, font, scale, 1)[0][0]
+    width = max(1, cv2.getTextSize(text, font, scale, 1)[0][0])
     cv2.putText(img, text, at, font, scale * min(1.0, room / width), (0, 0, 0), 1, cv2.LINE_AA)
 
 

@@ -24,6 +24,7 @@ def test_long_titles_fit_and_short_ones_keep_their_size():
         left, right = _title_ink(img)
         assert right < img.shape[1] - 5  # nothing cut
         assert right - left > 0.8 * img.shape[1]  # and it still spans the figure
+    assert not (render_curves(SERIES, "")[:34] < 128).any()  # no title: nothing drawn (and no division by zero)
     short_a, short_b = render_curves(SERIES, "held-out"), render_curves(SERIES, "held-out curves of every cell")
     a, b = _title_ink(short_a), _title_ink(short_b)
     assert a[0] == b[0] and 40 < a[1] - a[0] < b[1] - b[0] < 400  # the default scale: width grows with the text
