@@ -32,6 +32,8 @@ def main() -> None:
     ap.add_argument("--val", type=int, default=20, help="training sequences held out for validation")
     ap.add_argument("--steps", type=int, default=0, help="steps of the cell (0: the preset's)")
     ap.add_argument("--ema", type=float, default=None, help="decay of the weights' average (default: the preset's)")
+    ap.add_argument("--ema-warmup", choices=("on", "off"), default=None,
+                    help="ramp the average's decay up from each stage's start (default: the preset's)")
     ap.add_argument("--stage2-lr", default=None, help="Px→Gt's GT-stage lr: continue, restart or a factor "
                     "(default: the preset's)")
     ap.add_argument("--threads", type=int, default=1)
@@ -51,13 +53,16 @@ def main() -> None:
                               knobs=dataclasses.replace(preset.train, lr0=args.lr,
                                                         steps=args.steps or preset.train.steps,
                                                         ema=preset.train.ema if args.ema is None else args.ema,
+                                                        ema_warmup=(preset.train.ema_warmup if args.ema_warmup is None
+                                                                    else args.ema_warmup == "on"),
                                                         stage2_lr=args.stage2_lr or preset.train.stage2_lr))
     row = next(r for r in ROWS if r.key == args.row)
-    name = f"lr{args.lr:g}_steps{ctx.knobs.steps}_ema{ctx.knobs.ema or 0:g}_stage2{ctx.knobs.stage2_lr}"
+    name = (f"lr{args.lr:g}_steps{ctx.knobs.steps}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
+            f"_stage2{ctx.knobs.stage2_lr}")
     cell = args.out / "lr_check" / row.key / name
     rec = run_cell(ctx, row, 0, print, cell=cell)
     print(json.dumps({"row": row.key, "lr0": args.lr, "steps": ctx.knobs.steps, "ema": ctx.knobs.ema,
-                      "stage2_lr": ctx.knobs.stage2_lr,
+                      "ema_warmup": ctx.knobs.ema_warmup, "stage2_lr": ctx.knobs.stage2_lr,
                       "validation": list(ctx.heldout), "scores": rec["scores"],
                       "convergence": rec["convergence"]}, indent=1))
 

@@ -41,6 +41,7 @@ class TrainKnobs:
     color_p: float | None = None  # None: the schedule's (the paper's KITTI augmentation)
     zoom_p: float | None = None
     ema: float | None = None  # decay of the weights' moving average (None: none, as the official code)
+    ema_warmup: bool = False  # ramp the average's decay up from each stage's start (Stage.ema_warmup)
 
     def schedule_config(self, schedule: str, valid_with: str | None = None) -> dict:
         """The [train] TOML table for ``schedule``."""
@@ -54,6 +55,8 @@ class TrainKnobs:
             out["proxy_valid_with"] = valid_with
         out.update({k: v for k, v in (("color_p", self.color_p), ("zoom_p", self.zoom_p), ("ema", self.ema))
                     if v is not None})
+        if self.ema_warmup:  # only when set: the cells of the presets without it keep their keys
+            out["ema_warmup"] = True
         return out
 
 

@@ -2,8 +2,8 @@
 
     [run]    schedule, preset, variant, seed, root, labels, gt_labels, ft3d, init,
              train_sequences, val_sequences, gt_sequences            (TrainRequest fields; command-line options win)
-    [train]  steps, gt_steps, batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema
-                                                                                             (ScheduleConfig)
+    [train]  steps, gt_steps, batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema,
+             ema_warmup                                                                      (ScheduleConfig)
     [loop]   seed, workers, ckpt_every, val_every, log_every, stop_at                                (LoopConfig)
 
 Every section and key is optional. The file a run writes holds the resolved values (absolute paths, the

@@ -10,7 +10,8 @@ run replays exactly the batches of an uninterrupted one: same weights, bit for b
 Each stage starts a fresh Adam (the official second stage is a new run restoring the weights).
 
 A stage with ``ema`` > 0 keeps a moving average of the weights (torch.optim.swa_utils.AveragedModel, seeded
-with the stage's starting weights, updated after every step; its state is in ``trainer_state["ema"]``):
+with the stage's starting weights, updated after every step, its decay ramped up from the stage's start when
+``ema_warmup`` is set; its state is in ``trainer_state["ema"]``):
 validation sees the average, and at the stage's end the model takes it, so the export, state.pt and the next
 stage start from the averaged weights.
 """
@@ -24,7 +25,7 @@ from types import MappingProxyType
 
 import torch
 import torch.distributed as dist
-from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from torch.optim.swa_utils import AveragedModel
 
 from distill.training.lr import lr_at
 from distill.training.stages import Stage
@@ -89,11 +90,26 @@ def finished_stages(run_dir: Path) -> int:
     return int(read_state(path)["trainer_state"]["stage"])
 
 
+def ema_decay(ema: float, warmup: bool, n: int) -> float:
+    """The average's decay at its ``n``-th update after the seeding copy (Stage.ema, Stage.ema_warmup)."""
+    return min(ema, (1 + n) / (10 + n)) if warmup else ema
+
+
+def _ema_update(ema: float, warmup: bool):
+    """AveragedModel's multi_avg_fn: w̄ ← d·w̄ + (1 − d)·w with d = ema_decay(ema, warmup, n)."""
+
+    @torch.no_grad()
+    def update(averaged: list[torch.Tensor], current: list[torch.Tensor], n_averaged: torch.Tensor) -> None:
+        torch._foreach_lerp_(averaged, current, 1.0 - ema_decay(ema, warmup, int(n_averaged)))
+
+    return update
+
+
 def _average(model: torch.nn.Module, stage: Stage, saved: Mapping | None) -> AveragedModel | None:
     """The stage's weight average: restored from ``saved`` (a resume), else seeded with the current weights."""
     if not stage.ema:
         return None
-    ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(stage.ema))
+    ema = AveragedModel(model, multi_avg_fn=_ema_update(stage.ema, stage.ema_warmup))
     if saved is not None:
         ema.load_state_dict(saved)
     else:

@@ -217,6 +217,6 @@ def describe(plan: Plan) -> dict:
         out["stages"].append({
             "name": st.name, "labels": st.selection.labels, "split": st.selection.split,
             "samples": len(items), "of_which_gt": n_gt, "steps": st.steps, "batch": st.batch,
-            "crop": list(st.augment.crop), "loss": st.loss, "ema": st.ema,
+            "crop": list(st.augment.crop), "loss": st.loss, "ema": st.ema, "ema_warmup": st.ema_warmup,
             "lr": [[s, lr] for s, lr in change_points(st.lr, st.steps)]})
     return out

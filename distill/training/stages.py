@@ -54,6 +54,10 @@ class Stage:
     # decay of an exponential moving average of the weights (0: none, the official code). With it, validation,
     # the stage's export and the next stage's start are the averaged weights: w̄ ← ema·w̄ + (1 − ema)·w per step.
     ema: float = 0.0
+    # ramp the decay up as min(ema, (1 + n) / (10 + n)) after n steps (TensorFlow's num_updates rule), so that the
+    # average never reaches back much further than a tenth of the steps the stage has run: with a fixed 0.99 a
+    # 60-step stage would still hold 0.99⁶⁰ = 55 % of its starting weights at its end
+    ema_warmup: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.ema < 1.0:
@@ -80,6 +84,7 @@ class ScheduleConfig:
     zoom_p: float | None = None
     # decay of the weights' moving average (Stage.ema); 0 or None: the plain weights, as the official code
     ema: float | None = None
+    ema_warmup: bool | None = None  # Stage.ema_warmup; None: off
 
     def __post_init__(self) -> None:  # sizes as tuples whether given as tuples or as TOML / JSON lists
         for key in ("crop", "pad_to"):
@@ -124,17 +129,17 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     aug = replace(aug, color_p=aug.color_p if cfg.color_p is None else cfg.color_p,
                   zoom_p=aug.zoom_p if cfg.zoom_p is None else cfg.zoom_p)
     px_sel = replace(PX, valid_with=cfg.proxy_valid_with)
-    ema = cfg.ema or 0.0
+    ema = {"ema": cfg.ema or 0.0, "ema_warmup": bool(cfg.ema_warmup)}
     if name != "px-then-gt":
         sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with)}[name]
         steps = cfg.steps or one
-        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug, ema=ema),)
+        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug, **ema),)
     steps, gt_steps = cfg.steps or two[0], cfg.gt_steps or two[1]
     # ablation: one 50k budget split 40k + 10k (Table 2), so the halvings sit at 25k/35k/45k of the whole;
     # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
     base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset)
-    first = Stage("px", px_sel, steps, batch, base, augment=aug, ema=ema)
-    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug, ema=ema)
+    first = Stage("px", px_sel, steps, batch, base, augment=aug, **ema)
+    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug, **ema)
     return (first, second)
 
 

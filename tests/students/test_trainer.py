@@ -67,9 +67,11 @@ def test_resume_after_a_stop_gives_identical_weights(tmp_path):
                            next(iter(_model().state_dict().values())))
 
 
-def test_ema_stage_ends_at_the_moving_average_of_its_weights(tmp_path):
-    """ema = d: the stage's result is ē_k = d·ē_(k−1) + (1 − d)·w_k over its steps, seeded with the start weights;
-    the plain weights w_k come from runs of the same batches without the average, stopped after k steps."""
+@pytest.mark.parametrize("warmup", [False, True])
+def test_ema_stage_ends_at_the_moving_average_of_its_weights(tmp_path, warmup):
+    """ema = d: the stage's result is ē_k = d_k·ē_(k−1) + (1 − d_k)·w_k over its steps, seeded with the start
+    weights, with d_k = d, or min(d, (1 + k) / (10 + k)) under warmup (0.18, 0.25, 0.31 here); the plain weights
+    w_k come from runs of the same batches without the average, stopped after k steps."""
     one = build_schedule("px", "smoke", ScheduleConfig(steps=3, batch=2, crop=(128, 64), pad_to=(128, 64),
                                                        lr0=1e-3))
     d = 0.6
@@ -79,10 +81,11 @@ def test_ema_stage_ends_at_the_moving_average_of_its_weights(tmp_path):
         train(m, one, _ds, tmp_path / f"plain{k}", LoopConfig(seed=3, workers=0, ckpt_every=0, stop_at=k))
         ws.append(m.state_dict())
     expect = {n: t.clone() for n, t in ws[0].items()}
-    for w in ws[1:]:
-        expect = {n: d * expect[n] + (1 - d) * w[n] for n in expect}
+    for k, w in enumerate(ws[1:], start=1):
+        dk = min(d, (1 + k) / (10 + k)) if warmup else d
+        expect = {n: dk * expect[n] + (1 - dk) * w[n] for n in expect}
     avg = build_schedule("px", "smoke", ScheduleConfig(steps=3, batch=2, crop=(128, 64), pad_to=(128, 64),
-                                                       lr0=1e-3, ema=d))
+                                                       lr0=1e-3, ema=d, ema_warmup=warmup))
     m = _model()
     seen = []
     hooks = Hooks(validate=lambda model, si, step: seen.append({n: t.clone() for n, t in model.state_dict().items()})
@@ -95,9 +98,10 @@ def test_ema_stage_ends_at_the_moving_average_of_its_weights(tmp_path):
     assert all(torch.allclose(seen[-1][n], expect[n], atol=1e-6) for n in expect)  # validation saw the average
 
 
-def test_resume_with_ema_gives_identical_weights(tmp_path):
+@pytest.mark.parametrize("warmup", [False, True])
+def test_resume_with_ema_gives_identical_weights(tmp_path, warmup):
     stages = build_schedule("px-then-gt", "smoke", ScheduleConfig(steps=3, gt_steps=2, batch=2, crop=(128, 64),
-                                                                  pad_to=(128, 64), ema=0.8))
+                                                                  pad_to=(128, 64), ema=0.8, ema_warmup=warmup))
     cfg = LoopConfig(seed=3, workers=0, ckpt_every=0)
     m1 = _model()
     train(m1, stages, _ds, tmp_path / "a", cfg)
