@@ -5,7 +5,8 @@ paper  the paper's ablation (docs/training.md, docs/design.md): the real KITTI t
        FlyingThings3D run (--init). For a GPU.
 cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of 200 sequences at 320×128
        (GT only at 10→11, LiDAR-like sparsity; proxies on all 20 pairs: 1 : 20), the tiny variant, 300 steps
-       per cell on whole frames (batch 2) with a moving average of the weights (ema 0.99), 3 seeds, every cell
+       per cell on whole frames (batch 2) with a moving average of the weights (ema 0.99, ramped up from each stage's
+       start), 3 seeds, every cell
        initialised from the shipped student tiny-synth320-match (pre-trained on a
        *separate* synthetic tree with dense GT on every multiview pair: the stand-in for FlyingThings3D;
        `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
@@ -108,7 +109,7 @@ class ReproPreset:
 CPU = ReproPreset(
     name="cpu", variant="tiny", train_preset="ablation", seeds=3,
     train=TrainKnobs(steps=300, gt_fraction=0.2, batch=2, crop=(320, 128), pad_to=(320, 128), lr0=1e-4,
-                     color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99),
+                     color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99, ema_warmup=True),
     synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
     shipped_init="tiny-synth320-match",
     teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
@@ -127,15 +128,17 @@ PRESETS: dict[str, ReproPreset] = {
         scarcity_seeds=1,
         cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
     "cpu": CPU,
-    # the same experiment on random crops from the student pre-trained on such crops (docs/results/table2_cpu_crop256/)
+    # the same experiment on random crops from the student pre-trained on such crops (docs/results/table2_cpu_crop256/);
+    # it and cpu-frame keep the fixed-decay average their tables were run with
     "cpu-crop256": replace(
-        CPU, name="cpu-crop256", train=replace(CPU.train, batch=4, crop=(256, 64)), shipped_init="tiny-synth320",
+        CPU, name="cpu-crop256", train=replace(CPU.train, batch=4, crop=(256, 64), ema_warmup=False),
+        shipped_init="tiny-synth320",
         cost="96 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the 8 "
              "gt-scarcity cells (other jobs shared the cores for about a third of it), after 8 min of synthesis and "
              "labelling (200 synthetic sequences at 320x128, tiny)"),
     # the cpu experiment from the monocular student tiny-synth320-frame (docs/results/table2_cpu_frame/)
     "cpu-frame": replace(
-        CPU, name="cpu-frame", shipped_init="tiny-synth320-frame",
+        CPU, name="cpu-frame", train=replace(CPU.train, ema_warmup=False), shipped_init="tiny-synth320-frame",
         cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
              "run shared the cores for 20 min of it), then 26 min for the 8 more gt-scarcity cells, after 8 min of "
              "synthesis and labelling (200 synthetic sequences at 320x128, tiny)"),
