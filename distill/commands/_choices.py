@@ -42,6 +42,7 @@ class ReproducePreset(Choice):
     SMOKE = "smoke"
     CPU = "cpu"
     CPU_CROP256 = "cpu-crop256"
+    CPU_FIXED_EMA = "cpu-fixed-ema"
     CPU_FRAME = "cpu-frame"
     CPU_240 = "cpu-240"
     PAPER = "paper"

@@ -49,7 +49,8 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
         preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke (about a minute: a "
                                                "check that it runs), cpu (about 1 h with two processes: 200 "
-                                               "synthetic sequences, tiny student, whole frames), cpu-frame (the "
+                                               "synthetic sequences, tiny student, whole frames), cpu-fixed-ema (the "
+                                               "same with a fixed-decay weight average), cpu-frame (the "
                                                "same from a monocular student), cpu-crop256 (the "
                                                "same on 256x64 crops), cpu-240 (a short schedule), paper (real "
                                                "KITTI, full student, 50k steps per cell: days of GPU time)."),

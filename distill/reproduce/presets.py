@@ -10,6 +10,7 @@ cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of
        initialised from the shipped student tiny-synth320-match (pre-trained on a
        *separate* synthetic tree with dense GT on every multiview pair: the stand-in for FlyingThings3D;
        `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
+cpu-fixed-ema  the cpu experiment with a fixed-decay average: the table it gave is docs/results/table2_cpu_fixed_ema/.
 cpu-frame  the cpu experiment from tiny-synth320-frame, a student that reads D1 and the flow off L1 alone
        (students/views.py): the table of monocular students it gave is docs/results/table2_cpu_frame/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
@@ -136,6 +137,13 @@ PRESETS: dict[str, ReproPreset] = {
         cost="96 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the 8 "
              "gt-scarcity cells (other jobs shared the cores for about a third of it), after 8 min of synthesis and "
              "labelling (200 synthetic sequences at 320x128, tiny)"),
+    # the cpu experiment with the fixed-decay average (docs/results/table2_cpu_fixed_ema/): its Px→Gt cells end
+    # mostly at their proxy stage's weights (docs/training.md, "Ramping the decay up")
+    "cpu-fixed-ema": replace(
+        CPU, name="cpu-fixed-ema", train=replace(CPU.train, ema_warmup=False),
+        cost="about 45 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (87 "
+             "min of cell training, halved; 11 of them took 35 min), then 23 min for the 8 more gt-scarcity cells, "
+             "after 8 min of synthesis and labelling (200 synthetic sequences at 320x128, tiny)"),
     # the cpu experiment from the monocular student tiny-synth320-frame (docs/results/table2_cpu_frame/)
     "cpu-frame": replace(
         CPU, name="cpu-frame", train=replace(CPU.train, ema_warmup=False), shipped_init="tiny-synth320-frame",

@@ -62,11 +62,20 @@ def _splits(root: Path, heldout: tuple[int, ...] | None) -> tuple[tuple[int, ...
 
 
 def _has_masks(labels: Path) -> bool:
+    """Whether the masked row can train: the first multiview row masks as training masks it (and_extras)."""
+    from manifests.errors import DataError
     from manifests.store import LabelStore
+    from students.data import and_extras
 
     store = LabelStore(labels)
     ids = store.ids(split="multiview")
-    return bool(ids) and any(k.startswith(f"{MASK_PREFIX}_") for k in store.read(ids[0]).extras)
+    if not ids:
+        return False
+    try:
+        and_extras(store.read(ids[0]), MASK_PREFIX, str(labels))
+    except DataError:
+        return False
+    return True
 
 
 def conclusions(rows: list[dict], quality: list[dict] = ()) -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -125,3 +126,32 @@ def test_aggregate_mean_spread_and_markdown():
     assert np.isclose(st["mean"], 19.03) and np.isclose(st["std"], np.sqrt(0.5))
     md = markdown(rows, [], "h")
     assert "| Gt | 19.03 ± 0.71 | 18.53 |" in md
+
+
+@pytest.mark.parametrize(("extras", "expect"), [({"consistent_flow": True}, True),
+                                                 ({"consistent_optical": True}, False),  # names no component
+                                                 ({}, False), (None, False)])  # None: no multiview rows
+def test_masked_row_runs_only_when_training_can_mask(monkeypatch, extras, expect):
+    """The masked row is planned when the first multiview row masks as training masks it (students.data.and_extras):
+    an extra that merely starts with the prefix is not enough, since training would then fail."""
+    import manifests.store
+    from distill.reproduce.run import _has_masks
+    from manifests.labels import Labels
+
+    z = np.zeros((2, 3), np.float32)
+    row = None if extras is None else Labels(
+        d1=z, d2=z, flow=np.zeros((2, 3, 2), np.float32), valid={c: z > -1 for c in ("d1", "d2", "flow")},
+        extras={k: np.full((2, 3), v) for k, v in extras.items()})
+
+    class Store:
+        def __init__(self, path):
+            pass
+
+        def ids(self, split):
+            return [] if row is None else ["000000_10"]
+
+        def read(self, sid):
+            return row
+
+    monkeypatch.setattr(manifests.store, "LabelStore", Store)
+    assert _has_masks(Path("labels")) is expect
