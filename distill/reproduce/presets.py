@@ -114,9 +114,9 @@ CPU = ReproPreset(
     synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
     shipped_init="tiny-synth320-match",
     teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
-    cost="about 45 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (87 min of "
-         "cell training, halved; 11 of them took 35 min), then 23 min for the 8 more gt-scarcity cells, after 8 min "
-         "of synthesis and labelling (200 synthetic sequences at 320x128, tiny)")
+    cost="46 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the proxies' "
+         "scoring (80 min of cell training), then 22 min for the 8 more gt-scarcity cells, after 8 min of synthesis "
+         "and labelling (200 synthetic sequences at 320x128, tiny)")
 
 PRESETS: dict[str, ReproPreset] = {
     "smoke": ReproPreset(
