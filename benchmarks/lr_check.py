@@ -31,6 +31,8 @@ def main() -> None:
     ap.add_argument("--lr", type=float, required=True, help="lr0 of the cell")
     ap.add_argument("--val", type=int, default=20, help="training sequences held out for validation")
     ap.add_argument("--steps", type=int, default=0, help="steps of the cell (0: the preset's)")
+    ap.add_argument("--gt-fraction", type=float, default=None,
+                    help="Px→Gt: the GT stage's share of the steps (default: the preset's)")
     ap.add_argument("--ema", type=float, default=None, help="decay of the weights' average (default: the preset's)")
     ap.add_argument("--ema-warmup", choices=("on", "off"), default=None,
                     help="ramp the average's decay up from each stage's start (default: the preset's)")
@@ -52,17 +54,19 @@ def main() -> None:
     ctx = dataclasses.replace(prep.ctx, train_sequences=train[:-args.val], heldout=train[-args.val:],
                               knobs=dataclasses.replace(preset.train, lr0=args.lr,
                                                         steps=args.steps or preset.train.steps,
+                                                        gt_fraction=args.gt_fraction or preset.train.gt_fraction,
                                                         ema=preset.train.ema if args.ema is None else args.ema,
                                                         ema_warmup=(preset.train.ema_warmup if args.ema_warmup is None
                                                                     else args.ema_warmup == "on"),
                                                         stage2_lr=args.stage2_lr or preset.train.stage2_lr))
     row = next(r for r in ROWS if r.key == args.row)
-    name = (f"lr{args.lr:g}_steps{ctx.knobs.steps}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
+    gt = "" if ctx.knobs.gt_fraction == preset.train.gt_fraction else f"_gt{ctx.knobs.gt_fraction:g}"
+    name = (f"lr{args.lr:g}_steps{ctx.knobs.steps}{gt}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
             f"_stage2{ctx.knobs.stage2_lr}")
     cell = args.out / "lr_check" / row.key / name
     rec = run_cell(ctx, row, 0, print, cell=cell)
-    print(json.dumps({"row": row.key, "lr0": args.lr, "steps": ctx.knobs.steps, "ema": ctx.knobs.ema,
-                      "ema_warmup": ctx.knobs.ema_warmup, "stage2_lr": ctx.knobs.stage2_lr,
+    print(json.dumps({"row": row.key, "lr0": args.lr, "steps": ctx.knobs.steps, "gt_fraction": ctx.knobs.gt_fraction,
+                      "ema": ctx.knobs.ema, "ema_warmup": ctx.knobs.ema_warmup, "stage2_lr": ctx.knobs.stage2_lr,
                       "validation": list(ctx.heldout), "scores": rec["scores"],
                       "convergence": rec["convergence"]}, indent=1))
 

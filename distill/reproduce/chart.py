@@ -27,7 +27,11 @@ def put_title(img: np.ndarray, text: str, at: tuple[int, int], scale: float) -> 
 
     font, room = cv2.FONT_HERSHEY_SIMPLEX, img.shape[1] - at[0] - 10
     width = max(1, cv2.getTextSize(text, font, scale, 1)[0][0])
-    cv2.putText(img, text, at, font, scale * min(1.0, room / width), (0, 0, 0), 1, cv2.LINE_AA)
+    fit = scale * min(1.0, room / width)
+    # the width is not proportional to the scale (the glyphs snap to whole pixels): measure again until it fits
+    while fit > 0.05 and cv2.getTextSize(text, font, fit, 1)[0][0] > room:
+        fit *= 0.97
+    cv2.putText(img, text, at, font, fit, (0, 0, 0), 1, cv2.LINE_AA)
 
 
 def render(rows: list[dict], title: str, size: tuple[int, int] = (1100, 520)) -> np.ndarray:

@@ -20,7 +20,10 @@ def _title_ink(img: np.ndarray) -> tuple[int, int]:
 
 def test_long_titles_fit_and_short_ones_keep_their_size():
     long = "Table 2 reproduction, preset cpu: tiny student, 3 seed(s), 40 held-out pairs, teacher " * 2
-    for img in (render(ROWS, long), render_curves(SERIES, long)):
+    # a title whose width at the first shrunk scale is still too wide (the width is not proportional to the scale)
+    curves = ("Table 2 reproduction, preset cpu: tiny student, 3 seed(s), 40 held-out pairs, teacher "
+              "distill.reproduce.teacher:RawOpenCVTeacher: held-out learning curves")
+    for img in (render(ROWS, long), render_curves(SERIES, long), render_curves(SERIES, curves)):
         left, right = _title_ink(img)
         assert right < img.shape[1] - 5  # nothing cut
         assert right - left > 0.8 * img.shape[1]  # and it still spans the figure
