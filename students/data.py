@@ -80,10 +80,15 @@ class StoreSource:
         return {k: read_image(image_path(row, k, self.root)) for k in IMAGE_KEYS}, labels
 
 
+def masked_components(labels: Labels, prefix: str) -> list[str]:
+    """The components c of ``labels`` that carry a boolean extra ``<prefix>_<c>`` (what and_extras masks)."""
+    return [c for c in labels.valid if f"{prefix}_{c}" in labels.extras]
+
+
 def and_extras(labels: Labels, prefix: str, where: str) -> Labels:
     """Labels whose valid[c] is ANDed with the boolean extra ``<prefix>_<c>``; DataError if none exists."""
     valid = dict(labels.valid)
-    hit = [c for c in valid if f"{prefix}_{c}" in labels.extras]
+    hit = masked_components(labels, prefix)
     if not hit:
         raise DataError(Path(where), f"labels have no '{prefix}_<component>' extras to mask with")
     for c in hit:

@@ -62,20 +62,13 @@ def _splits(root: Path, heldout: tuple[int, ...] | None) -> tuple[tuple[int, ...
 
 
 def _has_masks(labels: Path) -> bool:
-    """Whether the masked row can train: the first multiview row masks as training masks it (and_extras)."""
-    from manifests.errors import DataError
+    """Whether the masked row can train: the first multiview row has extras training masks with (and_extras)."""
     from manifests.store import LabelStore
-    from students.data import and_extras
+    from students.data import masked_components
 
     store = LabelStore(labels)
     ids = store.ids(split="multiview")
-    if not ids:
-        return False
-    try:
-        and_extras(store.read(ids[0]), MASK_PREFIX, str(labels))
-    except DataError:
-        return False
-    return True
+    return bool(ids) and bool(masked_components(store.read(ids[0]), MASK_PREFIX))
 
 
 def conclusions(rows: list[dict], quality: list[dict] = ()) -> dict:

@@ -21,9 +21,9 @@ from distill.kitti.sequences import format_sequences as _ranges  # "0-159,170"
 from distill.training.loop import LoopConfig
 from distill.training.lr import change_points
 from distill.training.stages import ScheduleConfig, Stage, build_schedule
-from manifests.errors import ConfigError, DataError
+from manifests.errors import ConfigError
 from manifests.store import LabelStore
-from students.data import StoreItem, and_extras
+from students.data import StoreItem, masked_components
 
 ABLATION_VAL = tuple(range(160, 200))
 VAL_POINTS = 10  # validations per run by default (the learning curve's resolution; [loop] val_every overrides)
@@ -115,19 +115,17 @@ def _check_stored_images(stores: dict, items: tuple[tuple[StoreItem, ...], ...],
 def _check_valid_with(stages: tuple[Stage, ...], stores: dict, items: tuple[tuple[StoreItem, ...], ...],
                       req: TrainRequest) -> None:
     """[train] proxy_valid_with = PREFIX: the proxy labels must carry boolean extras PREFIX_<component> (the
-    opencv-raw teacher's consistent_d1/_d2/_flow); the first proxy row is masked as training masks it
-    (students.data.and_extras), before any step."""
+    opencv-raw teacher's consistent_d1/_d2/_flow), by the rule training masks with (students.data.and_extras),
+    checked on the first proxy row before any step."""
     for stage, chosen in zip(stages, items, strict=True):
         prefix = stage.selection.valid_with
         first = next((i for i in chosen if i.store == "proxy"), None)
         if not prefix or first is None:
             continue
-        try:
-            and_extras(stores["proxy"].read(first.sample_id), prefix, first.sample_id)
-        except DataError:
+        if not masked_components(stores["proxy"].read(first.sample_id), prefix):
             raise ConfigError(f"--labels {req.labels}: the labels carry no '{prefix}_<component>' extras, which "
                               f"[train] proxy_valid_with = {prefix!r} needs (teacher opencv-raw writes "
-                              "consistent_*); drop proxy_valid_with or label with that teacher") from None
+                              "consistent_*); drop proxy_valid_with or label with that teacher")
 
 
 def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainRequest) -> tuple[StoreItem, ...]:

@@ -132,7 +132,7 @@ def test_aggregate_mean_spread_and_markdown():
                                                  ({"consistent_optical": True}, False),  # names no component
                                                  ({}, False), (None, False)])  # None: no multiview rows
 def test_masked_row_runs_only_when_training_can_mask(monkeypatch, extras, expect):
-    """The masked row is planned when the first multiview row masks as training masks it (students.data.and_extras):
+    """The masked row is planned when the first multiview row has extras that training masks with (and_extras):
     an extra that merely starts with the prefix is not enough, since training would then fail."""
     import manifests.store
     from distill.reproduce.run import _has_masks
