@@ -44,6 +44,7 @@ class ReproducePreset(Choice):
     CPU_CROP256 = "cpu-crop256"
     CPU_FIXED_EMA = "cpu-fixed-ema"
     CPU_FRAME = "cpu-frame"
+    CPU_TRANSLATIONS = "cpu-translations"
     CPU_240 = "cpu-240"
     PAPER = "paper"
 

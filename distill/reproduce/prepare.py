@@ -98,22 +98,28 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
         raise ConfigError(f"{tree}: no multiview pair with dense GT to pre-train on")
     src = KittiGTSource([(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
                          for s in samples])
-    stage = Stage("pretrain", Selection("gt", "multiview"), cfg.steps, cfg.batch, ft3d_lr(cfg.lr0, cfg.steps),
-                  loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p,
-                                               zoom_p=cfg.zoom_p), ema=cfg.ema)
-    stages, sources = (stage,), (src,)
+    if cfg.steps + cfg.match_steps < 1:
+        raise ConfigError("a pre-training needs steps or match_steps")
+    stages, sources = [], []
     if cfg.match_steps:  # first: pure translations of the training sequences' left images (students.translations)
         from students.translations import TranslationSource
 
         frames = sorted({p for s in samples for p in (s.l1, s.l2)})
-        match = Stage("match", Selection("gt", "multiview"), cfg.match_steps, cfg.match_batch, halvings(cfg.lr0, ()),
-                      loss="ft3d", augment=Augment(pad_to=cfg.match_crop, crop=cfg.match_crop, color_p=0.0,
-                                                   zoom_p=0.0))
-        stages, sources = (match, stage), (TranslationSource(frames), src)
+        stages.append(Stage("match", Selection("gt", "multiview"), cfg.match_steps, cfg.match_batch,
+                            halvings(cfg.lr0, ()), loss="ft3d",
+                            augment=Augment(pad_to=cfg.match_crop, crop=cfg.match_crop, color_p=0.0, zoom_p=0.0)))
+        sources.append(TranslationSource(frames))
+    if cfg.steps:
+        stages.append(Stage("pretrain", Selection("gt", "multiview"), cfg.steps, cfg.batch, ft3d_lr(cfg.lr0, cfg.steps),
+                            loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p,
+                                                         zoom_p=cfg.zoom_p), ema=cfg.ema))
+        sources.append(src)
+    stage = stages[-1]  # the validated one: the tree stage, or the translations alone (steps 0)
     torch.manual_seed(0)
     model = build_student(variant, **cfg.model)
     log(f"pre-training {variant} on {len(samples)} dense-GT pairs of {tree}: "
-        + (f"{cfg.match_steps} steps on translations, then " if cfg.match_steps else "") + f"{cfg.steps} steps")
+        + " then ".join(f"{st.steps} steps on " + ("translations" if st.name == "match" else "the tree")
+                        for st in stages))
     t0 = time.perf_counter()
 
     def on_step(si, step, logs):
@@ -122,7 +128,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     cache: dict = {}
 
     def validate(model_, si, step):
-        if stages[si] is not stage:  # the curve (and its convergence) is the tree stage's
+        if stages[si] is not stage:  # the curve (and its convergence) is the last stage's
             return {}
         rates = evaluate_model(model_, vals, device, cache)
         append_curve(out / CURVE, {"stage": si, "stage_name": stage.name, "step": step, "global_step": step,
@@ -131,15 +137,15 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
                                                                if k.endswith("-all")))
         return rates
 
-    train(model, stages, lambda si, st: TrainDataset(sources[si], st.augment, 0, si), out,
-          LoopConfig(seed=0, workers=workers, ckpt_every=100, log_every=max(1, cfg.steps // 10),
+    train(model, tuple(stages), lambda si, st: TrainDataset(sources[si], st.augment, 0, si), out,
+          LoopConfig(seed=0, workers=workers, ckpt_every=100, log_every=max(1, stage.steps // 10),
                      val_every=val_every if vals else 0),
           Hooks(on_step=on_step, validate=validate if vals else None), resume=(out / STATE).exists(), device=device)
     dt = time.perf_counter() - t0
     info = {**info, "samples": len(samples), "seconds": dt, "trained_now": True, "heldout": list(heldout)}
     if vals:
         info["validation"] = {"pairs": len(vals), "last": read_curve(out / CURVE)[-1],
-                              "convergence": convergence(read_curve(out / CURVE), cfg.steps),
+                              "convergence": convergence(read_curve(out / CURVE), stage.steps),
                               "views": held_out_views(model, vals, cache)}
     from manifests.atomic import write_text_atomic
 

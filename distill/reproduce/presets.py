@@ -13,6 +13,9 @@ cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of
 cpu-fixed-ema  the cpu experiment with a fixed-decay average: the table it gave is docs/results/table2_cpu_fixed_ema/.
 cpu-frame  the cpu experiment from tiny-synth320-frame, a student that reads D1 and the flow off L1 alone
        (students/views.py): the table of monocular students it gave is docs/results/table2_cpu_frame/.
+cpu-translations  the cpu experiment from tiny-translations, a student taught only to match on translations of
+       images (the FlyingChairs stand-in): it starts far behind its teacher, as the paper's FlyingThings3D student
+       does on KITTI; the table it gave is docs/results/table2_cpu_translations/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
        the table it gave is docs/results/table2_cpu_crop256/.
 cpu-240  a short schedule of the same experiment (240 steps per cell at 320×96, 2 seeds, a 500-step
@@ -150,6 +153,11 @@ PRESETS: dict[str, ReproPreset] = {
         cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
              "run shared the cores for 20 min of it), then 26 min for the 8 more gt-scarcity cells, after 8 min of "
              "synthesis and labelling (200 synthetic sequences at 320x128, tiny)"),
+    # the cpu experiment from a student that starts far behind its teacher (docs/results/table2_cpu_translations/)
+    "cpu-translations": replace(
+        CPU, name="cpu-translations", shipped_init="tiny-translations",
+        cost="measured by its run: 15 cells of 300 steps and 12 more gt-scarcity cells (200 synthetic sequences at "
+             "320x128, tiny)"),
     # the short schedule of docs/results/table2_cpu_240/: 240 steps from a 500-step pre-training done in the run
     "cpu-240": ReproPreset(
         name="cpu-240", variant="tiny", train_preset="ablation", seeds=2,
@@ -209,4 +217,10 @@ STUDENTS: dict[str, StudentRecipe] = {
         name="tiny-synth320-match", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
         pretrain=Pretrain(PRETRAIN_TREE, steps=1500, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
                           ema=0.99, match_steps=400), threads=2),
+    # the FlyingChairs stand-in: only the translations stage of tiny-synth320-match (steps 0), so it matches but has
+    # never seen a street scene; on the cpu tree it starts far behind the OpenCV teacher (cpu-translations)
+    "tiny-translations": StudentRecipe(
+        name="tiny-translations", variant="tiny", heldout=(44, 45, 46, 47), val_every=100,
+        pretrain=Pretrain(PRETRAIN_TREE, steps=0, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
+                          match_steps=400), threads=2),
 }

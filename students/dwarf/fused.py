@@ -189,12 +189,10 @@ def fused_estimator(est: nn.Module, x0: torch.Tensor, names: tuple[str, ...], ex
                 lo = offsets[id(rs[0][0])]
                 acc[:, lo : lo + y.shape[1]].add_(y)
             continue
-        o = 0
-        for c, _, _ in rs:
-            k = c.conv.out_channels
-            piece = y[:, o : o + k]
+        # one split, not a slice per consumer: each slice's backward writes a zero-filled gradient of all of y
+        # (15 of 2×260×32×80 per tiny step at 320×128) and sums them; split's backward is one concatenation
+        for (c, _, _), piece in zip(rs, torch.split(y, [c.conv.out_channels for c, _, _ in rs], 1), strict=True):
             c.acc = piece if c.acc is None else c.acc + piece
-            o += k
     if block:
         for k in consumers:
             if ":" in k:

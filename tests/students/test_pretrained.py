@@ -47,7 +47,8 @@ def test_shipped_file_matches_its_record(name):
     # the network it holds is the one its recipe builds (a variant redefined since is pinned by Pretrain.model)
     assert DwarfConfig.from_dict(blob["config"]) == variant_config(STUDENTS[name].variant, **cfg.model)
     curve = record["curve"]
-    assert curve[-1]["global_step"] == record["pretrain"]["steps"]  # the curve ends at the weights' step
+    # the curve ends at the weights' step (of the translations, for a student trained on them alone)
+    assert curve[-1]["global_step"] == (record["pretrain"]["steps"] or record["pretrain"]["match_steps"])
     assert json.loads((HERE / f"{name}.json").read_text()) == record
 
 
