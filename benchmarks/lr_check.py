@@ -63,7 +63,8 @@ def main() -> None:
                               init=args.init or prep.ctx.init)
     row = next(r for r in ROWS if r.key == args.row)
     gt = "" if ctx.knobs.gt_fraction == preset.train.gt_fraction else f"_gt{ctx.knobs.gt_fraction:g}"
-    name = (f"lr{args.lr:g}_steps{ctx.knobs.steps}{gt}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
+    name = ((f"{args.preset}_" if args.preset != "cpu" else "")  # the folder of another preset's check is its own
+            + f"lr{args.lr:g}_steps{ctx.knobs.steps}{gt}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
             f"_stage2{ctx.knobs.stage2_lr}" + (f"_init-{args.init.stem}" if args.init else ""))
     cell = args.out / "lr_check" / row.key / name
     rec = run_cell(ctx, row, 0, print, cell=cell)

@@ -99,7 +99,8 @@ def register(app: typer.Typer) -> None:
     def pretrain_cmd(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable): tree/, pretrain/ and the weights."),
         student: str = typer.Option("tiny-synth320-match", "--student", help="Which shipped student to rebuild "
-                                    "(students/pretrained/): tiny-synth320-match, tiny-synth320-frame, tiny-synth320."),
+                                    "(students/pretrained/): tiny-synth320-match, tiny-synth320-frame, tiny-synth320, "
+                                    "tiny-translations."),
         device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the student trains. {DEVICE_HELP}"),
     ) -> None:
         """Rebuild a pre-trained student the repository ships, with the exact recipe behind it.

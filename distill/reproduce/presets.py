@@ -70,7 +70,7 @@ class Pretrain:
     """The FlyingThings3D stand-in: a separate synthetic tree with dense GT, trained with the FT3D loss form."""
 
     synth: SynthConfig
-    steps: int
+    steps: int  # on the tree's dense GT (0: the translations of match_steps alone, then the validated stage)
     lr0: float = 1e-4
     batch: int = 4
     crop: tuple[int, int] = (768, 384)
@@ -156,8 +156,9 @@ PRESETS: dict[str, ReproPreset] = {
     # the cpu experiment from a student that starts far behind its teacher (docs/results/table2_cpu_translations/)
     "cpu-translations": replace(
         CPU, name="cpu-translations", shipped_init="tiny-translations",
-        cost="measured by its run: 15 cells of 300 steps and 12 more gt-scarcity cells (200 synthetic sequences at "
-             "320x128, tiny)"),
+        cost="32 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (59 min of cell "
+             "training), then 24 min for the 12 more gt-scarcity cells of --gt-sequences 8,16,32,160, with the cpu "
+             "run's tree and labels (8 min of synthesis and labelling otherwise)"),
     # the short schedule of docs/results/table2_cpu_240/: 240 steps from a 500-step pre-training done in the run
     "cpu-240": ReproPreset(
         name="cpu-240", variant="tiny", train_preset="ablation", seeds=2,
