@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks._machine import machine  # noqa: E402
+from distill.machine import machine  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 # the worker: argv = checkout, variant, w, h, batch, threads; reads a step count per line, answers seconds per step

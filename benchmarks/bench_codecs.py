@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks._machine import machine  # noqa: E402
+from distill.machine import machine  # noqa: E402
 from manifests.codec import Filters  # noqa: E402
 from manifests.kitti_png import read_image  # noqa: E402
 from manifests.shard import ShardEntry, open_shard, read_labels, write_shard  # noqa: E402

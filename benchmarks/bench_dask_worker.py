@@ -6,7 +6,7 @@ Each round times the same job (OpenCVTeacher.predict on the real KITTI pair 0000
 threads; median of ``--reps`` calls after one warm-up) three ways, back to back: a fresh spawned process, a worker
 of a LocalCluster with dask's default configuration (its nanny's MALLOC_TRIM_THRESHOLD_=65536, the 10 ms
 profiler, 20 ms ticks), and a worker set up as ``distill generate`` sets it up (distill.generate.engine
-.worker_environ). Prints one JSON object with benchmarks._machine.machine().
+.worker_environ). Prints one JSON object with distill.machine.machine().
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks._machine import machine  # noqa: E402
+from distill.machine import machine  # noqa: E402
 
 KITTI_A = Path(__file__).resolve().parents[1] / "tests" / "data" / "kitti_samples" / "A" / "training"
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks._machine import machine  # noqa: E402
 from distill.generate import GenerateConfig, generate  # noqa: E402
+from distill.machine import machine  # noqa: E402
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image, write_disp_png, write_flow_png  # noqa: E402
 from manifests.manifest import inside  # noqa: E402
 from manifests.shard import IMAGE_KEYS  # noqa: E402

@@ -19,8 +19,8 @@ import zlib
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks._machine import machine  # noqa: E402
 from distill.kitti import discover  # noqa: E402
+from distill.machine import machine  # noqa: E402
 
 SIZES = [(1242, 375), (1224, 370), (1238, 374), (1226, 370), (1241, 376)]  # the five KITTI sizes
 GT = {"disp_occ_0": (16, 0), "disp_noc_0": (16, 0), "disp_occ_1": (16, 0), "disp_noc_1": (16, 0),

@@ -25,7 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._machine import machine  # noqa: E402
+from distill.machine import machine  # noqa: E402
 from distill.synth import Sequence, SynthConfig  # noqa: E402
 from distill.synth.writer import write_sequence  # noqa: E402
 

@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._machine import machine  # noqa: E402
+from distill.machine import machine  # noqa: E402
 from teachers.registry import get_teacher, list_teachers  # noqa: E402
 
 H, W = 375, 1242

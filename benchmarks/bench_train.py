@@ -5,7 +5,7 @@
 
 Inputs are random images and targets at the crop size (the loader is measured by bench_loader.py); the step is
 exactly distill.training.loop's: students.losses.total_loss on the model's pyramid, Adam (0.9, 0.999, 1e-8).
-Prints one JSON object with benchmarks._machine.machine().
+Prints one JSON object with distill.machine.machine().
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks._machine import machine  # noqa: E402
+from distill.machine import machine  # noqa: E402
 from students.dwarf import build_student  # noqa: E402
 from students.losses import LossConfig, masks4, targets, total_loss  # noqa: E402
 

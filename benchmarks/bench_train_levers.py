@@ -17,7 +17,7 @@ its median over rounds of the per-round mean, in seconds per *sample* (batch 8 i
 
 Unless ``--no-processes``, it then measures throughput of two training processes at one thread each against one
 process at all threads (the way `distill reproduce` on one --out uses two cores). Prints one JSON object with
-the machine (benchmarks._machine: CPU model, AVX-512/AMX flags).
+the machine (distill.machine: CPU model, AVX-512/AMX flags).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks._machine import machine  # noqa: E402
 from benchmarks.bench_train import training_step  # noqa: E402
+from distill.machine import machine  # noqa: E402
 
 ARMS = ("baseline", "threads1", "reference", "batch8", "compile", "bf16")
 

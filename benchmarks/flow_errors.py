@@ -95,8 +95,8 @@ def main() -> None:
 
     import torch
 
-    from benchmarks._machine import machine
     from distill.kitti.sequences import parse_sequences
+    from distill.machine import machine
     from manifests.kitti_png import read_flow_png, read_image
     from students import load_checkpoint, predict_pair
     from students.pretrained import load_pretrained, pretrained_path

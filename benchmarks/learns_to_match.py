@@ -140,7 +140,7 @@ def main() -> None:
     args = ap.parse_args()
     import torch
 
-    from benchmarks._machine import machine
+    from distill.machine import machine
 
     if args.texture == "tree" and args.tree is None:
         ap.error("--texture tree needs --tree DIR")

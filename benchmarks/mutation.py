@@ -34,7 +34,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from benchmarks._machine import machine  # noqa: E402
+from distill.machine import machine  # noqa: E402
 
 # module → the default-suite test files that cover it
 MODULES = {

@@ -154,7 +154,7 @@ def main() -> None:
 
     import torch
 
-    from benchmarks._machine import machine
+    from distill.machine import machine
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=None, help="work folder (default: a temporary one)")

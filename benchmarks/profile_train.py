@@ -10,7 +10,7 @@ seconds per step (outside the profiler), the ops with the most self time, the sh
 (forward and backward), their forward FLOPs (the profiler's count) and rate, and the backward rate taking its
 FLOPs as twice the forward's (the input and weight gradients). ``matmul_gflops`` is a square fp32 matmul on the
 same threads: the rate a conv can at best reach. ``conv_bound_speedup`` = step / conv time: what removing every
-other op would give. Prints one JSON object with the machine (benchmarks._machine).
+other op would give. Prints one JSON object with the machine (distill.machine).
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ import torch
 from torch.profiler import ProfilerActivity, profile
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks._machine import machine  # noqa: E402
 from benchmarks.bench_train import training_step  # noqa: E402
+from distill.machine import machine  # noqa: E402
 
 CONV_FWD = ("aten::mkldnn_convolution", "aten::slow_conv2d_forward", "aten::slow_conv_transpose2d")
 CONV_BWD = ("aten::convolution_backward",)

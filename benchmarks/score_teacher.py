@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._machine import machine  # noqa: E402
+from distill.machine import machine  # noqa: E402
 from manifests.kitti_png import read_disp_png, read_flow_png, read_image, read_obj_map  # noqa: E402
 from students.metrics import Counts, evaluate_sample  # noqa: E402
 from teachers.opencv import OpenCVConfig  # noqa: E402

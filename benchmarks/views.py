@@ -28,9 +28,9 @@ def main() -> None:
     args = ap.parse_args()
     import torch
 
-    from benchmarks._machine import machine
     from distill.kitti import list_samples
     from distill.kitti.sequences import parse_sequences
+    from distill.machine import machine
     from manifests.kitti_png import read_image
     from students.checkpoint import load_checkpoint
     from students.views import view_reliance

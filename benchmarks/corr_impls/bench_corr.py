@@ -8,7 +8,7 @@ Peak memory: growth of the peak RSS of a fresh process over one forward+backward
 Timing runs with glibc keeping freed memory (manifests.memory, as in ``distill train``) and the order of the
 implementations rotating rep by rep.
 ``compiled`` is timed after its first call (the compile, whose seconds are reported apart).
-Prints one JSON object (with benchmarks._machine.machine()).
+Prints one JSON object (with distill.machine.machine()).
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from benchmarks._machine import machine  # noqa: E402
 from benchmarks.corr_impls import IMPLS  # noqa: E402
+from distill.machine import machine  # noqa: E402
 from manifests.memory import keep_freed_memory  # noqa: E402
 from students.dwarf.corr import default_impl  # noqa: E402
 

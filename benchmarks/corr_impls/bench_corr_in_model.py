@@ -5,7 +5,7 @@ implementation, interleaved (same weights).
                                                       [--impls band,shift] [--nchw] [--all-layers]
 
 Why: bench_corr.py times the layers on NCHW tensors, the model runs on channels_last features, and which 1D
-implementation is faster differs between the two. Prints one JSON object with benchmarks._machine.machine().
+implementation is faster differs between the two. Prints one JSON object with distill.machine.machine().
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import students.dwarf.corr as corr_mod  # noqa: E402
-from benchmarks._machine import machine  # noqa: E402
 from benchmarks.corr_impls import IMPLS  # noqa: E402
+from distill.machine import machine  # noqa: E402
 from students.dwarf import build_student  # noqa: E402
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import sys
 import time
 from dataclasses import dataclass
@@ -39,11 +38,10 @@ class Table2Request:
 
 
 def _machine() -> dict:
-    import torch
+    """distill.machine's record (CPU model and features included) and the load when the results were written."""
+    from distill.machine import machine
 
-    return {"platform": platform.platform(), "python": platform.python_version(), "torch": torch.__version__,
-            "cpus": os.cpu_count(), "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-            "loadavg_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
+    return {**machine(), "loadavg_at_end": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
 
 
 def _splits(root: Path, heldout: tuple[int, ...] | None) -> tuple[tuple[int, ...], tuple[int, ...], str]:

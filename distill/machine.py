@@ -1,4 +1,4 @@
-"""What machine a benchmark ran on: every benchmark's JSON carries this."""
+"""What machine a result came from: every benchmark's JSON and every reproduce results.json carry this."""
 
 from __future__ import annotations
 
