@@ -15,7 +15,7 @@ import torch
 
 from students.pretrained import names
 
-NAME = "tiny-synth320"  # the cpu preset's initialisation
+NAME = "tiny-synth320"  # the shipped student the tampering test copies
 
 
 def test_every_shipped_student_has_its_recipe():
