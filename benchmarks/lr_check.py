@@ -38,6 +38,8 @@ def main() -> None:
                     help="ramp the average's decay up from each stage's start (default: the preset's)")
     ap.add_argument("--stage2-lr", default=None, help="Px→Gt's GT-stage lr: continue, restart or a factor "
                     "(default: the preset's)")
+    ap.add_argument("--stage-val", choices=("on", "off"), default=None,
+                    help="the cell's validations in each stage instead of over the cell (default: the preset's)")
     ap.add_argument("--init", type=Path, default=None, help="the cells' initial student (default: the preset's)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
@@ -59,13 +61,16 @@ def main() -> None:
                                                         ema=preset.train.ema if args.ema is None else args.ema,
                                                         ema_warmup=(preset.train.ema_warmup if args.ema_warmup is None
                                                                     else args.ema_warmup == "on"),
-                                                        stage2_lr=args.stage2_lr or preset.train.stage2_lr),
+                                                        stage2_lr=args.stage2_lr or preset.train.stage2_lr,
+                                                        val_per_stage=(args.stage_val == "on" if args.stage_val
+                                                                       else preset.train.val_per_stage)),
                               init=args.init or prep.ctx.init)
     row = next(r for r in ROWS if r.key == args.row)
     gt = "" if ctx.knobs.gt_fraction == preset.train.gt_fraction else f"_gt{ctx.knobs.gt_fraction:g}"
     name = ((f"{args.preset}_" if args.preset != "cpu" else "")  # the folder of another preset's check is its own
             + f"lr{args.lr:g}_steps{ctx.knobs.steps}{gt}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
-            f"_stage2{ctx.knobs.stage2_lr}" + (f"_init-{args.init.stem}" if args.init else ""))
+            f"_stage2{ctx.knobs.stage2_lr}" + ("_stageval" if ctx.knobs.val_per_stage else "")
+            + (f"_init-{args.init.stem}" if args.init else ""))
     cell = args.out / "lr_check" / row.key / name
     rec = run_cell(ctx, row, 0, print, cell=cell)
     print(json.dumps({"row": row.key, "init": str(ctx.init), "lr0": args.lr, "steps": ctx.knobs.steps,

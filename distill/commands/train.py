@@ -30,8 +30,9 @@ def register(app: typer.Typer) -> None:
                                            "smoke (a few steps, a check that it runs)."),
         config: Path = typer.Option(None, "--config", help="TOML file (a run's RUN/config.toml, or a part of one): "
                                     "[run] any of the options above and below by name; [train] steps, gt_steps, "
-                                    "batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema "
-                                    "over the preset; [loop] seed, workers, ckpt_every, val_every, log_every, stop_at. "
+                                    "batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema, "
+                                    "ema_warmup over the preset; [loop] seed, workers, ckpt_every, val_every, "
+                                    "stage_val_points, log_every, stop_at. "
                                     "Options given on the command line win."),
         init: Path = typer.Option(None, "--init", help="Start from these weights (students.checkpoint)."),
         resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly where it stopped."),

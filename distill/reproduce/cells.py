@@ -64,6 +64,9 @@ def cell_key(ctx: CellContext, row: Row, seed: int, gt_sequences: tuple[int, ...
            "train_sequences": list(ctx.train_sequences), "heldout": list(ctx.heldout)}
     if gt_sequences is not None:
         key["gt_sequences"] = list(gt_sequences)
+    # only when set and only for two stages, whose curve it changes: the other cells keep their keys
+    if ctx.knobs.val_per_stage and "gt_steps" in key["train"]:
+        key["stage_val_points"] = ctx.knobs.val_points
     return key
 
 
@@ -124,6 +127,8 @@ def _run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[in
     cell.mkdir(parents=True, exist_ok=True)
     loop = {"log_every": max(1, ctx.knobs.steps // 10), "ckpt_every": max(10, ctx.knobs.steps // 4),
             "val_every": max(1, ctx.knobs.steps // ctx.knobs.val_points)}
+    if ctx.knobs.val_per_stage:
+        loop["stage_val_points"] = ctx.knobs.val_points
     run_dir = cell / "run"
     req = TrainRequest(schedule=row.schedule, out=run_dir, root=ctx.root, labels=ctx.labels, gt_labels=ctx.gt_labels,
                        variant=ctx.variant, preset=ctx.train_preset, train=ScheduleConfig(**key["train"]),

@@ -43,6 +43,7 @@ class TrainKnobs:
     lr0: float = 3e-5
     stage2_lr: str = "continue"
     val_points: int = 10  # held-out validations per cell (the learning curve; students.curves judges convergence)
+    val_per_stage: bool = False  # val_points validations in each stage instead (LoopConfig.stage_val_points)
     color_p: float | None = None  # None: the schedule's (the paper's KITTI augmentation)
     zoom_p: float | None = None
     ema: float | None = None  # decay of the weights' moving average (None: none, as the official code)
@@ -113,7 +114,7 @@ class ReproPreset:
 CPU = ReproPreset(
     name="cpu", variant="tiny", train_preset="ablation", seeds=3,
     train=TrainKnobs(steps=300, gt_fraction=0.2, batch=2, crop=(320, 128), pad_to=(320, 128), lr0=1e-4,
-                     color_p=0.0, zoom_p=0.0, val_points=20, ema=0.99, ema_warmup=True),
+                     color_p=0.0, zoom_p=0.0, val_points=20, val_per_stage=True, ema=0.99, ema_warmup=True),
     synth=SynthConfig(sequences=200, width=320, height=128, seed=2020),
     shipped_init="tiny-synth320-match",
     teacher_kwargs={"num_disparities": "64"}, gen_workers=2, loader_workers=1,
@@ -133,9 +134,11 @@ PRESETS: dict[str, ReproPreset] = {
         cost="about a minute on 2 cores (4 sequences of 192x64, 4-step cells)"),
     "cpu": CPU,
     # the same experiment on random crops from the student pre-trained on such crops (docs/results/table2_cpu_crop256/);
-    # it and cpu-frame keep the fixed-decay average their tables were run with
+    # it and cpu-frame keep the fixed-decay average their tables were run with; they, cpu-fixed-ema and
+    # cpu-translations keep the validations over the cell (not per stage) of their committed tables
     "cpu-crop256": replace(
-        CPU, name="cpu-crop256", train=replace(CPU.train, batch=4, crop=(256, 64), ema_warmup=False),
+        CPU, name="cpu-crop256", train=replace(CPU.train, batch=4, crop=(256, 64), ema_warmup=False,
+                                               val_per_stage=False),
         shipped_init="tiny-synth320",
         cost="96 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps and the 8 "
              "gt-scarcity cells (other jobs shared the cores for about a third of it), after 8 min of synthesis and "
@@ -143,19 +146,20 @@ PRESETS: dict[str, ReproPreset] = {
     # the cpu experiment with the fixed-decay average (docs/results/table2_cpu_fixed_ema/): its Px→Gt cells end
     # mostly at their proxy stage's weights (docs/training.md, "Ramping the decay up")
     "cpu-fixed-ema": replace(
-        CPU, name="cpu-fixed-ema", train=replace(CPU.train, ema_warmup=False),
+        CPU, name="cpu-fixed-ema", train=replace(CPU.train, ema_warmup=False, val_per_stage=False),
         cost="about 45 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (87 "
              "min of cell training, halved; 11 of them took 35 min), then 23 min for the 8 more gt-scarcity cells, "
              "after 8 min of synthesis and labelling (200 synthetic sequences at 320x128, tiny)"),
     # the cpu experiment from the monocular student tiny-synth320-frame (docs/results/table2_cpu_frame/)
     "cpu-frame": replace(
-        CPU, name="cpu-frame", train=replace(CPU.train, ema_warmup=False), shipped_init="tiny-synth320-frame",
+        CPU, name="cpu-frame", train=replace(CPU.train, ema_warmup=False, val_per_stage=False),
+        shipped_init="tiny-synth320-frame",
         cost="75 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (a test-suite "
              "run shared the cores for 20 min of it), then 26 min for the 8 more gt-scarcity cells, after 8 min of "
              "synthesis and labelling (200 synthetic sequences at 320x128, tiny)"),
     # the cpu experiment from a student that starts far behind its teacher (docs/results/table2_cpu_translations/)
     "cpu-translations": replace(
-        CPU, name="cpu-translations", shipped_init="tiny-translations",
+        CPU, name="cpu-translations", shipped_init="tiny-translations", train=replace(CPU.train, val_per_stage=False),
         cost="32 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (59 min of cell "
              "training), then 24 min for the 12 more gt-scarcity cells of --gt-sequences 8,16,32,160, with the cpu "
              "run's tree and labels (8 min of synthesis and labelling otherwise)"),

@@ -4,7 +4,7 @@
              train_sequences, val_sequences, gt_sequences            (TrainRequest fields; command-line options win)
     [train]  steps, gt_steps, batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema,
              ema_warmup                                                                      (ScheduleConfig)
-    [loop]   seed, workers, ckpt_every, val_every, log_every, stop_at                                (LoopConfig)
+    [loop]   seed, workers, ckpt_every, val_every, stage_val_points, log_every, stop_at          (LoopConfig)
 
 Every section and key is optional. The file a run writes holds the resolved values (absolute paths, the
 sequences the plan chose, the loop's validation interval), so ``distill train --config RUN/config.toml --out
@@ -55,7 +55,7 @@ TRAIN_RANGES = {"steps": (1, None), "gt_steps": (1, None), "batch": (1, None), "
                 "pad_to": (1, None), "lr0": (0.0, None), "color_p": (0, 1), "zoom_p": (0, 1),
                 "ema": (0, 0.9999)}  # ema < 1 (Stage refuses 1 too); the bound here lets the message name the key
 LOOP_RANGES = {"seed": (0, None), "workers": (0, None), "ckpt_every": (0, None), "val_every": (0, None),
-               "log_every": (1, None), "stop_at": (0, None)}
+               "stage_val_points": (0, None), "log_every": (1, None), "stop_at": (0, None)}
 _SECTIONS = {"run": (RunSection, RUN_RANGES, {f.name for f in fields(RunSection)} | set(SEQUENCE_KEYS)),
              "train": (ScheduleConfig, TRAIN_RANGES, {f.name for f in fields(ScheduleConfig)}),
              "loop": (LoopConfig, LOOP_RANGES, {f.name for f in fields(LoopConfig)})}
@@ -107,6 +107,8 @@ def resolved_config(plan) -> dict:
              if getattr(req.train, f.name) is not None}
     loop = {k: getattr(plan.loop, k) for k in ("ckpt_every", "val_every", "log_every", "stop_at")
             if getattr(plan.loop, k) is not None}
+    if plan.loop.stage_val_points:  # only when set: the configs of runs without it keep their keys
+        loop["stage_val_points"] = plan.loop.stage_val_points
     if plan.loop.seed != req.seed:  # a [loop] seed that differs from the run's
         loop["seed"] = plan.loop.seed
     return {"run": run, "train": train, "loop": loop}

@@ -45,6 +45,9 @@ class LoopConfig:
     ckpt_every: int = 500
     val_every: int = 0  # steps between validations inside a stage (0: only at each stage's end); make_plan
     # sets it to a tenth of the run unless the config says otherwise, so every run has a learning curve
+    # validations inside each stage, spread over its own steps (0: val_every): a short stage after a long one
+    # (Px→Gt's GT stage) still gets a curve dense enough for students.curves to read its tail
+    stage_val_points: int = 0
     log_every: int = 10
     stop_at: int | None = None  # global step (over all stages) at which to checkpoint and return (tests, kill drills)
 
@@ -148,6 +151,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
     last_val: dict = {}
     for si in range(start_stage, len(stages)):
         stage = stages[si]
+        val_every = max(1, stage.steps // cfg.stage_val_points) if cfg.stage_val_points else cfg.val_every
         loss_cfg = LossConfig(form=stage.loss)
         optim = torch.optim.Adam(model.parameters(), lr=lr_at(stage.lr, 0), betas=(0.9, 0.999), eps=1e-8)
         step, saved_ema = 0, None
@@ -186,7 +190,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
                 if cfg.ckpt_every and step % cfg.ckpt_every == 0 and step < stage.steps:
                     save_state(run_dir / STATE, model, optim, si, step, provenance, ema=ema)
                 fault_point("train-step")
-                if hooks.validate and cfg.val_every and step % cfg.val_every == 0 and step < stage.steps:
+                if hooks.validate and val_every and step % val_every == 0 and step < stage.steps:
                     last_val = hooks.validate(ema.module if ema is not None else model, si, step)
                     model.train()
         if step < stage.steps:  # stopped early (stop_at): checkpoint where we are and return

@@ -155,3 +155,22 @@ def test_masked_row_runs_only_when_training_can_mask(monkeypatch, extras, expect
 
     monkeypatch.setattr(manifests.store, "LabelStore", Store)
     assert _has_masks(Path("labels")) is expect
+
+
+def test_validations_per_stage_enter_the_key_of_two_stage_cells_only(tmp_path):
+    from dataclasses import replace
+
+    from distill.reproduce.cells import CellContext, cell_key
+    from distill.reproduce.presets import CPU
+
+    init = tmp_path / "init.pt"
+    init.write_bytes(b"weights")
+    over_cell = replace(CPU.train, val_per_stage=False)
+    ctx = CellContext(tmp_path, tmp_path, tmp_path, tmp_path, init, "tiny", "ablation", over_cell, (0, 1), (2,),
+                      "cpu", 0, "labels")
+    row = next(r for r in ROWS if r.key == "px-then-gt")
+    assert "stage_val_points" not in cell_key(ctx, row, 0)  # the cells run without it keep their keys
+    per_stage = replace(ctx, knobs=replace(CPU.train, val_per_stage=True))
+    assert cell_key(per_stage, row, 0) == {**cell_key(ctx, row, 0), "stage_val_points": CPU.train.val_points}
+    gt = next(r for r in ROWS if r.key == "gt")  # one stage: the same validations, the same cell
+    assert cell_key(per_stage, gt, 0) == cell_key(ctx, gt, 0)

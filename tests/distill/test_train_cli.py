@@ -180,3 +180,15 @@ def _init_from_an_export(tree, finished):
                   tree["base"] / "wrong", "--config", cfg, "--init", ex, "--preset", "smoke", "--variant", "baseline",
                   "--workers", "0")
     assert bad.code == 2 and str(ex) in bad.stderr
+
+
+def test_config_reads_validations_per_stage_and_refuses_a_negative_count(tmp_path):
+    from distill.training.config_file import read_config
+    from manifests.errors import ConfigError
+
+    f = tmp_path / "c.toml"
+    f.write_text("[loop]\nval_every = 15\nstage_val_points = 20\n")
+    assert read_config(f)["loop"] == {"val_every": 15, "stage_val_points": 20}
+    f.write_text("[loop]\nstage_val_points = -1\n")
+    with pytest.raises(ConfigError, match="stage_val_points"):
+        read_config(f)

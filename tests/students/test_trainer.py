@@ -160,3 +160,16 @@ def test_sanity_tiny_model_learns(tmp_path):
     assert after[0] < 0.5 * before[0]
     if FULL:
         assert after[1] < 0.7 * before[1]
+
+
+@pytest.mark.parametrize(("loop", "expect"), [
+    ({"val_every": 3}, [(0, 3), (0, 6), (1, 2)]),  # one interval over the run: the short stage only at its end
+    ({"val_every": 3, "stage_val_points": 2}, [(0, 3), (0, 6), (1, 1), (1, 2)]),  # two in each stage, its end one
+])
+def test_validations_per_stage(tmp_path, loop, expect):
+    stages = build_schedule("px-then-gt", "smoke", ScheduleConfig(steps=6, gt_steps=2, batch=2, crop=(128, 64),
+                                                                  pad_to=(128, 64)))
+    seen = []
+    hooks = Hooks(validate=lambda model, si, step: seen.append((si, step)) or {})
+    train(_model(), stages, _ds, tmp_path, LoopConfig(seed=3, workers=0, ckpt_every=0, **loop), hooks)
+    assert seen == expect
