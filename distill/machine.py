@@ -49,7 +49,7 @@ def _mem_gib() -> float | None:
         return None
 
 
-# the instruction sets that decide CPU defaults: bf16 autocast pays only with AMX (10x slower than fp32 on AVX2-only)
+# the instruction sets a CPU figure depends on: bf16 autocast pays only with AMX (10x slower than fp32 on AVX2-only)
 FEATURES = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16")
 
 

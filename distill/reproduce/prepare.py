@@ -90,16 +90,14 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     from students.curves import CURVE, append_curve, convergence, read_curve
     from students.validate import ValSample, evaluate_model
 
+    if cfg.steps + cfg.match_steps < 1:
+        raise ConfigError("a pre-training needs steps or match_steps")
     dense = [s for s in list_samples(tree, "multiview") if "disp_occ_0" in s.gt]
     samples = [s for s in dense if s.seq not in heldout]
     vals = [ValSample(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
             for s in dense if s.seq in heldout][::4]
     if not samples:
         raise ConfigError(f"{tree}: no multiview pair with dense GT to pre-train on")
-    src = KittiGTSource([(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
-                         for s in samples])
-    if cfg.steps + cfg.match_steps < 1:
-        raise ConfigError("a pre-training needs steps or match_steps")
     stages, sources = [], []
     if cfg.match_steps:  # first: pure translations of the training sequences' left images (students.translations)
         from students.translations import TranslationSource
@@ -113,7 +111,8 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
         stages.append(Stage("pretrain", Selection("gt", "multiview"), cfg.steps, cfg.batch, ft3d_lr(cfg.lr0, cfg.steps),
                             loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p,
                                                          zoom_p=cfg.zoom_p), ema=cfg.ema))
-        sources.append(src)
+        sources.append(KittiGTSource([(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
+                                      for s in samples]))
     stage = stages[-1]  # the validated one: the tree stage, or the translations alone (steps 0)
     torch.manual_seed(0)
     model = build_student(variant, **cfg.model)
