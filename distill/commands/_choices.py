@@ -45,6 +45,7 @@ class ReproducePreset(Choice):
     CPU_FIXED_EMA = "cpu-fixed-ema"
     CPU_FRAME = "cpu-frame"
     CPU_TRANSLATIONS = "cpu-translations"
+    CPU_TRANSLATIONS_300 = "cpu-translations-300"
     CPU_240 = "cpu-240"
     PAPER = "paper"
 

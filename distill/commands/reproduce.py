@@ -52,7 +52,8 @@ def register(app: typer.Typer) -> None:
                                                "synthetic sequences, tiny student, whole frames), cpu-fixed-ema (the "
                                                "same with a fixed-decay weight average), cpu-frame (the "
                                                "same from a monocular student), cpu-translations (the "
-                                               "same from a student taught only to match), cpu-crop256 (the "
+                                               "same from a student taught only to match, 900 steps per cell), "
+                                               "cpu-translations-300 (its 300-step table), cpu-crop256 (the "
                                                "same on 256x64 crops), cpu-240 (a short schedule), paper (real "
                                                "KITTI, full student, 50k steps per cell: days of GPU time)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),

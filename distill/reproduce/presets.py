@@ -135,7 +135,7 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu": CPU,
     # the same experiment on random crops from the student pre-trained on such crops (docs/results/table2_cpu_crop256/);
     # it and cpu-frame keep the fixed-decay average their tables were run with; they, cpu-fixed-ema and
-    # cpu-translations keep the validations over the cell (not per stage) of their committed tables
+    # cpu-translations-300 keep the validations over the cell (not per stage) of their committed tables
     "cpu-crop256": replace(
         CPU, name="cpu-crop256", train=replace(CPU.train, batch=4, crop=(256, 64), ema_warmup=False,
                                                val_per_stage=False),
@@ -158,8 +158,16 @@ PRESETS: dict[str, ReproPreset] = {
              "run shared the cores for 20 min of it), then 26 min for the 8 more gt-scarcity cells, after 8 min of "
              "synthesis and labelling (200 synthetic sequences at 320x128, tiny)"),
     # the cpu experiment from a student that starts far behind its teacher (docs/results/table2_cpu_translations/)
+    # 900 steps: at 300 its proxy stages still fell; 900 (Px→Gt 720 + 180) is the length at which Px→Gt meets the
+    # convergence rule in both stages on training sequences 140–159 (docs/results/cpu_lr_check/translations.json)
     "cpu-translations": replace(
-        CPU, name="cpu-translations", shipped_init="tiny-translations", train=replace(CPU.train, val_per_stage=False),
+        CPU, name="cpu-translations", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
+        cost="measured by its run: 15 cells of 900 steps with two processes on one --out, with the cpu run's tree "
+             "and labels (8 min of synthesis and labelling otherwise)"),
+    # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
+    "cpu-translations-300": replace(
+        CPU, name="cpu-translations-300", shipped_init="tiny-translations",
+        train=replace(CPU.train, val_per_stage=False),
         cost="32 min on a 2-core machine with two processes on one --out for the 15 cells of 300 steps (59 min of cell "
              "training), then 24 min for the 12 more gt-scarcity cells of --gt-sequences 8,16,32,160, with the cpu "
              "run's tree and labels (8 min of synthesis and labelling otherwise)"),
