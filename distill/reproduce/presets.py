@@ -15,7 +15,10 @@ cpu-frame  the cpu experiment from tiny-synth320-frame, a student that reads D1 
        (students/views.py): the table of monocular students it gave is docs/results/table2_cpu_frame/.
 cpu-translations  the cpu experiment from tiny-translations, a student taught only to match on translations of
        images (the FlyingChairs stand-in): it starts far behind its teacher, as the paper's FlyingThings3D student
-       does on KITTI; the table it gave is docs/results/table2_cpu_translations/.
+       does on KITTI; 900 steps per cell, the length at which its proxy stages converge; the table it gave is
+       docs/results/table2_cpu_translations/.
+cpu-translations-300  the same with 300 steps per cell and validations over the cell: the table it gave is
+       docs/results/table2_cpu_translations_300/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
        the table it gave is docs/results/table2_cpu_crop256/.
 cpu-240  a short schedule of the same experiment (240 steps per cell at 320×96, 2 seeds, a 500-step
@@ -162,8 +165,8 @@ PRESETS: dict[str, ReproPreset] = {
     # convergence rule in both stages on training sequences 140–159 (docs/results/cpu_lr_check/translations.json)
     "cpu-translations": replace(
         CPU, name="cpu-translations", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
-        cost="measured by its run: 15 cells of 900 steps with two processes on one --out, with the cpu run's tree "
-             "and labels (8 min of synthesis and labelling otherwise)"),
+        cost="82 min on a 2-core machine with two processes on one --out for the 15 cells of 900 steps (152 min of "
+             "cell training), with the cpu run's tree and labels (8 min of synthesis and labelling otherwise)"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",

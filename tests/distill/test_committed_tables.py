@@ -1,0 +1,59 @@
+"""Every committed Table 2 (docs/results/table2_*/results.json) was trained with the settings its preset gives today.
+
+A preset changed without re-running its table would leave README numbers that `distill reproduce table2` no
+longer reproduces: the cells' keys would differ and every cell would be trained again.
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from distill.reproduce.cells import ROWS
+from distill.reproduce.presets import PRESETS
+from students.pretrained import pretrained_path
+
+RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
+# folder -> the preset that reproduces it (table2_cpu_no_ema: cpu-crop256 with ema 0, no preset of its own)
+TABLES = {
+    "table2_cpu": "cpu",
+    "table2_cpu_fixed_ema": "cpu-fixed-ema",
+    "table2_cpu_frame": "cpu-frame",
+    "table2_cpu_crop256": "cpu-crop256",
+    "table2_cpu_translations": "cpu-translations",
+    "table2_cpu_translations_300": "cpu-translations-300",
+    "table2_cpu_240": "cpu-240",
+}
+ROW = {r.key: r for r in ROWS}
+
+
+def _cells(folder: str) -> list[dict]:
+    cells = []
+    for name in ("results.json", "scarcity.json"):
+        path = RESULTS / folder / name
+        if path.exists():
+            cells += json.loads(path.read_text())["cells"]
+    return cells
+
+
+def test_every_committed_table_has_a_preset():
+    assert {p.name for p in RESULTS.glob("table2_*")} - {"table2_cpu_no_ema"} == set(TABLES)
+
+
+@pytest.mark.parametrize("folder", sorted(TABLES))
+def test_cells_match_their_preset(folder):
+    preset = PRESETS[TABLES[folder]]
+    cells = _cells(folder)
+    assert cells
+    init_sha = pretrained_path(preset.shipped_init)[1]["sha256"] if preset.shipped_init else None
+    for cell in cells:
+        key, row = cell["key"], ROW[cell["row"]]
+        assert key["train"] == json.loads(json.dumps(preset.train.schedule_config(row.schedule, row.valid_with))), \
+            (folder, cell["row"], cell["seed"])
+        two_stage = "gt_steps" in key["train"]
+        assert key.get("stage_val_points") == (preset.train.val_points if two_stage and preset.train.val_per_stage
+                                               else None), (folder, cell["row"])
+        if init_sha:
+            assert key["init_sha256"] == init_sha, (folder, cell["row"])
+    seeds = {c["seed"] for c in json.loads((RESULTS / folder / "results.json").read_text())["cells"]}
+    assert len(seeds) == preset.seeds
