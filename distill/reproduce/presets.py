@@ -166,7 +166,8 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu-translations": replace(
         CPU, name="cpu-translations", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
         cost="82 min on a 2-core machine with two processes on one --out for the 15 cells of 900 steps (152 min of "
-             "cell training), with the cpu run's tree and labels (8 min of synthesis and labelling otherwise)"),
+             "cell training), then 24 min for the 4 more gt-scarcity cells of --gt-sequences 8,160, with the cpu "
+             "run's tree and labels (8 min of synthesis and labelling otherwise)"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",
