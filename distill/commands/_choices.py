@@ -46,6 +46,7 @@ class ReproducePreset(Choice):
     CPU_FRAME = "cpu-frame"
     CPU_TRANSLATIONS = "cpu-translations"
     CPU_TRANSLATIONS_300 = "cpu-translations-300"
+    CPU_TRANSLATIONS_STUDENT = "cpu-translations-student"
     CPU_240 = "cpu-240"
     PAPER = "paper"
 

@@ -53,7 +53,8 @@ def register(app: typer.Typer) -> None:
                                                "same with a fixed-decay weight average), cpu-frame (the "
                                                "same from a monocular student), cpu-translations (the "
                                                "same from a student taught only to match, 900 steps per cell), "
-                                               "cpu-translations-300 (its 300-step table), cpu-crop256 (the "
+                                               "cpu-translations-300 (its 300-step table), cpu-translations-student "
+                                               "(the same with a network teacher), cpu-crop256 (the "
                                                "same on 256x64 crops), cpu-240 (a short schedule), paper (real "
                                                "KITTI, full student, 50k steps per cell: days of GPU time)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
@@ -100,8 +101,8 @@ def register(app: typer.Typer) -> None:
     def pretrain_cmd(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable): tree/, pretrain/ and the weights."),
         student: str = typer.Option("tiny-synth320-match", "--student", help="Which shipped student to rebuild "
-                                    "(students/pretrained/): tiny-synth320-match, tiny-synth320-frame, tiny-synth320, "
-                                    "tiny-translations."),
+                                    "(students/pretrained/): tiny-synth320-match, tiny-synth320-long, "
+                                    "tiny-synth320-frame, tiny-synth320, tiny-translations."),
         device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the student trains. {DEVICE_HELP}"),
     ) -> None:
         """Rebuild a pre-trained student the repository ships, with the exact recipe behind it.

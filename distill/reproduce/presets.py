@@ -17,6 +17,8 @@ cpu-translations  the cpu experiment from tiny-translations, a student taught on
        images (the FlyingChairs stand-in): it starts far behind its teacher, as the paper's FlyingThings3D student
        does on KITTI; 900 steps per cell, the length at which its proxy stages converge; the table it gave is
        docs/results/table2_cpu_translations/.
+cpu-translations-student  cpu-translations with the shipped student tiny-synth320-long as the teacher (a network
+       trained on a separate dense-GT tree, as the paper's teachers on FlyingThings3D) instead of OpenCV.
 cpu-translations-300  the same with 300 steps per cell and validations over the cell: the table it gave is
        docs/results/table2_cpu_translations_300/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
@@ -166,8 +168,15 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu-translations": replace(
         CPU, name="cpu-translations", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
         cost="82 min on a 2-core machine with two processes on one --out for the 15 cells of 900 steps (152 min of "
-             "cell training), then 24 min for the 4 more gt-scarcity cells of --gt-sequences 8,160, with the cpu "
+             "cell training), then 24 min for the 4 gt-scarcity cells of N = 8 and 57 min for the 4 of N = 16 (beside "
+             "other jobs) of --gt-sequences 8,16,160, with the cpu "
              "run's tree and labels (8 min of synthesis and labelling otherwise)"),
+    # cpu-translations with a network teacher in place of OpenCV: the shipped tiny-synth320-long, trained on the
+    # dense GT of its own tree as the paper's teachers on FlyingThings3D, labels the proxies (distill.student_teacher)
+    "cpu-translations-student": replace(
+        CPU, name="cpu-translations-student", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
+        teacher="distill.student_teacher:StudentTeacher", teacher_kwargs={"weights": "tiny-synth320-long"},
+        cost=""),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",
@@ -214,7 +223,7 @@ class StudentRecipe:
 PRETRAIN_TREE = SynthConfig(sequences=48, width=320, height=128, seed=9001)  # the shipped students' own tree
 
 STUDENTS: dict[str, StudentRecipe] = {
-    # the demo's and cpu-crop256's initialisation: dense synthetic GT at their 320×128, on a tree of its own;
+    # cpu-crop256's initialisation: dense synthetic GT at 320×128, on a tree of its own;
     # random 256×64 crops and no other augmentation (the fastest regime measured to learn on 2 cores)
     "tiny-synth320": StudentRecipe(
         name="tiny-synth320", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
@@ -233,6 +242,13 @@ STUDENTS: dict[str, StudentRecipe] = {
     "tiny-synth320-match": StudentRecipe(
         name="tiny-synth320-match", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
         pretrain=Pretrain(PRETRAIN_TREE, steps=1500, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
+                          ema=0.99, match_steps=400), threads=2),
+    # tiny-synth320-match trained twice as long on the tree (over the last 20 % of its 1500 steps Fl-all still fell
+    # 21 %; over those of 3000 it meets the convergence rule): make demo's start. The cpu preset keeps
+    # tiny-synth320-match, the start their tables were measured from
+    "tiny-synth320-long": StudentRecipe(
+        name="tiny-synth320-long", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
+        pretrain=Pretrain(PRETRAIN_TREE, steps=3000, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
                           ema=0.99, match_steps=400), threads=2),
     # the FlyingChairs stand-in: only the translations stage of tiny-synth320-match (steps 0), so it matches but has
     # never seen a street scene; on the cpu tree it starts far behind the OpenCV teacher (cpu-translations)
