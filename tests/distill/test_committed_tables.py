@@ -22,6 +22,7 @@ TABLES = {
     "table2_cpu_crop256": "cpu-crop256",
     "table2_cpu_translations": "cpu-translations",
     "table2_cpu_translations_300": "cpu-translations-300",
+    "table2_cpu_translations_student": "cpu-translations-student",
     "table2_cpu_240": "cpu-240",
 }
 ROW = {r.key: r for r in ROWS}
@@ -55,5 +56,6 @@ def test_cells_match_their_preset(folder):
                                                else None), (folder, cell["row"])
         if init_sha:
             assert key["init_sha256"] == init_sha, (folder, cell["row"])
-    seeds = {c["seed"] for c in json.loads((RESULTS / folder / "results.json").read_text())["cells"]}
-    assert len(seeds) == preset.seeds
+    results = json.loads((RESULTS / folder / "results.json").read_text())
+    assert len({c["seed"] for c in results["cells"]}) == preset.seeds
+    assert results["teacher"] == preset.teacher  # the proxies came from the preset's teacher
