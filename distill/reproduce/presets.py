@@ -18,7 +18,8 @@ cpu-translations  the cpu experiment from tiny-translations, a student taught on
        does on KITTI; 900 steps per cell, the length at which its proxy stages converge; the table it gave is
        docs/results/table2_cpu_translations/.
 cpu-translations-student  cpu-translations with the shipped student tiny-synth320-long as the teacher (a network
-       trained on a separate dense-GT tree, as the paper's teachers on FlyingThings3D) instead of OpenCV.
+       trained on a separate dense-GT tree, as the paper's teachers on FlyingThings3D) instead of OpenCV: the
+       table it gave is docs/results/table2_cpu_translations_student/.
 cpu-translations-300  the same with 300 steps per cell and validations over the cell: the table it gave is
        docs/results/table2_cpu_translations_300/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
@@ -247,7 +248,7 @@ STUDENTS: dict[str, StudentRecipe] = {
                           ema=0.99, match_steps=400), threads=2),
     # tiny-synth320-match trained twice as long on the tree (over the last 20 % of its 1500 steps Fl-all still fell
     # 21 %; over those of 3000 it meets the convergence rule): make demo's start. The cpu preset keeps
-    # tiny-synth320-match, the start their tables were measured from
+    # tiny-synth320-match, the start its tables were measured from
     "tiny-synth320-long": StudentRecipe(
         name="tiny-synth320-long", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,
         pretrain=Pretrain(PRETRAIN_TREE, steps=3000, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
