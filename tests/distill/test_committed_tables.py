@@ -58,4 +58,6 @@ def test_cells_match_their_preset(folder):
             assert key["init_sha256"] == init_sha, (folder, cell["row"])
     results = json.loads((RESULTS / folder / "results.json").read_text())
     assert len({c["seed"] for c in results["cells"]}) == preset.seeds
-    assert results["teacher"] == preset.teacher  # the proxies came from the preset's teacher
+    # the proxies came from the preset's teacher, with its options (num_disparities, the weights' name)
+    assert results["teacher"] == preset.teacher
+    assert results["provenance"]["proxies"]["teacher_kwargs"] == preset.teacher_kwargs
