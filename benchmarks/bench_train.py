@@ -32,14 +32,17 @@ def _sync(device: str) -> None:
 
 
 def training_step(variant: str, w: int, h: int, batch: int, device: str = "cpu", backend: str = "fused",
-                  compile_model: bool = False, autocast: torch.dtype | None = None):
+                  compile_model: bool = False, autocast: torch.dtype | None = None, ddp: bool = False):
     """One seeded student, Adam and a fixed random batch; returns (step(), params): step() runs forward, loss,
-    backward and Adam once (the trainer's step) and returns nothing."""
+    backward and Adam once (the trainer's step) and returns nothing. ``ddp``: the model wrapped in
+    DistributedDataParallel of the process group already joined (the trainer's torchrun path)."""
     torch.manual_seed(0)
     model = build_student(variant).to(device).train()
     model.backend = backend
     optim = torch.optim.Adam(model.parameters(), lr=3e-5, betas=(0.9, 0.999), eps=1e-8)
     net = torch.compile(model) if compile_model else model
+    if ddp:
+        net = torch.nn.parallel.DistributedDataParallel(net)
     g = torch.Generator().manual_seed(0)
     imgs = [torch.rand(batch, 3, h, w, generator=g).to(device) for _ in range(4)]
     d1 = (torch.rand(batch, 1, h, w, generator=g) * 60 + 1).to(device)

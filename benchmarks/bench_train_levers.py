@@ -16,7 +16,9 @@ its median over rounds of the per-round mean, in seconds per *sample* (batch 8 i
   bf16       bf16 autocast (on CPUs without AMX expected slower: measured, with fewer steps)
 
 Unless ``--no-processes``, it then measures throughput of two training processes at one thread each against one
-process at all threads (the way `distill reproduce` on one --out uses two cores). Prints one JSON object with
+process at all threads (the way `distill reproduce` on one --out uses two cores), and the step of one batch split
+over two DistributedDataParallel ranks (gloo) at one thread each against the same batch in one process at all
+threads (`torchrun --nproc_per_node 2 -m distill train` on a CPU). Prints one JSON object with
 the machine (distill.machine: CPU model, AVX-512/AMX flags).
 """
 
@@ -24,6 +26,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import socket
 import statistics
 import subprocess
 import sys
@@ -79,8 +83,12 @@ def interleaved(arms: list[str], variant: str, w: int, h: int, batch: int, round
 
 def _worker(args) -> None:
     torch.set_num_threads(args.threads)
-    step, _ = training_step(args.variant, *args.wh, args.batch)
+    if args.ddp:  # RANK, WORLD_SIZE, MASTER_ADDR and MASTER_PORT come from the parent, as torchrun sets them
+        torch.distributed.init_process_group("gloo")
+    step, _ = training_step(args.variant, *args.wh, args.batch, ddp=args.ddp)
     step()
+    if args.ddp:
+        torch.distributed.barrier()  # both ranks start the timed steps together
     t0 = time.perf_counter()
     for _ in range(args.steps):
         step()
@@ -92,16 +100,30 @@ def processes(variant: str, w: int, h: int, batch: int, steps: int) -> dict:
     cmd = [sys.executable, __file__, "--worker", "--variant", variant, "--size", f"{w}x{h}", "--batch", str(batch),
            "--steps", str(steps)]
 
-    def run(n: int, threads: int) -> float:
-        procs = [subprocess.Popen([*cmd, "--threads", str(threads)], stdout=subprocess.PIPE, text=True)
-                 for _ in range(n)]
-        secs = [json.loads(p.communicate()[0])["seconds"] for p in procs]
-        return n * steps * batch / max(secs)
+    def run(n: int, threads: int, ddp: bool = False) -> float:
+        """Seconds of the slowest of n concurrent processes for ``steps`` steps."""
+        extra = ["--ddp", "--batch", str(batch // n)] if ddp else []
+        env = [dict(os.environ, RANK=str(r), WORLD_SIZE=str(n), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+               for r in range(n)] if ddp else [None] * n
+        procs = [subprocess.Popen([*cmd, "--threads", str(threads), *extra], stdout=subprocess.PIPE, text=True,
+                                  env=e) for e in env]
+        return max(json.loads(p.communicate()[0])["seconds"] for p in procs)
 
+    port = free_port()
     one = run(1, torch.get_num_threads())
     two = run(2, 1)
-    return {"one_process_all_threads_samples_per_s": round(one, 2),
-            "two_processes_one_thread_samples_per_s": round(two, 2), "speedup": round(two / one, 2)}
+    ddp = run(2, 1, ddp=True)
+    return {"one_process_all_threads_samples_per_s": round(steps * batch / one, 2),
+            "two_processes_one_thread_samples_per_s": round(2 * steps * batch / two, 2),
+            "speedup": round(2 * one / two, 2),
+            "one_process_all_threads_s_per_step": round(one / steps, 4),
+            "ddp_two_ranks_one_thread_s_per_step": round(ddp / steps, 4), "ddp_speedup": round(one / ddp, 2)}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def main() -> None:
@@ -114,6 +136,7 @@ def main() -> None:
     ap.add_argument("--arms", default=",".join(ARMS))
     ap.add_argument("--no-processes", action="store_true")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--ddp", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args()
     args.wh = tuple(int(v) for v in args.size.lower().split("x"))
