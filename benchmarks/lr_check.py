@@ -9,6 +9,16 @@ them first):
     python benchmarks/lr_check.py --out runs/table2_cpu --row px --lr 1e-4 --threads 1
 
 Writes OUT/lr_check/<row>/lr<lr>/cell.json (the cell record, curve and verdict included).
+
+``--probe`` changes one thing of the cell to test why proxy rows level off (docs/reproduce.md):
+  region    proxies only where the synthetic tree's LiDAR-like GT can exist (rows ≥ lidar_top·H and depth
+            ≤ lidar_range, the depth from the proxy's own D1), so the loss sees the region the scores count;
+  pair10    proxies of the pairs 10→11 only (the GT's pair), so the proxies' pairs are the held-out ones;
+  const-lr  lr0 for every step (no halvings);
+  clean     proxies only where they agree with the synthetic tree's dense GT of their pair (the multiview side
+            folder) to 3 px, so the student never sees its teacher's outliers (an oracle: it reads GT);
+  dense-gt  the dense GT of every multiview pair in place of the proxies (an oracle: how far exact labels on
+            the proxies' pairs and pixels would take the student).
 """
 
 from __future__ import annotations
@@ -19,7 +29,10 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
+from manifests.labels import Labels  # noqa: E402
 
 
 def main() -> None:
@@ -41,8 +54,13 @@ def main() -> None:
     ap.add_argument("--stage-val", choices=("on", "off"), default=None,
                     help="the cell's validations in each stage instead of over the cell (default: the preset's)")
     ap.add_argument("--init", type=Path, default=None, help="the cells' initial student (default: the preset's)")
+    ap.add_argument("--probe", default=None,
+                    help="change one thing of the cell, or several joined by commas, applied in that order (see above)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
+    probes = args.probe.split(",") if args.probe else []
+    if set(probes) - set(PROBES):
+        ap.error(f"--probe: unknown {', '.join(sorted(set(probes) - set(PROBES)))}; choose from {', '.join(PROBES)}")
 
     import torch
 
@@ -53,6 +71,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     preset = get_preset(args.preset)
     prep = prepare(Table2Request(preset=args.preset, out=args.out, root=args.root), preset, print)
+    for probe in probes:  # each wraps what the one before left, so dense-gt,region masks the dense GT
+        apply_probe(probe, preset.synth, args.root or prep.ctx.root)
     train = prep.ctx.train_sequences
     ctx = dataclasses.replace(prep.ctx, train_sequences=train[:-args.val], heldout=train[-args.val:],
                               knobs=dataclasses.replace(preset.train, lr0=args.lr,
@@ -70,14 +90,86 @@ def main() -> None:
     name = ((f"{args.preset}_" if args.preset != "cpu" else "")  # the folder of another preset's check is its own
             + f"lr{args.lr:g}_steps{ctx.knobs.steps}{gt}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
             f"_stage2{ctx.knobs.stage2_lr}" + ("_stageval" if ctx.knobs.val_per_stage else "")
-            + (f"_init-{args.init.stem}" if args.init else ""))
+            + (f"_init-{args.init.stem}" if args.init else "") + (f"_probe-{'+'.join(probes)}" if probes else ""))
     cell = args.out / "lr_check" / row.key / name
     rec = run_cell(ctx, row, 0, print, cell=cell)
-    print(json.dumps({"row": row.key, "init": str(ctx.init), "lr0": args.lr, "steps": ctx.knobs.steps,
-                      "gt_fraction": ctx.knobs.gt_fraction,
+    print(json.dumps({"row": row.key, "probe": args.probe, "init": str(ctx.init), "lr0": args.lr,
+                      "steps": ctx.knobs.steps, "gt_fraction": ctx.knobs.gt_fraction,
                       "ema": ctx.knobs.ema, "ema_warmup": ctx.knobs.ema_warmup, "stage2_lr": ctx.knobs.stage2_lr,
                       "validation": list(ctx.heldout), "scores": rec["scores"],
                       "convergence": rec["convergence"]}, indent=1))
+
+
+PROBES = ("region", "pair10", "const-lr", "clean", "dense-gt")
+OUTLIER_PX = 3.0  # the devkit's absolute outlier threshold
+
+
+def lidar_region(d1: np.ndarray, synth) -> np.ndarray:
+    """H×W bool: where the synthetic tree's LiDAR-like GT can exist (distill.synth.writer.lidar_mask), read off a
+    D1 map in px: rows ≥ lidar_top·H and depth f·B/D1 ≤ lidar_range."""
+    from distill.synth.rig import Rig
+
+    rig = Rig.kitti_like(synth.width, synth.height)
+    rows = np.arange(d1.shape[0])[:, None] >= int(round(synth.lidar_top * d1.shape[0]))
+    return rows & (d1 >= rig.fx * rig.baseline / synth.lidar_range)
+
+
+def side_labels(gt: dict) -> Labels:
+    """A multiview pair's dense GT (its side-folder files: disp_occ_0, disp_occ_1, flow_occ) as Labels."""
+    from manifests.kitti_png import read_disp_png, read_flow_png
+
+    (d1, v1), (d2, v2), (flow, vf) = (read_disp_png(gt["disp_occ_0"]), read_disp_png(gt["disp_occ_1"]),
+                                      read_flow_png(gt["flow_occ"]))
+    return Labels(d1=d1, d2=d2, flow=flow, valid={"d1": v1, "d2": v2, "flow": vf})
+
+
+def within(labels: Labels, gt: Labels, px: float = OUTLIER_PX) -> Labels:
+    """``labels`` valid only where ``gt`` is valid and they are within ``px`` of it (flow: end-point error)."""
+    valid = {}
+    for c in labels.valid:
+        err = np.abs(labels.get(c) - gt.get(c))
+        err = np.linalg.norm(err, axis=-1) if err.ndim == 3 else err
+        valid[c] = labels.valid[c] & gt.valid[c] & (err <= px)
+    return dataclasses.replace(labels, valid=valid)
+
+
+def apply_probe(probe: str, synth, root) -> None:
+    """Patch the training path of this process (and of its forked loader workers) for ``probe``."""
+    from distill.kitti import list_samples
+    from distill.training import plan as plan_mod
+    from distill.training import stages
+    from distill.training.lr import halvings
+    from students.data import StoreSource
+
+    if probe == "const-lr":
+        stages._kitti_lr = lambda total, lr0, preset: halvings(lr0, ())
+        return
+    if probe == "pair10":
+        make_plan = plan_mod.make_plan
+
+        def pair10_plan(req):
+            plan = make_plan(req)
+            items = tuple(tuple(i for i in stage if i.store != "proxy" or i.sample_id.endswith("_10"))
+                          for stage in plan.items)
+            return dataclasses.replace(plan, items=items)
+
+        plan_mod.make_plan = pair10_plan
+        return
+    side = {x.sample_id: x.gt for x in list_samples(root, "multiview", usable_only=False)} if probe != "region" else {}
+    change = {
+        "region": lambda sid, lab: dataclasses.replace(
+            lab, valid={c: v & lidar_region(lab.d1, synth) for c, v in lab.valid.items()}),
+        "dense-gt": lambda sid, lab: side_labels(side[sid]),
+        "clean": lambda sid, lab: within(lab, side_labels(side[sid])),
+    }[probe]
+    load = StoreSource.load
+
+    def probe_load(self, i):
+        imgs, labels = load(self, i)
+        item = self.items[i]
+        return (imgs, change(item.sample_id, labels)) if item.store == "proxy" else (imgs, labels)
+
+    StoreSource.load = probe_load
 
 
 if __name__ == "__main__":
