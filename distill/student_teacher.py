@@ -21,19 +21,21 @@ from manifests.shard import sha256_file
 from teachers.base import TeacherInfo, check_batch, check_device, config_digest
 
 
-def resolve_weights(weights: str | Path | None) -> Path:
-    """A shipped student's name (its sha256 checked) or a checkpoint file's path; ConfigError / DataError else."""
+def resolve_weights(weights: str | Path | None) -> tuple[Path, str]:
+    """(path, sha256) of a shipped student's name (its sha256 checked against its record) or of a checkpoint
+    file's path; ConfigError / DataError else."""
     from students.pretrained import names, pretrained_path
 
     if weights is None or str(weights) == "":
         raise ConfigError("teacher student: needs weights= a student checkpoint (.pt) or a shipped student "
                           f"({', '.join(names())})")
     if str(weights) in names():
-        return pretrained_path(str(weights))[0]
+        path, record = pretrained_path(str(weights))  # hashes the file and compares: the record's digest is its own
+        return path, record["sha256"]
     path = Path(weights)
     if not path.is_file():
         raise DataError(path, "no such student checkpoint (teacher weights)")
-    return path
+    return path, sha256_file(path)
 
 
 class StudentTeacher:
@@ -46,8 +48,7 @@ class StudentTeacher:
     def __init__(self, weights: str | Path | None = None, device: str = "cpu") -> None:
         from students.checkpoint import load_checkpoint
 
-        self.weights_path = resolve_weights(weights)
-        self.weights_sha256 = sha256_file(self.weights_path)
+        self.weights_path, self.weights_sha256 = resolve_weights(weights)
         self.model, _ = load_checkpoint(self.weights_path, map_location="cpu")
         self.model.eval()
         self.device = "cpu"
