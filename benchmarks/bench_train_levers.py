@@ -97,16 +97,14 @@ def _worker(args) -> None:
 
 def processes(variant: str, w: int, h: int, batch: int, steps: int) -> dict:
     """Samples per second: one process at torch's threads vs two concurrent processes at one thread each."""
-    cmd = [sys.executable, __file__, "--worker", "--variant", variant, "--size", f"{w}x{h}", "--batch", str(batch),
-           "--steps", str(steps)]
-
     def run(n: int, threads: int, ddp: bool = False) -> float:
-        """Seconds of the slowest of n concurrent processes for ``steps`` steps."""
-        extra = ["--ddp", "--batch", str(batch // n)] if ddp else []
+        """Seconds of the slowest of n concurrent processes for ``steps`` steps (ddp: one batch split over them)."""
+        cmd = [sys.executable, __file__, "--worker", "--variant", variant, "--size", f"{w}x{h}",
+               "--batch", str(batch // n if ddp else batch), "--steps", str(steps), "--threads", str(threads)]
         env = [dict(os.environ, RANK=str(r), WORLD_SIZE=str(n), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
                for r in range(n)] if ddp else [None] * n
-        procs = [subprocess.Popen([*cmd, "--threads", str(threads), *extra], stdout=subprocess.PIPE, text=True,
-                                  env=e) for e in env]
+        procs = [subprocess.Popen([*cmd, *(["--ddp"] if ddp else [])], stdout=subprocess.PIPE, text=True, env=e)
+                 for e in env]
         return max(json.loads(p.communicate()[0])["seconds"] for p in procs)
 
     port = free_port()
@@ -121,6 +119,7 @@ def processes(variant: str, w: int, h: int, batch: int, steps: int) -> dict:
 
 
 def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now (the DDP ranks' rendezvous)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]

@@ -61,6 +61,8 @@ def main() -> None:
     probes = args.probe.split(",") if args.probe else []
     if set(probes) - set(PROBES):
         ap.error(f"--probe: unknown {', '.join(sorted(set(probes) - set(PROBES)))}; choose from {', '.join(PROBES)}")
+    if "dense-gt" in probes[1:]:  # it replaces the labels: whatever ran before it would be lost
+        ap.error("--probe: dense-gt must come first (the others then change the dense GT)")
 
     import torch
 
@@ -71,6 +73,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     preset = get_preset(args.preset)
     prep = prepare(Table2Request(preset=args.preset, out=args.out, root=args.root), preset, print)
+    if {"region", "clean", "dense-gt"} & set(probes) and preset.synth is None:
+        ap.error(f"--probe {args.probe}: preset {args.preset} has no synthetic tree (its GT region is unknown)")
     for probe in probes:  # each wraps what the one before left, so dense-gt,region masks the dense GT
         apply_probe(probe, preset.synth, args.root or prep.ctx.root)
     train = prep.ctx.train_sequences
@@ -115,7 +119,8 @@ def lidar_region(d1: np.ndarray, synth) -> np.ndarray:
 
 
 def side_labels(gt: dict) -> Labels:
-    """A multiview pair's dense GT (its side-folder files: disp_occ_0, disp_occ_1, flow_occ) as Labels."""
+    """A multiview pair's dense GT (its side-folder files: disp_occ_0, disp_occ_1, flow_occ) as Labels: D1, D2
+    H×W and flow H×W×2 in px, valid where the files hold a value."""
     from manifests.kitti_png import read_disp_png, read_flow_png
 
     (d1, v1), (d2, v2), (flow, vf) = (read_disp_png(gt["disp_occ_0"]), read_disp_png(gt["disp_occ_1"]),
@@ -133,14 +138,30 @@ def within(labels: Labels, gt: Labels, px: float = OUTLIER_PX) -> Labels:
     return dataclasses.replace(labels, valid=valid)
 
 
+def in_region(labels: Labels, synth) -> Labels:
+    """``labels`` valid only inside :func:`lidar_region` of their own D1."""
+    keep = lidar_region(labels.d1, synth)
+    return dataclasses.replace(labels, valid={c: v & keep for c, v in labels.valid.items()})
+
+
+def pair_items(items, t_of: dict, pair: int = 10) -> tuple:
+    """A stage's StoreItems with the proxy rows of pair ``pair``→``pair``+1 only (``t_of``: proxy sample id → t)."""
+    return tuple(i for i in items if i.store != "proxy" or t_of[i.sample_id] == pair)
+
+
 def apply_probe(probe: str, synth, root) -> None:
-    """Patch the training path of this process (and of its forked loader workers) for ``probe``."""
+    """Patch the training path of this process, and so of its loader workers, which fork from it, for ``probe``."""
+    import multiprocessing
+
     from distill.kitti import list_samples
     from distill.training import plan as plan_mod
     from distill.training import stages
     from distill.training.lr import halvings
     from students.data import StoreSource
 
+    if multiprocessing.get_start_method(allow_none=True) not in (None, "fork") or \
+            multiprocessing.get_context().get_start_method() != "fork":
+        raise SystemExit("--probe patches this process: it needs loader workers that fork (Linux, Python < 3.14)")
     if probe == "const-lr":
         stages._kitti_lr = lambda total, lr0, preset: halvings(lr0, ())
         return
@@ -149,16 +170,15 @@ def apply_probe(probe: str, synth, root) -> None:
 
         def pair10_plan(req):
             plan = make_plan(req)
-            items = tuple(tuple(i for i in stage if i.store != "proxy" or i.sample_id.endswith("_10"))
-                          for stage in plan.items)
-            return dataclasses.replace(plan, items=items)
+            table = plan.stores["proxy"].table()
+            t_of = dict(zip(table.column("sample_id").to_pylist(), table.column("t").to_pylist(), strict=True))
+            return dataclasses.replace(plan, items=tuple(pair_items(stage, t_of) for stage in plan.items))
 
         plan_mod.make_plan = pair10_plan
         return
     side = {x.sample_id: x.gt for x in list_samples(root, "multiview", usable_only=False)} if probe != "region" else {}
     change = {
-        "region": lambda sid, lab: dataclasses.replace(
-            lab, valid={c: v & lidar_region(lab.d1, synth) for c, v in lab.valid.items()}),
+        "region": lambda sid, lab: in_region(lab, synth),
         "dense-gt": lambda sid, lab: side_labels(side[sid]),
         "clean": lambda sid, lab: within(lab, side_labels(side[sid])),
     }[probe]

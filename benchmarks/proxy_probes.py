@@ -81,6 +81,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True, help="the table's OUT (lr_check cells and labels)")
     ap.add_argument("--preset", required=True)
     ap.add_argument("--root", type=Path, required=True, help="the table's --root")
+    ap.add_argument("--lr", type=float, default=1e-4, help="lr0 of the cells to collect (lr_check --lr)")
     ap.add_argument("--val", default="140-159", help="the cells' validation sequences (lr_check --val 20)")
     ap.add_argument("--train-pairs", default="0-29", help="training sequences scoring the plain cells")
     args = ap.parse_args()
@@ -96,6 +97,8 @@ def main() -> None:
     runs = []
     for cell in sorted(args.out.glob(f"lr_check/*/{args.preset}_lr*/cell.json")):
         rec = json.loads(cell.read_text())
+        if rec["key"]["train"]["lr0"] != args.lr or "_init-" in cell.parent.name:
+            continue  # another rate's or another start's check, not one of these probes
         probe = cell.parent.name.split("_probe-")[1] if "_probe-" in cell.parent.name else None
         command = (f"python benchmarks/lr_check.py --preset {args.preset} --root {args.root} --out {args.out} "
                    f"--row {rec['row']} --lr {rec['key']['train']['lr0']:g}" + (f" --probe {probe.replace('+', ',')}"

@@ -170,7 +170,7 @@ PRESETS: dict[str, ReproPreset] = {
         CPU, name="cpu-translations", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
         cost="82 min on a 2-core machine with two processes on one --out for the 15 cells of 900 steps (152 min of "
              "cell training), then 24 min for the 4 gt-scarcity cells of N = 8, 57 min for the 4 of N = 16 (beside "
-             "other jobs) and 25 min for the 4 of N = 32 (--gt-sequences 8,16,32,160), with the cpu "
+             "other jobs) and 20 min for the 4 of N = 32 (--gt-sequences 8,16,32,160), with the cpu "
              "run's tree and labels (8 min of synthesis and labelling otherwise)"),
     # cpu-translations with a network teacher in place of OpenCV: the shipped tiny-synth320-long, trained on the
     # dense GT of its own tree as the paper's teachers on FlyingThings3D, labels the proxies (distill.student_teacher)

@@ -7,10 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from benchmarks.lr_check import lidar_region, side_labels, within
+from benchmarks.lr_check import in_region, lidar_region, pair_items, side_labels, within
 from distill.kitti import list_samples
 from distill.synth import SynthConfig, generate_tree
 from manifests.kitti_png import read_disp_png, read_flow_png
+from students.data import StoreItem
 
 # a LiDAR of 30 m reach, so that the depth cut removes pixels below the top rows too
 CFG = SynthConfig(sequences=1, width=192, height=64, seed=11, frames=12, lidar_range=30.0)
@@ -30,14 +31,16 @@ def test_region_of_the_dense_gt_is_the_sparse_gt(tree):
     region = lidar_region(dense.d1, CFG)
     top = int(round(CFG.lidar_top * CFG.height))
     assert not region[:top].any() and 0.2 < region[top:].mean() < 0.95  # the top rows and far pixels are cut
+    cut = in_region(dense, CFG)
     for c, name, read in (("d1", "disp_occ_0", read_disp_png), ("d2", "disp_occ_1", read_disp_png),
                           ("flow", "flow_occ", read_flow_png)):
         value, valid = read(sparse[name])
-        np.testing.assert_array_equal(dense.valid[c] & region, valid)
-        np.testing.assert_array_equal(dense.get(c)[valid], value[valid])
+        np.testing.assert_array_equal(cut.valid[c], valid)
+        np.testing.assert_array_equal(cut.get(c)[valid], value[valid])
 
 
 def test_within_drops_only_what_is_off_by_more_than_3px(tree):
+    """clean keeps a proxy pixel only where it is within 3 px of the dense GT (the flow by its end-point error)."""
     gt = side_labels(list_samples(tree, "multiview", usable_only=False)[3].gt)
     labels = dataclasses.replace(gt, d1=gt.d1.copy(), flow=gt.flow.copy())
     labels.d1[:8] += 3.5  # the top 8 rows 3.5 px off: outliers
@@ -49,3 +52,11 @@ def test_within_drops_only_what_is_off_by_more_than_3px(tree):
     assert not kept.valid["flow"][:, :10].any()
     np.testing.assert_array_equal(kept.valid["flow"][:, 10:], gt.valid["flow"][:, 10:])
     np.testing.assert_array_equal(kept.valid["d2"], gt.valid["d2"])
+
+
+def test_pair_items_keeps_every_gt_row_and_the_proxies_of_pair_10():
+    items = [StoreItem("proxy", "kitti15/multiview/000001_09"), StoreItem("proxy", "kitti15/multiview/000001_10"),
+             StoreItem("gt", "kitti15/training/000001_10"), StoreItem("proxy", "kitti15/multiview/000002_10")]
+    t_of = {"kitti15/multiview/000001_09": 9, "kitti15/multiview/000001_10": 10, "kitti15/multiview/000002_10": 10}
+    assert pair_items(items, t_of) == tuple(items[1:])
+    assert pair_items(items, t_of, pair=9) == (items[0], items[2])
