@@ -179,7 +179,8 @@ PRESETS: dict[str, ReproPreset] = {
         teacher="distill.student_teacher:StudentTeacher", teacher_kwargs={"weights": "tiny-synth320-long"},
         cost="79 min on a 2-core machine with two processes on one --out: 6 min labelling the 3200 pairs with the "
              "shipped student, then the 12 cells of 900 steps (140 min of cell training; a make demo run beside them "
-             "for 17 min), with the cpu run's tree"),
+             "for 17 min), then 42 min for the 8 gt-scarcity cells of --gt-sequences 8,32,160, with the cpu run's "
+             "tree"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",
