@@ -56,6 +56,7 @@ def main() -> None:
     ap.add_argument("--init", type=Path, default=None, help="the cells' initial student (default: the preset's)")
     ap.add_argument("--probe", default=None,
                     help="change one thing of the cell, or several joined by commas, applied in that order (see above)")
+    ap.add_argument("--seed", type=int, default=0, help="the cell's seed (its folder says so unless 0)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     probes = args.probe.split(",") if args.probe else []
@@ -94,9 +95,10 @@ def main() -> None:
     name = ((f"{args.preset}_" if args.preset != "cpu" else "")  # the folder of another preset's check is its own
             + f"lr{args.lr:g}_steps{ctx.knobs.steps}{gt}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
             f"_stage2{ctx.knobs.stage2_lr}" + ("_stageval" if ctx.knobs.val_per_stage else "")
-            + (f"_init-{args.init.stem}" if args.init else "") + (f"_probe-{'+'.join(probes)}" if probes else ""))
+            + (f"_init-{args.init.stem}" if args.init else "") + (f"_probe-{'+'.join(probes)}" if probes else "")
+            + (f"_seed{args.seed}" if args.seed else ""))
     cell = args.out / "lr_check" / row.key / name
-    rec = run_cell(ctx, row, 0, print, cell=cell)
+    rec = run_cell(ctx, row, args.seed, print, cell=cell)
     print(json.dumps({"row": row.key, "probe": args.probe, "init": str(ctx.init), "lr0": args.lr,
                       "steps": ctx.knobs.steps, "gt_fraction": ctx.knobs.gt_fraction,
                       "ema": ctx.knobs.ema, "ema_warmup": ctx.knobs.ema_warmup, "stage2_lr": ctx.knobs.stage2_lr,

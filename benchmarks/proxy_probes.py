@@ -99,16 +99,17 @@ def main() -> None:
         rec = json.loads(cell.read_text())
         if rec["key"]["train"]["lr0"] != args.lr or "_init-" in cell.parent.name:
             continue  # another rate's or another start's check, not one of these probes
-        probe = cell.parent.name.split("_probe-")[1] if "_probe-" in cell.parent.name else None
+        probe = cell.parent.name.split("_probe-")[1].split("_seed")[0] if "_probe-" in cell.parent.name else None
         command = (f"python benchmarks/lr_check.py --preset {args.preset} --root {args.root} --out {args.out} "
                    f"--row {rec['row']} --lr {rec['key']['train']['lr0']:g}" + (f" --probe {probe.replace('+', ',')}"
-                                                                             if probe else "") + " --threads 1")
-        run = {"row": rec["row"], "probe": probe, "command": command, "folder": cell.parent.name,
+                                                                             if probe else "")
+                   + (f" --seed {rec['seed']}" if rec["seed"] else "") + " --threads 1")
+        run = {"row": rec["row"], "probe": probe, "seed": rec["seed"], "command": command, "folder": cell.parent.name,
                "final_scores": rec["scores"],
                "convergence": rec["convergence"], "seconds": rec["seconds"], "curve": rec["curve"],
                "flow_errors": flow_errors(lambda q, d=cell.parent / "pred" / "flow":
                                           read_flow_png(d / f"{q:06d}_10.png")[0], args.root, val)}
-        if probe is None:
+        if probe is None and rec["seed"] == 0:
             run["student_on_training_pairs"] = student_scores(cell.parent / "final.pt", args.root, train)
         runs.append(run)
     print(json.dumps({"what": "cells of preset " + args.preset + " validated on training sequences " + args.val
