@@ -96,7 +96,8 @@ def _worker(args) -> None:
 
 
 def processes(variant: str, w: int, h: int, batch: int, steps: int) -> dict:
-    """Samples per second: one process at torch's threads vs two concurrent processes at one thread each."""
+    """Samples per second: one process at torch's threads vs two concurrent processes at one thread each; and
+    seconds per step of that one process vs one batch split over two DDP ranks at one thread each."""
     def run(n: int, threads: int, ddp: bool = False) -> float:
         """Seconds of the slowest of n concurrent processes for ``steps`` steps (ddp: one batch split over them)."""
         cmd = [sys.executable, __file__, "--worker", "--variant", variant, "--size", f"{w}x{h}",

@@ -120,16 +120,6 @@ def lidar_region(d1: np.ndarray, synth) -> np.ndarray:
     return rows & (d1 >= rig.fx * rig.baseline / synth.lidar_range)
 
 
-def side_labels(gt: dict) -> Labels:
-    """A multiview pair's dense GT (its side-folder files: disp_occ_0, disp_occ_1, flow_occ) as Labels: D1, D2
-    H×W and flow H×W×2 in px, valid where the files hold a value."""
-    from manifests.kitti_png import read_disp_png, read_flow_png
-
-    (d1, v1), (d2, v2), (flow, vf) = (read_disp_png(gt["disp_occ_0"]), read_disp_png(gt["disp_occ_1"]),
-                                      read_flow_png(gt["flow_occ"]))
-    return Labels(d1=d1, d2=d2, flow=flow, valid={"d1": v1, "d2": v2, "flow": vf})
-
-
 def within(labels: Labels, gt: Labels, px: float = OUTLIER_PX) -> Labels:
     """``labels`` valid only where ``gt`` is valid and they are within ``px`` of it (flow: end-point error)."""
     valid = {}
@@ -159,10 +149,9 @@ def apply_probe(probe: str, synth, root) -> None:
     from distill.training import plan as plan_mod
     from distill.training import stages
     from distill.training.lr import halvings
-    from students.data import StoreSource
+    from students.data import StoreSource, gt_labels
 
-    if multiprocessing.get_start_method(allow_none=True) not in (None, "fork") or \
-            multiprocessing.get_context().get_start_method() != "fork":
+    if multiprocessing.get_context().get_start_method() != "fork":  # the DataLoader's context: the default one
         raise SystemExit("--probe patches this process: it needs loader workers that fork (Linux, Python < 3.14)")
     if probe == "const-lr":
         stages._kitti_lr = lambda total, lr0, preset: halvings(lr0, ())
@@ -178,11 +167,12 @@ def apply_probe(probe: str, synth, root) -> None:
 
         plan_mod.make_plan = pair10_plan
         return
+    # the multiview pairs' dense GT lies in the tree's side folder (distill.synth.writer)
     side = {x.sample_id: x.gt for x in list_samples(root, "multiview", usable_only=False)} if probe != "region" else {}
     change = {
         "region": lambda sid, lab: in_region(lab, synth),
-        "dense-gt": lambda sid, lab: side_labels(side[sid]),
-        "clean": lambda sid, lab: within(lab, side_labels(side[sid])),
+        "dense-gt": lambda sid, lab: gt_labels(side[sid]),
+        "clean": lambda sid, lab: within(lab, gt_labels(side[sid])),
     }[probe]
     load = StoreSource.load
 

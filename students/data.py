@@ -114,11 +114,16 @@ class KittiGTSource:
         for need in ("disp_occ_0", "disp_occ_1", "flow_occ"):
             if need not in gt:
                 raise DataError(paths["l1"], f"sample {sid} has no {need} GT")
-        d1, v1 = read_disp_png(gt["disp_occ_0"])
-        d2, v2 = read_disp_png(gt["disp_occ_1"])
-        fl, vf = read_flow_png(gt["flow_occ"])
-        imgs = {k: read_image(paths[k]) for k in IMAGE_KEYS}
-        return imgs, Labels(d1=d1, d2=d2, flow=fl, valid={"d1": v1, "d2": v2, "flow": vf})
+        return {k: read_image(paths[k]) for k in IMAGE_KEYS}, gt_labels(gt)
+
+
+def gt_labels(gt: Mapping[str, Path]) -> Labels:
+    """A pair's KITTI GT files (folder name → path: disp_occ_0, disp_occ_1, flow_occ) as Labels: D1, D2 H×W and
+    flow H×W×2 in px, valid where the files hold a value."""
+    d1, v1 = read_disp_png(gt["disp_occ_0"])
+    d2, v2 = read_disp_png(gt["disp_occ_1"])
+    fl, vf = read_flow_png(gt["flow_occ"])
+    return Labels(d1=d1, d2=d2, flow=fl, valid={"d1": v1, "d2": v2, "flow": vf})
 
 
 def _component(labels: Labels, name: str, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:

@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from benchmarks.lr_check import in_region, lidar_region, pair_items, side_labels, within
+from benchmarks.lr_check import in_region, lidar_region, pair_items, within
 from distill.kitti import list_samples
 from distill.synth import SynthConfig, generate_tree
 from manifests.kitti_png import read_disp_png, read_flow_png
-from students.data import StoreItem
+from students.data import StoreItem, gt_labels
 
 # a LiDAR of 30 m reach, so that the depth cut removes pixels below the top rows too
 CFG = SynthConfig(sequences=1, width=192, height=64, seed=11, frames=12, lidar_range=30.0)
@@ -25,7 +25,7 @@ def tree(tmp_path_factory):
 def test_region_of_the_dense_gt_is_the_sparse_gt(tree):
     """dense-gt,region,pair10 trains on the GT row's labels: the region cut from pair 10→11's dense GT is
     data_scene_flow/training's sparse GT, pixel for pixel and value for value."""
-    dense = side_labels(next(s for s in list_samples(tree, "multiview", usable_only=False)
+    dense = gt_labels(next(s for s in list_samples(tree, "multiview", usable_only=False)
                              if s.sample_id.endswith("000000_10")).gt)
     sparse = list_samples(tree, "training", usable_only=False)[0].gt
     region = lidar_region(dense.d1, CFG)
@@ -41,7 +41,7 @@ def test_region_of_the_dense_gt_is_the_sparse_gt(tree):
 
 def test_within_drops_only_what_is_off_by_more_than_3px(tree):
     """clean keeps a proxy pixel only where it is within 3 px of the dense GT (the flow by its end-point error)."""
-    gt = side_labels(list_samples(tree, "multiview", usable_only=False)[3].gt)
+    gt = gt_labels(list_samples(tree, "multiview", usable_only=False)[3].gt)
     labels = dataclasses.replace(gt, d1=gt.d1.copy(), flow=gt.flow.copy())
     labels.d1[:8] += 3.5  # the top 8 rows 3.5 px off: outliers
     labels.d1[8:16] += 2.5  # the next 8 within 3 px: kept
