@@ -50,8 +50,12 @@ def shared_proxy_quality(out: Path, labels: Path, masked: bool, key: str, log, p
     def stored() -> list[dict] | None:
         if not path.exists():
             return None
-        rec = json.loads(path.read_text())
-        return rec["rows"] if rec["key"] == key and rec["masked"] == masked else None
+        try:
+            rec = json.loads(path.read_text())
+            return rec["rows"] if rec["key"] == key and rec["masked"] == masked else None
+        except (json.JSONDecodeError, KeyError, TypeError) as e:  # damaged by hand: scored again, and said so
+            log(f"{path}: unreadable ({type(e).__name__}), the proxies will be scored again")
+            return None
 
     def task() -> list[dict] | None:
         if (rows := stored()) is not None:

@@ -7,6 +7,7 @@ import sys
 import time
 
 from distill.reproduce.lock import cell_lock, run_when_free
+from manifests.atomic import write_text_atomic
 
 
 def test_a_held_cell_is_skipped_then_run_once_free(tmp_path):
@@ -92,7 +93,21 @@ def test_the_proxies_are_scored_once_for_every_process_on_one_out(tmp_path, monk
         waiter.start()
         time.sleep(0.3)
         assert waiter.is_alive() and len(calls) == 2
-        (out / quality.QUALITY).write_text('{"key": "k3", "masked": false, "rows": [{"label": "theirs"}]}')
+        write_text_atomic(out / quality.QUALITY, '{"key": "k3", "masked": false, "rows": [{"label": "theirs"}]}')
     waiter.join(5)
     assert log[-1] == [{"label": "theirs"}] and len(calls) == 2
     assert "waiting for another process to finish 1 proxy scoring" in log
+
+
+def test_a_damaged_quality_file_is_scored_again_and_said_so(tmp_path, monkeypatch):
+    from distill.reproduce import quality
+
+    calls = []
+    monkeypatch.setattr(quality, "proxy_quality", lambda labels, masked: calls.append(1) or [{"label": "fresh"}])
+    out, log = tmp_path / "out", []
+    out.mkdir()
+    (out / quality.QUALITY).write_text('{"key": "k1", "mas')  # cut short
+    assert quality.shared_proxy_quality(out, tmp_path / "labels", False, "k1", log.append) == [{"label": "fresh"}]
+    assert calls == [1] and any("quality.json: unreadable (JSONDecodeError)" in m for m in log)
+    assert quality.shared_proxy_quality(out, tmp_path / "labels", False, "k1", log.append) == [{"label": "fresh"}]
+    assert calls == [1]  # the rewritten file is read
