@@ -20,8 +20,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from distill.machine import machine  # noqa: E402
+from distill.training.loop import forward_loss  # noqa: E402
 from students.dwarf import build_student  # noqa: E402
-from students.losses import LossConfig, masks4, targets, total_loss  # noqa: E402
+from students.losses import LossConfig  # noqa: E402
 
 VARIANTS = ("full", "dense-3dcorr", "dense", "baseline", "tiny")
 
@@ -32,10 +33,11 @@ def _sync(device: str) -> None:
 
 
 def training_step(variant: str, w: int, h: int, batch: int, device: str = "cpu", backend: str = "fused",
-                  compile_model: bool = False, autocast: torch.dtype | None = None, ddp: bool = False):
-    """One seeded student, Adam and a fixed random batch; returns (step(), params): step() runs forward, loss,
-    backward and Adam once (the trainer's step) and returns nothing. ``ddp``: the model wrapped in
-    DistributedDataParallel of the process group already joined (the trainer's torchrun path)."""
+                  compile_model: bool = False, precision: str = "fp32", ddp: bool = False):
+    """One seeded student, Adam and a fixed random batch; returns (step(), params): step() runs the trainer's
+    step once (distill.training.loop.forward_loss in ``precision``, backward, Adam) and returns nothing. ``ddp``:
+    the model wrapped in DistributedDataParallel of the process group already joined (the trainer's torchrun
+    path)."""
     torch.manual_seed(0)
     model = build_student(variant).to(device).train()
     model.backend = backend
@@ -44,17 +46,16 @@ def training_step(variant: str, w: int, h: int, batch: int, device: str = "cpu",
     if ddp:
         net = torch.nn.parallel.DistributedDataParallel(net)
     g = torch.Generator().manual_seed(0)
-    imgs = [torch.rand(batch, 3, h, w, generator=g).to(device) for _ in range(4)]
-    d1 = (torch.rand(batch, 1, h, w, generator=g) * 60 + 1).to(device)
-    d2 = d1 * 0.95
-    flow = (torch.randn(batch, 2, h, w, generator=g) * 10).to(device)
+    b = {k: torch.rand(batch, 3, h, w, generator=g).to(device) for k in ("l1", "r1", "l2", "r2")}
+    b["d1"] = (torch.rand(batch, 1, h, w, generator=g) * 60 + 1).to(device)
+    b["d2"] = b["d1"] * 0.95
+    b["flow"] = (torch.randn(batch, 2, h, w, generator=g) * 10).to(device)
     valid = (torch.rand(batch, 1, h, w, generator=g) > 0.5).to(device)
-    target, mask = targets(d1, d2, flow), masks4(valid, valid, valid)
+    b.update(valid_d1=valid, valid_d2=valid, valid_flow=valid)
     cfg = LossConfig("kitti")
 
     def step() -> None:
-        with torch.autocast(device.split(":")[0], dtype=autocast, enabled=autocast is not None):
-            loss, _ = total_loss(model, net(*imgs), target, mask, cfg)
+        loss, _, _ = forward_loss(net, model, b, cfg, precision)
         optim.zero_grad(set_to_none=True)
         loss.backward()
         optim.step()

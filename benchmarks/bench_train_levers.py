@@ -13,7 +13,8 @@ its median over rounds of the per-round mean, in seconds per *sample* (batch 8 i
   reference  the unfused NCHW backend
   batch8     batch 8 instead of 4
   compile    torch.compile of the model (inductor); compile time reported apart, not in the steps
-  bf16       bf16 autocast (on CPUs without AMX expected slower: measured, with fewer steps)
+  bf16       bf16 autocast of the forward, as [loop] precision = "bf16" trains (on CPUs without AMX expected
+             slower: measured, with fewer steps)
 
 Unless ``--no-processes``, it then measures throughput of two training processes at one thread each against one
 process at all threads (the way `distill reproduce` on one --out uses two cores), and the step of one batch split
@@ -47,7 +48,7 @@ def build_arm(name: str, variant: str, w: int, h: int, batch: int) -> tuple[call
     """(step, batch, threads or None for torch's default, seconds spent building: compile included)."""
     t0 = time.perf_counter()
     kw = {"reference": {"backend": "reference"}, "compile": {"compile_model": True},
-          "bf16": {"autocast": torch.bfloat16}}.get(name, {})
+          "bf16": {"precision": "bf16"}}.get(name, {})
     b = 2 * batch if name == "batch8" else batch
     step, _ = training_step(variant, w, h, b, **kw)
     step()  # warm-up (and for compile: the compilation)

@@ -6,6 +6,8 @@ import os
 import platform
 import socket
 
+from manifests.errors import ConfigError
+
 
 def machine() -> dict:
     """CPU model, cores, memory, Python, torch (if installed) and GPU (if any)."""
@@ -64,3 +66,22 @@ def cpu_features() -> list[str]:
     except OSError:
         pass
     return []
+
+
+PRECISIONS = ("auto", "fp32", "bf16")  # a training run's arithmetic ([loop] precision, distill train --precision)
+
+
+def train_precision(requested: str, device: str, features: list[str] | None = None) -> tuple[str, str]:
+    """(precision, why) for a training run: ``auto`` is bf16 autocast on a CPU with AMX (``amx_bf16``), where it
+    pays, and fp32 everywhere else: 6-8x slower than fp32 on AVX2-only CPUs (docs/training.md), and not measured
+    on GPUs, where fp32 is what the official code trains in. ``features``: :func:`cpu_features` unless given."""
+    if requested not in PRECISIONS:
+        raise ConfigError(f"precision must be one of {', '.join(PRECISIONS)}, got {requested!r}")
+    if requested != "auto":
+        return requested, "as asked"
+    if not device.startswith("cpu"):
+        return "fp32", f"auto: fp32 on {device} (bf16 training is not measured there)"
+    has = features if features is not None else cpu_features()
+    if "amx_bf16" in has:
+        return "bf16", "auto: this CPU has AMX, where bf16 autocast pays"
+    return "fp32", "auto: this CPU has no AMX, where bf16 autocast is slower than fp32"

@@ -76,6 +76,12 @@ class Precision(Choice):
     FP16 = "fp16"
 
 
+class TrainPrecision(Choice):
+    AUTO = "auto"
+    FP32 = "fp32"
+    BF16 = "bf16"
+
+
 class Images(Choice):
     AUTO = "auto"
     KITTI = "kitti"

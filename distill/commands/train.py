@@ -6,7 +6,16 @@ from pathlib import Path
 
 import typer
 
-from distill.commands._choices import DEVICE_HELP, Device, Images, Schedule, TrainPreset, Variant, resolve_device
+from distill.commands._choices import (
+    DEVICE_HELP,
+    Device,
+    Images,
+    Schedule,
+    TrainPrecision,
+    TrainPreset,
+    Variant,
+    resolve_device,
+)
 from manifests.errors import ConfigError
 
 
@@ -32,7 +41,7 @@ def register(app: typer.Typer) -> None:
                                     "[run] any of the options above and below by name; [train] steps, gt_steps, "
                                     "batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema, "
                                     "ema_warmup over the preset; [loop] seed, workers, ckpt_every, val_every, "
-                                    "stage_val_points, log_every, stop_at. "
+                                    "stage_val_points, log_every, stop_at, precision. "
                                     "Options given on the command line win."),
         init: Path = typer.Option(None, "--init", help="Start from these weights (students.checkpoint)."),
         resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly where it stopped."),
@@ -47,6 +56,10 @@ def register(app: typer.Typer) -> None:
                                       "the shards where stored, else the PNGs), kitti (the PNGs), shard (the "
                                       "shards only)."),
         workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+        precision: TrainPrecision = typer.Option(None, "--precision", help="The forward's arithmetic: auto (the "
+                                                 "default: bf16 autocast on a CPU with AMX, fp32 elsewhere), fp32 "
+                                                 "or bf16. Weights, Adam and the loss stay fp32; validation runs "
+                                                 "in fp32."),
         as_json: bool = typer.Option(False, "--json", help="With --dry-run: print the plan as JSON."),
     ) -> None:
         """Train the DWARF student on labels and validate it on held-out sequences.
@@ -69,6 +82,8 @@ def register(app: typer.Typer) -> None:
                   **{k: v for k, v in given.items() if v is not None}}
         if "schedule" not in fields:
             raise ConfigError("--schedule is required (or [run] schedule in the --config file)")
+        if precision is not None:  # over [loop] precision of the config, as every option given
+            fields["loop"] = {**fields.get("loop", {}), "precision": precision.value}
         req = TrainRequest(**fields, out=out, resume=resume, device=resolve_device(device), images=images.value,
                            workers=workers)
         plan = make_plan(req)
@@ -79,7 +94,7 @@ def register(app: typer.Typer) -> None:
                 typer.echo(json.dumps(info, indent=1))
                 return
             typer.echo(f"schedule {info['schedule']} (preset {info['preset']}, variant {info['variant']})")
-            typer.echo(f"train sequences {info['train_sequences']}; {info['validation']}")
+            typer.echo(f"train sequences {info['train_sequences']}; {info['validation']}; {info['precision_note']}")
             for i, st in enumerate(info["stages"]):
                 lrs = ", ".join(f"{lr:.3g} from step {s}" for s, lr in st["lr"])
                 typer.echo(f"stage {i} {st['name']}: {st['samples']} samples ({st['of_which_gt']} GT) of "

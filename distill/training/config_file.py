@@ -4,7 +4,8 @@
              train_sequences, val_sequences, gt_sequences            (TrainRequest fields; command-line options win)
     [train]  steps, gt_steps, batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema,
              ema_warmup                                                                      (ScheduleConfig)
-    [loop]   seed, workers, ckpt_every, val_every, stage_val_points, log_every, stop_at          (LoopConfig)
+    [loop]   seed, workers, ckpt_every, val_every, stage_val_points, log_every, stop_at,
+             precision                                                                            (LoopConfig)
 
 Every section and key is optional. The file a run writes holds the resolved values (absolute paths, the
 sequences the plan chose, the loop's validation interval), so ``distill train --config RUN/config.toml --out
@@ -24,6 +25,7 @@ except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
 
 import tomli_w
 
+from distill.machine import PRECISIONS
 from distill.training.loop import LoopConfig
 from distill.training.stages import ScheduleConfig
 from manifests.atomic import write_text_atomic
@@ -80,6 +82,9 @@ def read_config(path: Path) -> dict:
 
     for name, (cls, ranges, _) in _SECTIONS.items():
         config_fields(path, name, data.get(name, {}), cls, ranges)
+    precision = data.get("loop", {}).get("precision", "auto")
+    if precision not in PRECISIONS:
+        raise ConfigError(f"{path}: [loop] precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     run = dict(data.get("run", {}))
     for key in SEQUENCE_KEYS:
         if key in run:
@@ -105,7 +110,7 @@ def resolved_config(plan) -> dict:
     run.update({k: list(v) for k, v in seqs.items() if v})  # an empty list reads back as "none", not "default"
     train = {f.name: _plain(getattr(req.train, f.name)) for f in fields(ScheduleConfig)
              if getattr(req.train, f.name) is not None}
-    loop = {k: getattr(plan.loop, k) for k in ("ckpt_every", "val_every", "log_every", "stop_at")
+    loop = {k: getattr(plan.loop, k) for k in ("ckpt_every", "val_every", "log_every", "stop_at", "precision")
             if getattr(plan.loop, k) is not None}
     if plan.loop.stage_val_points:  # only when set: the configs of runs without it keep their keys
         loop["stage_val_points"] = plan.loop.stage_val_points

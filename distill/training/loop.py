@@ -50,6 +50,9 @@ class LoopConfig:
     stage_val_points: int = 0
     log_every: int = 10
     stop_at: int | None = None  # global step (over all stages) at which to checkpoint and return (tests, kill drills)
+    # the forward's arithmetic: "fp32", or "bf16" autocast (weights, Adam and the loss stay fp32); make_plan
+    # resolves "auto" per machine (distill.machine.train_precision). Like the rest of [loop], a resume may change it.
+    precision: str = "fp32"
 
 
 @dataclass
@@ -120,6 +123,22 @@ def _average(model: torch.nn.Module, stage: Stage, saved: Mapping | None) -> Ave
     return ema
 
 
+def forward_loss(net, model: torch.nn.Module, b: dict, loss_cfg: LossConfig, precision: str = "fp32"
+                 ) -> tuple[torch.Tensor, dict[str, float], list[torch.Tensor]]:
+    """(loss, logged parts, predictions) of one batch ``b`` (float images l1, r1, l2, r2 B×3×H×W in [0, 1]; labels
+    d1, d2 B×1×H×W and flow B×2×H×W in px, their valid_* masks). ``net``: ``model`` or its DDP wrapper. Under bf16
+    only the forward runs in autocast; the pyramid comes back to fp32 before the loss, whose per-pixel sums would
+    lose digits in bf16."""
+    device_type = b["l1"].device.type
+    with torch.autocast(device_type, dtype=torch.bfloat16, enabled=precision == "bf16"):
+        preds = net(b["l1"], b["r1"], b["l2"], b["r2"])
+    preds = [p.float() for p in preds]
+    target = targets(b["d1"], b["d2"], b["flow"])
+    mask = masks4(b["valid_d1"], b["valid_d2"], b["valid_flow"])
+    loss, logs = total_loss(model, preds, target, mask, loss_cfg)
+    return loss, logs, preds
+
+
 def _to(batch: dict, device) -> dict:
     return images_to_float({k: v.to(device, non_blocking=True) for k, v in batch.items()})  # uint8 images -> [0, 1]
 
@@ -171,10 +190,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
             for g in optim.param_groups:
                 g["lr"] = lr
             b = _to(batch, device)
-            preds = net(b["l1"], b["r1"], b["l2"], b["r2"])
-            target = targets(b["d1"], b["d2"], b["flow"])
-            mask = masks4(b["valid_d1"], b["valid_d2"], b["valid_flow"])
-            loss, logs = total_loss(model, preds, target, mask, loss_cfg)
+            loss, logs, preds = forward_loss(net, model, b, loss_cfg, cfg.precision)
             optim.zero_grad(set_to_none=True)
             loss.backward()
             optim.step()

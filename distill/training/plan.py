@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from distill.kitti.sequences import format_sequences as _ranges  # "0-159,170"
+from distill.machine import train_precision
 from distill.training.loop import LoopConfig
 from distill.training.lr import change_points
 from distill.training.stages import ScheduleConfig, Stage, build_schedule
@@ -64,6 +65,7 @@ class Plan:
     val_note: str
     loop: LoopConfig = field(default_factory=LoopConfig)
     stores: Mapping[str, LabelStore] = field(default_factory=dict)  # "proxy" / "gt": the stores the items are of
+    precision_note: str = ""  # why loop.precision is what it is ("auto: this CPU has no AMX, ...")
 
 
 def split_sequences(tree_sequences: list[int], preset: str) -> tuple[tuple[int, ...], tuple[int, ...], str]:
@@ -162,11 +164,15 @@ def make_plan(req: TrainRequest) -> Plan:
         raise ConfigError(f"--images must be auto, kitti or shard, got {req.images!r}")
     stages = build_schedule(req.schedule, req.preset, req.train)
     total = sum(st.steps for st in stages)
-    loop = replace(LoopConfig(seed=req.seed, workers=req.workers, val_every=max(1, total // VAL_POINTS)), **req.loop)
+    loop = replace(LoopConfig(seed=req.seed, workers=req.workers, val_every=max(1, total // VAL_POINTS),
+                              precision="auto"), **req.loop)
+    precision, why = train_precision(loop.precision, req.device)
+    loop, why = replace(loop, precision=precision), f"precision {precision} ({why})"
     if req.schedule == "ft3d":
         if req.ft3d is None:
             raise ConfigError("schedule ft3d needs --ft3d ROOT (a FlyingThings3D subset tree)")
-        return Plan(req, stages, ((),), (), (), "no KITTI validation during FlyingThings3D pre-training", loop)
+        return Plan(req, stages, ((),), (), (), "no KITTI validation during FlyingThings3D pre-training", loop,
+                    precision_note=why)
     if req.root is None:
         raise ConfigError(f"schedule {req.schedule} needs --root KITTI (images and validation GT)")
     from distill.kitti import list_samples
@@ -202,14 +208,15 @@ def make_plan(req: TrainRequest) -> Plan:
     _check_valid_with(stages, stores, items, req)
     if req.images == "shard":
         _check_stored_images(stores, items, req)
-    return Plan(req, stages, items, train, val, note, loop, stores)
+    return Plan(req, stages, items, train, val, note, loop, stores, why)
 
 
 def describe(plan: Plan) -> dict:
     """What --dry-run prints: stages, samples, steps, learning rates, the split."""
     out = {"schedule": plan.request.schedule, "preset": plan.request.preset, "variant": plan.request.variant,
            "train_sequences": _ranges(plan.train_sequences), "val_sequences": _ranges(plan.val_sequences),
-           "validation": plan.val_note, "stages": []}
+           "validation": plan.val_note, "precision": plan.loop.precision, "precision_note": plan.precision_note,
+           "stages": []}
     for st, items in zip(plan.stages, plan.items, strict=True):
         n_gt = sum(1 for i in items if i.store == "gt")
         out["stages"].append({

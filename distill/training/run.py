@@ -177,6 +177,7 @@ def run(plan: Plan, log=None) -> dict:
     hooks = Hooks(on_step=on_step, validate=validate, on_stage_end=stage_end,
                   on_batch=(lambda si, g, b, p: _panels(writer, g, b, p)) if writer is not None else None)
     log(plan.val_note)
+    log(plan.precision_note)
     if rank == 0 and vals and not any(r["global_step"] == 0 for r in read_curve(out / CURVE)):
         validate(model.to(device), 0, 0)  # the curve's first point: the initial weights
     result = train(model, plan.stages, _datasets(plan), out, plan.loop, hooks, plan.request.resume, device,

@@ -110,6 +110,15 @@ def _dry_run(tree):
     js = json.loads(run_cli(*_args(tree, out, "--dry-run", "--json")).stdout)
     assert [s["samples"] for s in js["stages"]] == [22, 4] and js["stages"][1]["lr"][0] == [0, 1.5e-05]
     assert js["val_sequences"] == "4" and not out.exists()
+    from distill.machine import train_precision
+
+    auto = train_precision("auto", "cpu")
+    assert js["precision"] == auto[0] and f"precision {auto[0]} ({auto[1]})" in r.stdout
+    # --precision wins over the config's [loop] precision, as every option given
+    cfg = tree["base"] / "bf16.toml"
+    cfg.write_text("[loop]\nprecision = \"fp32\"\n")
+    args = [a if a != tree["cfg"] else cfg for a in _args(tree, out, "--dry-run", "--json", "--precision", "bf16")]
+    assert json.loads(run_cli(*args).stdout)["precision"] == "bf16"
 
 
 def _overlap_refused(tree):
@@ -191,4 +200,7 @@ def test_config_reads_validations_per_stage_and_refuses_a_negative_count(tmp_pat
     assert read_config(f)["loop"] == {"val_every": 15, "stage_val_points": 20}
     f.write_text("[loop]\nstage_val_points = -1\n")
     with pytest.raises(ConfigError, match="stage_val_points"):
+        read_config(f)
+    f.write_text("[loop]\nprecision = \"fp16\"\n")
+    with pytest.raises(ConfigError, match=r"c.toml: \[loop\] precision must be one of auto, fp32, bf16, got 'fp16'"):
         read_config(f)

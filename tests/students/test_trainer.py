@@ -123,8 +123,10 @@ def test_ema_out_of_range_is_refused():
 
 
 @pytest.mark.slow
-def test_sanity_tiny_model_learns(tmp_path):
-    """The tiny DWARF on warped textures (not distill.synth, which was not ready): D1 validation EPE falls."""
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_sanity_tiny_model_learns(tmp_path, precision):
+    """The tiny DWARF on warped textures: D1 validation EPE falls, in fp32 and under bf16 autocast (what
+    ``precision = "auto"`` trains in on a CPU with AMX)."""
     from tests.conftest import FULL
 
     torch.set_num_threads(1)
@@ -149,8 +151,9 @@ def test_sanity_tiny_model_learns(tmp_path):
 
     model = _model()
     before = epe(model)
-    train(model, stages, lambda si, st: TrainDataset(src, st.augment, 0, si), tmp_path, LoopConfig(workers=0,
-                                                                                                   ckpt_every=0))
+    train(model, stages, lambda si, st: TrainDataset(src, st.augment, 0, si), tmp_path,
+          LoopConfig(workers=0, ckpt_every=0, precision=precision))
+    assert all(p.dtype == torch.float32 for p in model.parameters())  # autocast leaves the weights fp32
     after = epe(model)
     print("EPE before", before, "after", after)
     # short form (16 steps, measured 3.56 -> 0.84 px): D1 only. Not a bug: D1 ~ U(2, 6) is learnt as its mean first
@@ -160,6 +163,30 @@ def test_sanity_tiny_model_learns(tmp_path):
     assert after[0] < 0.5 * before[0]
     if FULL:
         assert after[1] < 0.7 * before[1]
+
+
+def test_bf16_runs_the_forward_in_bf16_and_the_loss_in_fp32():
+    """forward_loss under bf16: the loss is near fp32's but not equal (autocast took effect), its gradient points
+    the same way, and the predictions the loss saw are fp32."""
+    from distill.training.loop import forward_loss
+    from students.losses import LossConfig
+
+    model = _model().train()
+    imgs, lab = WarpedTexture(2, seed=5).load(0)
+    b = {k: torch.from_numpy(imgs[k]).permute(2, 0, 1)[None].float() / 255 for k in ("l1", "r1", "l2", "r2")}
+    b.update(d1=torch.from_numpy(lab.d1)[None, None], d2=torch.from_numpy(lab.d2)[None, None],
+             flow=torch.from_numpy(lab.flow).permute(2, 0, 1)[None])
+    b.update({f"valid_{k}": torch.ones_like(b["d1"], dtype=torch.bool) for k in ("d1", "d2", "flow")})
+    out = {}
+    for precision in ("fp32", "bf16"):
+        model.zero_grad(set_to_none=True)
+        loss, logs, preds = forward_loss(model, model, b, LossConfig("kitti"), precision)
+        loss.backward()
+        out[precision] = (logs["data"], torch.cat([p.grad.flatten() for p in model.parameters()]), preds)
+    (l32, g32, _), (l16, g16, p16) = out["fp32"], out["bf16"]
+    assert 0 < abs(l16 - l32) / l32 < 2e-2
+    assert float(torch.nn.functional.cosine_similarity(g32, g16, dim=0)) > 0.98
+    assert all(p.dtype == torch.float32 for p in p16)
 
 
 @pytest.mark.parametrize(("loop", "expect"), [
