@@ -106,6 +106,33 @@ def main() -> None:
                       "convergence": rec["convergence"]}, indent=1))
 
 
+def checked_cells(out: Path, preset: str, root: Path) -> list[dict]:
+    """Every finished check of ``preset`` in OUT/lr_check/<row>/: its settings as the folder name holds them
+    (probe, seed, init, GT share), the command that ran it (with ``--root root``), its final validation scores,
+    convergence verdict, seconds and learning curve."""
+    from distill.reproduce.presets import get_preset
+
+    knobs = get_preset(preset).train
+    cells = []
+    for path in sorted(out.glob(f"lr_check/*/{preset}_lr*/cell.json")):
+        rec, name = json.loads(path.read_text()), path.parent.name
+        probe = name.split("_probe-")[1].split("_seed")[0] if "_probe-" in name else None  # "region+pair10"
+        init = name.split("_init-")[1].split("_probe-")[0].split("_seed")[0] if "_init-" in name else None
+        steps = int(name.split("_steps")[1].split("_")[0])
+        gt = float(name.split("_gt")[1].split("_")[0]) if "_gt" in name.split("_ema")[0] else knobs.gt_fraction
+        lr = rec["key"]["train"]["lr0"]
+        command = (f"python benchmarks/lr_check.py --preset {preset} --root {root} --out {out} --row {rec['row']} "
+                   f"--lr {lr:g}" + (f" --steps {steps}" if steps != knobs.steps else "")
+                   + (f" --gt-fraction {gt:g}" if gt != knobs.gt_fraction else "")
+                   + (f" --init {init}" if init else "") + (f" --probe {probe.replace('+', ',')}" if probe else "")
+                   + (f" --seed {rec['seed']}" if rec["seed"] else "") + " --threads 1")
+        cells.append({"row": rec["row"], "lr0": lr, "steps": steps, "gt_fraction": gt, "probe": probe,
+                      "init": init, "seed": rec["seed"], "folder": name, "command": command,
+                      "final_scores": rec["scores"], "convergence": rec["convergence"], "seconds": rec["seconds"],
+                      "curve": rec["curve"]})
+    return cells
+
+
 PROBES = ("region", "pair10", "const-lr", "clean", "dense-gt")
 OUTLIER_PX = 3.0  # the devkit's absolute outlier threshold
 

@@ -86,6 +86,7 @@ def main() -> None:
     ap.add_argument("--train-pairs", default="0-29", help="training sequences scoring the plain cells")
     args = ap.parse_args()
 
+    from benchmarks.lr_check import checked_cells
     from distill.kitti.sequences import parse_sequences
     from distill.machine import machine
     from manifests.kitti_png import read_flow_png
@@ -95,22 +96,16 @@ def main() -> None:
     labels = args.out / "labels" / "proxies"
     store = LabelStore(labels)
     runs = []
-    for cell in sorted(args.out.glob(f"lr_check/*/{args.preset}_lr*/cell.json")):
-        rec = json.loads(cell.read_text())
-        if rec["key"]["train"]["lr0"] != args.lr or "_init-" in cell.parent.name:
-            continue  # another rate's or another start's check, not one of these probes
-        probe = cell.parent.name.split("_probe-")[1].split("_seed")[0] if "_probe-" in cell.parent.name else None
-        command = (f"python benchmarks/lr_check.py --preset {args.preset} --root {args.root} --out {args.out} "
-                   f"--row {rec['row']} --lr {rec['key']['train']['lr0']:g}" + (f" --probe {probe.replace('+', ',')}"
-                                                                             if probe else "")
-                   + (f" --seed {rec['seed']}" if rec["seed"] else "") + " --threads 1")
-        run = {"row": rec["row"], "probe": probe, "seed": rec["seed"], "command": command, "folder": cell.parent.name,
-               "final_scores": rec["scores"],
-               "convergence": rec["convergence"], "seconds": rec["seconds"], "curve": rec["curve"],
-               "flow_errors": flow_errors(lambda q, d=cell.parent / "pred" / "flow":
-                                          read_flow_png(d / f"{q:06d}_10.png")[0], args.root, val)}
-        if probe is None and rec["seed"] == 0:
-            run["student_on_training_pairs"] = student_scores(cell.parent / "final.pt", args.root, train)
+    for cell in checked_cells(args.out, args.preset, args.root):
+        if cell["row"] not in ("gt", "px") or cell["lr0"] != args.lr or cell["init"]:
+            continue  # another row's, rate's or start's check, not one of these probes
+        folder = args.out / "lr_check" / cell["row"] / cell["folder"]
+        run = {k: cell[k] for k in ("row", "probe", "seed", "command", "folder", "final_scores", "convergence",
+                                    "seconds", "curve")}
+        run["flow_errors"] = flow_errors(lambda q, d=folder / "pred" / "flow": read_flow_png(d / f"{q:06d}_10.png")[0],
+                                         args.root, val)
+        if cell["probe"] is None and cell["seed"] == 0:
+            run["student_on_training_pairs"] = student_scores(folder / "final.pt", args.root, train)
         runs.append(run)
     print(json.dumps({"what": "cells of preset " + args.preset + " validated on training sequences " + args.val
                       + " held out of them (benchmarks/lr_check.py), plain and with each --probe",

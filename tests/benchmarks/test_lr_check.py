@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -60,3 +61,38 @@ def test_pair_items_keeps_every_gt_row_and_the_proxies_of_pair_10():
     t_of = {"kitti15/multiview/000001_09": 9, "kitti15/multiview/000001_10": 10, "kitti15/multiview/000002_10": 10}
     assert pair_items(items, t_of) == tuple(items[1:])
     assert pair_items(items, t_of, pair=9) == (items[0], items[2])
+
+
+def _cell(out, row, folder, lr, seed=0, converged=True):
+    import json
+
+    d = out / "lr_check" / row / folder
+    d.mkdir(parents=True)
+    (d / "cell.json").write_text(json.dumps({
+        "row": row, "seed": seed, "key": {"train": {"lr0": lr}}, "scores": {"F1-All": 9.0},
+        "convergence": {"converged": converged, "D1-all": 0.01, "Fl-all": 0.02}, "seconds": {}, "curve": []}))
+
+
+def test_checked_cells_read_their_settings_back_from_the_folder_and_the_rule_picks_the_rate(tmp_path):
+    from benchmarks.lr_check import checked_cells
+    from benchmarks.rate_check import choose
+
+    p = "cpu-translations-student"  # 900 steps, GT share 0.2
+    _cell(tmp_path, "gt", f"{p}_lr0.0003_steps1200_ema0.99w_stage2continue_stageval", 3e-4, converged=False)
+    _cell(tmp_path, "px-then-gt", f"{p}_lr0.0001_steps900_gt0.4_ema0.99w_stage2continue_stageval", 1e-4)
+    _cell(tmp_path, "px", f"{p}_lr0.0001_steps900_ema0.99w_stage2continue_stageval_probe-region+pair10_seed1", 1e-4,
+          seed=1)
+    cells = {c["row"]: c for c in checked_cells(tmp_path, p, Path("KITTI"))}
+    assert (cells["gt"]["steps"], cells["gt"]["gt_fraction"], cells["gt"]["probe"]) == (1200, 0.2, None)
+    assert cells["gt"]["command"].endswith("--row gt --lr 0.0003 --steps 1200 --threads 1")
+    assert (cells["px-then-gt"]["steps"], cells["px-then-gt"]["gt_fraction"]) == (900, 0.4)
+    assert "--gt-fraction 0.4 --threads 1" in cells["px-then-gt"]["command"]
+    assert cells["px"]["probe"] == "region+pair10" and cells["px"]["seed"] == 1
+    assert cells["px"]["command"].endswith("--probe region,pair10 --seed 1 --threads 1")
+    rows = ["gt", "px"]
+    assert choose({(900, 1e-4): {"gt": True, "px": True}, (900, 3e-4): {"gt": False, "px": True}}, rows) == (900, 1e-4)
+    assert choose({(900, 1e-4): {"gt": True, "px": True}, (900, 2e-4): {"gt": True, "px": True},
+                   (1200, 3e-4): {"gt": True, "px": True}}, rows) == (900, 2e-4)  # the shortest length first
+    longer = {(900, 3e-4): {"gt": False, "px": True}, (1200, 3e-4): {"gt": True, "px": True}}
+    assert choose(longer, rows) == (1200, 3e-4)
+    assert choose({(900, 1e-4): {"gt": False, "px": True}, (900, 3e-4): {"px": True}}, rows) is None  # none has all
