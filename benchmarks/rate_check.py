@@ -3,14 +3,16 @@
     python benchmarks/rate_check.py --out runs/table2_cpu_st --preset cpu-translations-student \\
         --root runs/table2_cpu/kitti [--rows gt,px,px-then-gt] > docs/results/cpu_lr_check/student_rates.json
 
-Collects the plain cells of ``benchmarks/lr_check.py`` in OUT (no probe, the preset's start and GT share, seed 0),
-one per row, rate and length (``--steps``), and names what the preset should train: **the shortest length at which
-some rate's cells of every row meet the convergence rule, and at that length the largest such rate**
+Collects the plain cells of ``benchmarks/lr_check.py`` in OUT (no probe, the preset's start and GT share), one
+per row, rate and length (``--steps``) at seed 0, and names what the preset should train: **the shortest length
+at which some rate's cells of every row meet the convergence rule, and at that length the largest such rate**
 (students.curves: the last 20 % of each stage improve held-out D1-all and Fl-all by < 5 % relative). The rule
 decides, not the lower error: a cell that still falls has not shown where it ends; the shortest length keeps the
 table within its budget. The cells validate on the last 20 training sequences (140-159), never on Table 2's
-held-out 160-199, so the rate is chosen before the table is looked at. Cells with another GT share are listed
-apart (``other_cells``).
+held-out 160-199, so the rate is chosen before the table is looked at. Cells with another GT share
+(``other_cells``) and of other seeds (``replicates``) are listed apart; the choice does not read them.
+``proxies_on_validation`` scores the proxies of the same pairs (benchmarks/proxy_probes.py), and each summary
+row's ``over_proxies`` is its error over theirs.
 """
 
 from __future__ import annotations
@@ -38,34 +40,42 @@ def main() -> None:
     ap.add_argument("--preset", required=True)
     ap.add_argument("--root", type=Path, required=True, help="the table's --root")
     ap.add_argument("--rows", default="gt,px,px-then-gt", help="the rows every chosen rate must converge in")
+    ap.add_argument("--val", default="140-159", help="the cells' validation sequences (lr_check --val 20)")
     args = ap.parse_args()
 
     from benchmarks.lr_check import checked_cells
+    from benchmarks.proxy_probes import proxy_scores
+    from distill.kitti.sequences import parse_sequences
     from distill.machine import machine
     from distill.reproduce.presets import get_preset
 
     knobs, rows = get_preset(args.preset).train, args.rows.split(",")
-    plain, other = [], []
+    plain, other, replicates = [], [], []
     for cell in checked_cells(args.out, args.preset, args.root):
-        if cell["probe"] or cell["init"] or cell["seed"] or cell["row"] not in rows:
+        if cell["probe"] or cell["init"] or cell["row"] not in rows:
             continue
-        (plain if cell["gt_fraction"] == knobs.gt_fraction else other).append(cell)
+        (other if cell["gt_fraction"] != knobs.gt_fraction else replicates if cell["seed"] else plain).append(cell)
     converged: dict[tuple[int, float], dict[str, bool]] = {}
     for c in plain:
         converged.setdefault((c["steps"], c["lr0"]), {})[c["row"]] = c["convergence"]["converged"]
     choice = choose(converged, rows)
+    proxies = proxy_scores(args.out / "labels" / "proxies", args.root, parse_sequences(args.val))
     summary = [{"row": c["row"], "steps": c["steps"], "lr0": c["lr0"], "gt_fraction": c["gt_fraction"],
-                **{k: round(c["final_scores"][k], 2) for k in COLUMNS}, "converged": c["convergence"]["converged"],
+                "seed": c["seed"],
+                **{k: round(c["final_scores"][k], 2) for k in COLUMNS},
+                "over_proxies": {k: round(c["final_scores"][k] / proxies[k], 2) for k in ("F1-All", "D1-All")},
+                "converged": c["convergence"]["converged"],
                 "tail_gain": {k: c["convergence"][k] for k in ("D1-all", "Fl-all")},
                 "stages": [{k: s[k] for k in ("converged", "D1-all", "Fl-all")}
-                           for s in c["convergence"].get("stages", [])]} for c in plain + other]
+                           for s in c["convergence"].get("stages", [])]} for c in plain + replicates + other]
     print(json.dumps({"what": f"plain cells of preset {args.preset} validated on training sequences held out of "
                       "them (benchmarks/lr_check.py), per row, rate and length; the choice is the shortest length "
                       "at which some rate meets the convergence rule in every row of `rows`, and there the largest "
                       "such rate", "command": " ".join(sys.argv), "machine": machine(), "rows": rows,
                       "preset": {"steps": knobs.steps, "lr0": knobs.lr0},
-                      "choice": {"steps": choice[0], "lr0": choice[1]} if choice else None, "summary": summary,
-                      "cells": plain, "other_cells": other}, indent=1))
+                      "choice": {"steps": choice[0], "lr0": choice[1]} if choice else None,
+                      "proxies_on_validation": proxies, "summary": summary,
+                      "cells": plain, "replicates": replicates, "other_cells": other}, indent=1))
 
 
 if __name__ == "__main__":
