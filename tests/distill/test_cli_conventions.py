@@ -69,6 +69,7 @@ def test_every_option_and_argument_has_help():
 
 def test_enums_match_the_library():
     from distill.kitti.model import SPLITS
+    from distill.machine import PRECISIONS as TRAIN_PRECISIONS
     from distill.predict import PRECISIONS
     from distill.reproduce.presets import PRESETS as REPRO
     from distill.synth import PRESETS as SYNTH
@@ -83,6 +84,7 @@ def test_enums_match_the_library():
     assert values(ch.Variant) == set(VARIANTS) and values(ch.Split) == set(SPLITS)
     assert values(ch.Precision) == set(PRECISIONS) and values(ch.ReproducePreset) == set(REPRO)
     assert values(ch.SynthPreset) == set(SYNTH) and values(ch.NetdefTeacher) == set(NETS)
+    assert values(ch.TrainPrecision) == set(TRAIN_PRECISIONS)
     assert f"{ch.Schedule.PX_THEN_GT}" == str(ch.Schedule.PX_THEN_GT) == "px-then-gt"
 
 
