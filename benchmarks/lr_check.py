@@ -46,6 +46,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=0, help="steps of the cell (0: the preset's)")
     ap.add_argument("--gt-fraction", type=float, default=None,
                     help="Px→Gt: the GT stage's share of the steps (default: the preset's)")
+    ap.add_argument("--halvings", default=None,
+                    help="fractions of the steps after which lr0 is halved, e.g. 0.35,0.55,0.75 (default: the "
+                         "preset's, the official 0.5,0.7,0.9)")
     ap.add_argument("--ema", type=float, default=None, help="decay of the weights' average (default: the preset's)")
     ap.add_argument("--ema-warmup", choices=("on", "off"), default=None,
                     help="ramp the average's decay up from each stage's start (default: the preset's)")
@@ -71,6 +74,10 @@ def main() -> None:
     from distill.reproduce.presets import get_preset
     from distill.reproduce.run import Table2Request, prepare
 
+    try:
+        halvings = tuple(float(f) for f in args.halvings.split(",")) if args.halvings else None
+    except ValueError:
+        ap.error(f"--halvings: fractions joined by commas, got {args.halvings!r}")
     torch.set_num_threads(args.threads)
     preset = get_preset(args.preset)
     prep = prepare(Table2Request(preset=args.preset, out=args.out, root=args.root), preset, print)
@@ -87,11 +94,13 @@ def main() -> None:
                                                         ema_warmup=(preset.train.ema_warmup if args.ema_warmup is None
                                                                     else args.ema_warmup == "on"),
                                                         stage2_lr=args.stage2_lr or preset.train.stage2_lr,
+                                                        halvings=halvings or preset.train.halvings,
                                                         val_per_stage=(args.stage_val == "on" if args.stage_val
                                                                        else preset.train.val_per_stage)),
                               init=args.init or prep.ctx.init)
     row = next(r for r in ROWS if r.key == args.row)
     gt = "" if ctx.knobs.gt_fraction == preset.train.gt_fraction else f"_gt{ctx.knobs.gt_fraction:g}"
+    gt += "" if ctx.knobs.halvings == preset.train.halvings else f"_halv{'-'.join(f'{f:g}' for f in halvings)}"
     name = ((f"{args.preset}_" if args.preset != "cpu" else "")  # the folder of another preset's check is its own
             + f"lr{args.lr:g}_steps{ctx.knobs.steps}{gt}_ema{ctx.knobs.ema or 0:g}{'w' if ctx.knobs.ema_warmup else ''}"
             f"_stage2{ctx.knobs.stage2_lr}" + ("_stageval" if ctx.knobs.val_per_stage else "")
@@ -102,13 +111,13 @@ def main() -> None:
     print(json.dumps({"row": row.key, "probe": args.probe, "init": str(ctx.init), "lr0": args.lr,
                       "steps": ctx.knobs.steps, "gt_fraction": ctx.knobs.gt_fraction,
                       "ema": ctx.knobs.ema, "ema_warmup": ctx.knobs.ema_warmup, "stage2_lr": ctx.knobs.stage2_lr,
-                      "validation": list(ctx.heldout), "scores": rec["scores"],
+                      "halvings": ctx.knobs.halvings, "validation": list(ctx.heldout), "scores": rec["scores"],
                       "convergence": rec["convergence"]}, indent=1))
 
 
 def checked_cells(out: Path, preset: str, root: Path) -> list[dict]:
     """Every finished check of ``preset`` in OUT/lr_check/<row>/: its settings as the folder name holds them
-    (probe, seed, init, GT share), the command that ran it (with ``--root root``), its final validation scores,
+    (probe, seed, init, GT share, halvings), the command that ran it (with ``--root root``), its final validation scores,
     convergence verdict, seconds and learning curve."""
     from distill.reproduce.presets import get_preset
 
@@ -119,14 +128,19 @@ def checked_cells(out: Path, preset: str, root: Path) -> list[dict]:
         probe = name.split("_probe-")[1].split("_seed")[0] if "_probe-" in name else None  # "region+pair10"
         init = name.split("_init-")[1].split("_probe-")[0].split("_seed")[0] if "_init-" in name else None
         steps = int(name.split("_steps")[1].split("_")[0])
-        gt = float(name.split("_gt")[1].split("_")[0]) if "_gt" in name.split("_ema")[0] else knobs.gt_fraction
+        head = name.split("_ema")[0]  # lr, steps, GT share and halvings
+        gt = float(head.split("_gt")[1].split("_")[0]) if "_gt" in head else knobs.gt_fraction
+        halvings = (tuple(float(f) for f in head.split("_halv")[1].split("-")) if "_halv" in head
+                    else knobs.halvings)
         lr = rec["key"]["train"]["lr0"]
         command = (f"python benchmarks/lr_check.py --preset {preset} --root {root} --out {out} --row {rec['row']} "
                    f"--lr {lr:g}" + (f" --steps {steps}" if steps != knobs.steps else "")
                    + (f" --gt-fraction {gt:g}" if gt != knobs.gt_fraction else "")
+                   + (f" --halvings {','.join(f'{f:g}' for f in halvings)}" if halvings != knobs.halvings else "")
                    + (f" --init {init}" if init else "") + (f" --probe {probe.replace('+', ',')}" if probe else "")
                    + (f" --seed {rec['seed']}" if rec["seed"] else "") + " --threads 1")
-        cells.append({"row": rec["row"], "lr0": lr, "steps": steps, "gt_fraction": gt, "probe": probe,
+        cells.append({"row": rec["row"], "lr0": lr, "steps": steps, "gt_fraction": gt, "halvings": halvings,
+                      "probe": probe,
                       "init": init, "seed": rec["seed"], "folder": name, "command": command,
                       "final_scores": rec["scores"], "convergence": rec["convergence"], "seconds": rec["seconds"],
                       "curve": rec["curve"]})
@@ -181,7 +195,7 @@ def apply_probe(probe: str, synth, root) -> None:
     if multiprocessing.get_context().get_start_method() != "fork":  # the DataLoader's context: the default one
         raise SystemExit("--probe patches this process: it needs loader workers that fork (Linux, Python < 3.14)")
     if probe == "const-lr":
-        stages._kitti_lr = lambda total, lr0, preset: halvings(lr0, ())
+        stages._kitti_lr = lambda total, lr0, preset, fractions=None: halvings(lr0, ())
         return
     if probe == "pair10":
         make_plan = plan_mod.make_plan

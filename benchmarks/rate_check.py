@@ -4,8 +4,9 @@
         --root runs/table2_cpu/kitti [--rows gt,px,px-then-gt] > docs/results/cpu_lr_check/student_rates.json
 
 Collects the plain cells of ``benchmarks/lr_check.py`` in OUT (no probe, the preset's start and GT share), one
-per row, rate and length (``--steps``) at seed 0, and names what the preset should train: **the shortest length
-at which some rate's cells of every row meet the convergence rule, and at that length the largest such rate**
+per row, rate, length (``--steps``) and lr halvings (``--halvings``) at seed 0, and names what the preset should
+train: **the shortest length at which some setting's cells of every row meet the convergence rule, and at that
+length the largest rate** (at a tie, the official halvings)
 (students.curves: the last 20 % of each stage improve held-out D1-all and Fl-all by < 5 % relative). The rule
 decides, not the lower error: a cell that still falls has not shown where it ends; the shortest length keeps the
 table within its budget. The cells validate on the last 20 training sequences (140-159), never on Table 2's
@@ -27,11 +28,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, n
 COLUMNS = ("F1-All", "D1-All", "D2-All", "SF-All")
 
 
-def choose(converged: dict[tuple[int, float], dict[str, bool]], rows: list[str]) -> tuple[int, float] | None:
-    """(steps, lr0): the shortest length at which some rate's cells of every row converged, and the largest such
-    rate there; None if no (length, rate) has them all. ``converged[(steps, lr0)][row]``: that cell's verdict."""
+Setting = tuple  # (steps, lr0, halvings): halvings a tuple of fractions, or None for the official 0.5, 0.7, 0.9
+
+
+def choose(converged: dict[Setting, dict[str, bool]], rows: list[str]) -> Setting | None:
+    """(steps, lr0, halvings): the shortest length at which some setting's cells of every row converged, there the
+    largest rate, and at a tie the official halvings; None if no setting has them all.
+    ``converged[(steps, lr0, halvings)][row]``: that cell's verdict."""
     ok = [key for key, conv in converged.items() if all(conv.get(r) is True for r in rows)]
-    return min(ok, key=lambda k: (k[0], -k[1])) if ok else None
+    return min(ok, key=lambda k: (k[0], -k[1], k[2] is not None, k[2] or ())) if ok else None
 
 
 def main() -> None:
@@ -55,12 +60,13 @@ def main() -> None:
         if cell["probe"] or cell["init"] or cell["row"] not in rows:
             continue
         (other if cell["gt_fraction"] != knobs.gt_fraction else replicates if cell["seed"] else plain).append(cell)
-    converged: dict[tuple[int, float], dict[str, bool]] = {}
+    converged: dict[Setting, dict[str, bool]] = {}
     for c in plain:
-        converged.setdefault((c["steps"], c["lr0"]), {})[c["row"]] = c["convergence"]["converged"]
+        converged.setdefault((c["steps"], c["lr0"], c["halvings"]), {})[c["row"]] = c["convergence"]["converged"]
     choice = choose(converged, rows)
     proxies = proxy_scores(args.out / "labels" / "proxies", args.root, parse_sequences(args.val))
-    summary = [{"row": c["row"], "steps": c["steps"], "lr0": c["lr0"], "gt_fraction": c["gt_fraction"],
+    summary = [{"row": c["row"], "steps": c["steps"], "lr0": c["lr0"], "halvings": c["halvings"],
+                "gt_fraction": c["gt_fraction"],
                 "seed": c["seed"],
                 **{k: round(c["final_scores"][k], 2) for k in COLUMNS},
                 "over_proxies": {k: round(c["final_scores"][k] / proxies[k], 2) for k in ("F1-All", "D1-All")},
@@ -72,8 +78,8 @@ def main() -> None:
                       "them (benchmarks/lr_check.py), per row, rate and length; the choice is the shortest length "
                       "at which some rate meets the convergence rule in every row of `rows`, and there the largest "
                       "such rate", "command": " ".join(sys.argv), "machine": machine(), "rows": rows,
-                      "preset": {"steps": knobs.steps, "lr0": knobs.lr0},
-                      "choice": {"steps": choice[0], "lr0": choice[1]} if choice else None,
+                      "preset": {"steps": knobs.steps, "lr0": knobs.lr0, "halvings": knobs.halvings},
+                      "choice": dict(zip(("steps", "lr0", "halvings"), choice)) if choice else None,
                       "proxies_on_validation": proxies, "summary": summary,
                       "cells": plain, "replicates": replicates, "other_cells": other}, indent=1))
 

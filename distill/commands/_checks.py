@@ -128,7 +128,7 @@ def at_least(value: int | float | None, low: int | float, arg: str) -> None:
 
 
 def _type_ok(value: object, hint: object) -> bool:
-    """Whether a TOML value fits a dataclass field's type (int, float, str, tuple[int, ...], unions, None)."""
+    """Whether a TOML value fits a dataclass field's type (int, float, str, fixed-length tuples, tuple[float, ...], unions, None)."""
     args = typing.get_args(hint)
     if typing.get_origin(hint) in (typing.Union, types.UnionType):
         return any(_type_ok(value, h) for h in args)
@@ -138,6 +138,8 @@ def _type_ok(value: object, hint: object) -> bool:
         return hint is bool
     if hint is float:
         return isinstance(value, int | float)
+    if typing.get_origin(hint) is tuple and args[-1:] == (Ellipsis,):  # tuple[float, ...]: any length
+        return isinstance(value, list | tuple) and all(_type_ok(v, args[0]) for v in value)
     if typing.get_origin(hint) is tuple:
         return (isinstance(value, list | tuple) and len(value) == len(args)
                 and all(_type_ok(v, h) for v, h in zip(value, args, strict=True)))
@@ -148,6 +150,8 @@ def _type_words(hint: object) -> str:
     names = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
     if typing.get_origin(hint) in (typing.Union, types.UnionType):
         return " or ".join(_type_words(h) for h in typing.get_args(hint) if h is not type(None))
+    if typing.get_origin(hint) is tuple and typing.get_args(hint)[-1:] == (Ellipsis,):
+        return f"a list of {_type_words(typing.get_args(hint)[0]).split(' ', 1)[1]}s"
     if typing.get_origin(hint) is tuple:
         return f"a list of {len(typing.get_args(hint))} integers"
     return names.get(hint, str(hint))

@@ -54,6 +54,7 @@ class TrainKnobs:
     zoom_p: float | None = None
     ema: float | None = None  # decay of the weights' moving average (None: none, as the official code)
     ema_warmup: bool = False  # ramp the average's decay up from each stage's start (Stage.ema_warmup)
+    halvings: tuple[float, ...] | None = None  # fractions of the steps after which lr0 is halved (None: 0.5, 0.7, 0.9)
 
     def schedule_config(self, schedule: str, valid_with: str | None = None) -> dict:
         """The [train] TOML table for ``schedule``."""
@@ -69,6 +70,8 @@ class TrainKnobs:
                     if v is not None})
         if self.ema_warmup:  # only when set: the cells of the presets without it keep their keys
             out["ema_warmup"] = True
+        if self.halvings is not None:  # likewise
+            out["halvings"] = list(self.halvings)
         return out
 
 

@@ -85,9 +85,12 @@ class ScheduleConfig:
     # decay of the weights' moving average (Stage.ema); 0 or None: the plain weights, as the official code
     ema: float | None = None
     ema_warmup: bool | None = None  # Stage.ema_warmup; None: off
+    # fractions of the run's steps (both stages of px-then-gt; the proxy stage under "paper") after which lr0 is
+    # halved, in increasing order; None: the official 25k/35k/45k of 50k (0.5, 0.7, 0.9; "paper": 0.5, 0.7)
+    halvings: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:  # sizes as tuples whether given as tuples or as TOML / JSON lists
-        for key in ("crop", "pad_to"):
+        for key in ("crop", "pad_to", "halvings"):
             if getattr(self, key) is not None:
                 object.__setattr__(self, key, tuple(getattr(self, key)))
 
@@ -104,11 +107,14 @@ _PRESET = {
 }
 
 
-def _kitti_lr(total: int, lr0: float, preset: str) -> LRSchedule:
-    """The official 25k/35k/45k halvings, scaled to ``total`` steps for shorter runs."""
-    if preset == "paper":  # submission: halved at 25k and 35k of the 50k proxy stage
-        return halvings(lr0, tuple(round(b * total / 50_000) for b in KITTI_HALVINGS[:2]))
-    return halvings(lr0, tuple(round(b * total / 50_000) for b in KITTI_HALVINGS))
+def _kitti_lr(total: int, lr0: float, preset: str, fractions: tuple[float, ...] | None = None) -> LRSchedule:
+    """lr0 halved after each of ``fractions`` of ``total`` steps; None: the official 25k/35k/45k of 50k, scaled."""
+    if fractions is None:  # in integers, so every schedule of the official form keeps its exact boundaries
+        official = KITTI_HALVINGS[:2] if preset == "paper" else KITTI_HALVINGS  # paper: 25k, 35k of the proxy stage
+        return halvings(lr0, tuple(round(b * total / 50_000) for b in official))
+    if any(not 0 < f < 1 for f in fractions) or list(fractions) != sorted(set(fractions)):
+        raise ConfigError(f"halvings must be increasing fractions of the steps in (0, 1), got {list(fractions)}")
+    return halvings(lr0, tuple(round(f * total) for f in fractions))
 
 
 def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = ScheduleConfig()) -> tuple[Stage, ...]:
@@ -133,11 +139,11 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     if name != "px-then-gt":
         sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with)}[name]
         steps = cfg.steps or one
-        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset), augment=aug, **ema),)
+        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset, cfg.halvings), augment=aug, **ema),)
     steps, gt_steps = cfg.steps or two[0], cfg.gt_steps or two[1]
     # ablation: one 50k budget split 40k + 10k (Table 2), so the halvings sit at 25k/35k/45k of the whole;
     # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
-    base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset)
+    base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset, cfg.halvings)
     first = Stage("px", px_sel, steps, batch, base, augment=aug, **ema)
     second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug, **ema)
     return (first, second)

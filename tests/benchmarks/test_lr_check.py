@@ -90,9 +90,30 @@ def test_checked_cells_read_their_settings_back_from_the_folder_and_the_rule_pic
     assert cells["px"]["probe"] == "region+pair10" and cells["px"]["seed"] == 1
     assert cells["px"]["command"].endswith("--probe region,pair10 --seed 1 --threads 1")
     rows = ["gt", "px"]
-    assert choose({(900, 1e-4): {"gt": True, "px": True}, (900, 3e-4): {"gt": False, "px": True}}, rows) == (900, 1e-4)
-    assert choose({(900, 1e-4): {"gt": True, "px": True}, (900, 2e-4): {"gt": True, "px": True},
-                   (1200, 3e-4): {"gt": True, "px": True}}, rows) == (900, 2e-4)  # the shortest length first
-    longer = {(900, 3e-4): {"gt": False, "px": True}, (1200, 3e-4): {"gt": True, "px": True}}
-    assert choose(longer, rows) == (1200, 3e-4)
-    assert choose({(900, 1e-4): {"gt": False, "px": True}, (900, 3e-4): {"px": True}}, rows) is None  # none has all
+    official, early = None, (0.4, 0.6)
+    assert choose({(900, 1e-4, official): {"gt": True, "px": True},
+                   (900, 3e-4, official): {"gt": False, "px": True}}, rows) == (900, 1e-4, official)
+    assert choose({(900, 1e-4, official): {"gt": True, "px": True}, (900, 2e-4, official): {"gt": True, "px": True},
+                   (1200, 3e-4, official): {"gt": True, "px": True}}, rows) == (900, 2e-4, official)  # shortest first
+    longer = {(900, 3e-4, official): {"gt": False, "px": True}, (1200, 3e-4, official): {"gt": True, "px": True}}
+    assert choose(longer, rows) == (1200, 3e-4, official)
+    assert choose({(900, 1e-4, official): {"gt": False, "px": True}, (900, 3e-4, official): {"px": True}},
+                  rows) is None  # none has all
+    both = {(900, 3e-4, early): {"gt": True, "px": True}, (900, 3e-4, official): {"gt": True, "px": True},
+            (900, 2e-4, (0.3, 0.5)): {"gt": True, "px": True}}
+    assert choose(both, rows) == (900, 3e-4, official)  # the rate first, then the official halvings
+    assert choose({**both, (900, 3e-4, official): {"gt": True}}, rows) == (900, 3e-4, early)
+
+
+def test_halvings_go_in_the_folder_and_come_back_out_of_it(tmp_path):
+    from benchmarks.lr_check import checked_cells
+
+    p = "cpu-translations-student"
+    _cell(tmp_path, "px-then-gt", f"{p}_lr0.0003_steps1500_gt0.4_halv0.35-0.55_ema0.99w_stage2continue_stageval",
+          3e-4)
+    _cell(tmp_path, "gt", f"{p}_lr0.0003_steps1500_ema0.99w_stage2continue_stageval", 3e-4)
+    cells = {c["row"]: c for c in checked_cells(tmp_path, p, Path("KITTI"))}
+    assert (cells["px-then-gt"]["gt_fraction"], cells["px-then-gt"]["halvings"]) == (0.4, (0.35, 0.55))
+    assert cells["px-then-gt"]["command"].endswith(
+        "--steps 1500 --gt-fraction 0.4 --halvings 0.35,0.55 --threads 1")
+    assert cells["gt"]["halvings"] is None and "--halvings" not in cells["gt"]["command"]

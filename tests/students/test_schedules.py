@@ -53,3 +53,31 @@ def test_one_stage_schedules_and_ft3d():
     (ft,) = build_schedule("ft3d", "paper")
     assert ft.steps == 1_200_000 and ft.augment.crop == (768, 384) and ft.loss == "ft3d"
     assert lr_at(ft.lr, 400_001) == 5e-5 and lr_at(ft.lr, 1_000_001) == 1e-4 / 16
+
+
+def test_halvings_move_the_lr_drops_to_fractions_of_the_whole_run():
+    px, gt = build_schedule("px-then-gt", "ablation", ScheduleConfig(steps=1200, gt_steps=300, lr0=3e-4,
+                                                                      halvings=(0.4, 0.6)))
+    assert px.lr.boundaries == (600, 900) and lr_at(px.lr, 600) == 3e-4 and lr_at(px.lr, 601) == 1.5e-4
+    assert [lr_at(gt.lr, s) for s in (0, 299)] == [3e-4 / 4, 3e-4 / 4]  # the GT stage lies past both drops
+    (one,) = build_schedule("gt", "ablation", ScheduleConfig(steps=1500, lr0=3e-4, halvings=()))
+    assert lr_at(one.lr, 1499) == 3e-4  # no halvings: a constant rate
+    (official,) = build_schedule("gt", "ablation", ScheduleConfig(steps=900))
+    assert official.lr.boundaries == (450, 630, 810)  # None keeps the official 25k/35k/45k of 50k
+    for bad in ((0.6, 0.4), (0.5, 0.5), (0.0, 0.5), (0.5, 1.0)):
+        with pytest.raises(ConfigError, match="halvings must be increasing fractions"):
+            build_schedule("gt", "ablation", ScheduleConfig(steps=900, halvings=bad))
+
+
+def test_config_reads_halvings_and_names_the_key_of_a_bad_one(tmp_path):
+    from distill.training.config_file import read_config
+
+    f = tmp_path / "c.toml"
+    f.write_text("[train]\nhalvings = [0.4, 0.6]\n")
+    assert read_config(f)["train"].halvings == (0.4, 0.6)
+    f.write_text("[train]\nhalvings = [0.4, 1.5]\n")
+    with pytest.raises(ConfigError, match=r"c.toml: \[train\] halvings must be in"):
+        read_config(f)
+    f.write_text("[train]\nhalvings = 0.5\n")
+    with pytest.raises(ConfigError, match=r"c.toml: \[train\] halvings must be"):
+        read_config(f)
