@@ -117,8 +117,8 @@ def main() -> None:
 
 def checked_cells(out: Path, preset: str, root: Path) -> list[dict]:
     """Every finished check of ``preset`` in OUT/lr_check/<row>/: its settings as the folder name holds them
-    (probe, seed, init, GT share, halvings), the command that ran it (with ``--root root``), its final validation scores,
-    convergence verdict, seconds and learning curve."""
+    (probe, seed, init, GT share, halvings), the command that ran it (with ``--root root``), its final validation
+    scores, convergence verdict, seconds and learning curve."""
     from distill.reproduce.presets import get_preset
 
     knobs = get_preset(preset).train

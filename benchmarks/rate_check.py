@@ -39,6 +39,20 @@ def choose(converged: dict[Setting, dict[str, bool]], rows: list[str]) -> Settin
     return min(ok, key=lambda k: (k[0], -k[1], k[2] is not None, k[2] or ())) if ok else None
 
 
+def with_earlier(cells: list[dict], earlier: Path | None) -> list[dict]:
+    """``cells`` and those of an earlier output of this script (its cells, replicates and other cells) whose folder
+    is not among them, ordered by row and folder as checked_cells orders them."""
+    if earlier is None:
+        return cells
+    rec = json.loads(earlier.read_text())
+    folders = {(c["row"], c["folder"]) for c in cells}
+    old = [c for key in ("cells", "replicates", "other_cells") for c in rec.get(key, [])
+           if (c["row"], c["folder"]) not in folders]
+    for c in old:  # JSON holds lists; files written before the halvings were a setting hold none (the official)
+        c["halvings"] = tuple(c["halvings"]) if c.get("halvings") is not None else None
+    return sorted(cells + old, key=lambda c: (c["row"], c["folder"]))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="the table's OUT (lr_check cells)")
@@ -46,6 +60,9 @@ def main() -> None:
     ap.add_argument("--root", type=Path, required=True, help="the table's --root")
     ap.add_argument("--rows", default="gt,px,px-then-gt", help="the rows every chosen rate must converge in")
     ap.add_argument("--val", default="140-159", help="the cells' validation sequences (lr_check --val 20)")
+    ap.add_argument("--with", dest="earlier", type=Path, default=None,
+                    help="an earlier output of this script whose cells count too (a cell of OUT wins over the same "
+                         "folder there): checks run where OUT is gone are not lost")
     args = ap.parse_args()
 
     from benchmarks.lr_check import checked_cells
@@ -56,7 +73,7 @@ def main() -> None:
 
     knobs, rows = get_preset(args.preset).train, args.rows.split(",")
     plain, other, replicates = [], [], []
-    for cell in checked_cells(args.out, args.preset, args.root):
+    for cell in with_earlier(checked_cells(args.out, args.preset, args.root), args.earlier):
         if cell["probe"] or cell["init"] or cell["row"] not in rows:
             continue
         (other if cell["gt_fraction"] != knobs.gt_fraction else replicates if cell["seed"] else plain).append(cell)
@@ -79,7 +96,7 @@ def main() -> None:
                       "at which some rate meets the convergence rule in every row of `rows`, and there the largest "
                       "such rate", "command": " ".join(sys.argv), "machine": machine(), "rows": rows,
                       "preset": {"steps": knobs.steps, "lr0": knobs.lr0, "halvings": knobs.halvings},
-                      "choice": dict(zip(("steps", "lr0", "halvings"), choice)) if choice else None,
+                      "choice": dict(zip(("steps", "lr0", "halvings"), choice, strict=True)) if choice else None,
                       "proxies_on_validation": proxies, "summary": summary,
                       "cells": plain, "replicates": replicates, "other_cells": other}, indent=1))
 

@@ -128,7 +128,8 @@ def at_least(value: int | float | None, low: int | float, arg: str) -> None:
 
 
 def _type_ok(value: object, hint: object) -> bool:
-    """Whether a TOML value fits a dataclass field's type (int, float, str, fixed-length tuples, tuple[float, ...], unions, None)."""
+    """Whether a TOML value fits a dataclass field's type (int, float, str, fixed-length tuples, tuple[float, ...],
+    unions, None)."""
     args = typing.get_args(hint)
     if typing.get_origin(hint) in (typing.Union, types.UnionType):
         return any(_type_ok(value, h) for h in args)

@@ -20,6 +20,9 @@ cpu-translations  the cpu experiment from tiny-translations, a student taught on
 cpu-translations-student  cpu-translations with the shipped student tiny-synth320-long as the teacher (a network
        trained on a separate dense-GT tree, as the paper's teachers on FlyingThings3D) instead of OpenCV: the
        table it gave is docs/results/table2_cpu_translations_student/.
+cpu-translations-student-1500  cpu-translations-student trained longer at a higher rate that halves early: 1500 steps
+       per cell, lr 8e-4 halved after 30, 45 and 60 % of the steps, the setting that benchmarks/rate_check.py chose
+       on training sequences 140-159 (docs/results/cpu_lr_check/student_rates.json).
 cpu-translations-300  the same with 300 steps per cell and validations over the cell: the table it gave is
        docs/results/table2_cpu_translations_300/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
@@ -131,6 +134,16 @@ CPU = ReproPreset(
          "scoring (80 min of cell training), then 22 min for the 8 more gt-scarcity cells, after 8 min of synthesis "
          "and labelling (200 synthetic sequences at 320x128, tiny)")
 
+# cpu-translations with a network teacher in place of OpenCV: the shipped tiny-synth320-long, trained on the
+# dense GT of its own tree as the paper's teachers on FlyingThings3D, labels the proxies (distill.student_teacher)
+CPU_TRANSLATIONS_STUDENT = replace(
+    CPU, name="cpu-translations-student", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
+    teacher="distill.student_teacher:StudentTeacher", teacher_kwargs={"weights": "tiny-synth320-long"},
+    cost="79 min on a 2-core machine with two processes on one --out: 6 min labelling the 3200 pairs with the "
+         "shipped student, then the 12 cells of 900 steps (140 min of cell training; a make demo run beside them "
+         "for 17 min), then 42 min for the 8 gt-scarcity cells of --gt-sequences 8,32,160, with the cpu run's "
+         "tree")
+
 PRESETS: dict[str, ReproPreset] = {
     "smoke": ReproPreset(
         name="smoke", variant="tiny", train_preset="smoke", seeds=1,
@@ -175,15 +188,16 @@ PRESETS: dict[str, ReproPreset] = {
              "cell training), then 24 min for the 4 gt-scarcity cells of N = 8, 57 min for the 4 of N = 16 (beside "
              "other jobs) and 20 min for the 4 of N = 32 (--gt-sequences 8,16,32,160), with the cpu "
              "run's tree and labels (8 min of synthesis and labelling otherwise)"),
-    # cpu-translations with a network teacher in place of OpenCV: the shipped tiny-synth320-long, trained on the
-    # dense GT of its own tree as the paper's teachers on FlyingThings3D, labels the proxies (distill.student_teacher)
-    "cpu-translations-student": replace(
-        CPU, name="cpu-translations-student", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
-        teacher="distill.student_teacher:StudentTeacher", teacher_kwargs={"weights": "tiny-synth320-long"},
-        cost="79 min on a 2-core machine with two processes on one --out: 6 min labelling the 3200 pairs with the "
-             "shipped student, then the 12 cells of 900 steps (140 min of cell training; a make demo run beside them "
-             "for 17 min), then 42 min for the 8 gt-scarcity cells of --gt-sequences 8,32,160, with the cpu run's "
-             "tree"),
+    "cpu-translations-student": CPU_TRANSLATIONS_STUDENT,
+    # cpu-translations-student at the setting benchmarks/rate_check.py chose on training sequences 140-159
+    # (docs/results/cpu_lr_check/student_rates.json): the shortest length and there the largest rate at which
+    # every row's cell meets the convergence rule; the rate's last halving lies before every stage's last fifth
+    "cpu-translations-student-1500": replace(
+        CPU_TRANSLATIONS_STUDENT, name="cpu-translations-student-1500",
+        train=replace(CPU.train, steps=1500, lr0=8e-4, halvings=(0.3, 0.45, 0.6)),
+        cost="about 2 h on a 2-core machine with two processes on one --out (estimated, not yet run: 4 min labelling "
+             "the 3200 pairs with the shipped student, then 12 cells of 1500 steps at 1060-1190 s each with two at "
+             "once, as the validation-split cells took)"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",

@@ -55,7 +55,8 @@ class RunSection:
 RUN_RANGES = {"seed": (0, None)}
 TRAIN_RANGES = {"steps": (1, None), "gt_steps": (1, None), "batch": (1, None), "crop": (1, None),
                 "pad_to": (1, None), "lr0": (0.0, None), "color_p": (0, 1), "zoom_p": (0, 1),
-                "ema": (0, 0.9999), "halvings": (0.0, 0.9999)}  # ema < 1 (Stage refuses 1 too); the bound here lets the message name the key
+                "ema": (0, 0.9999),  # ema < 1 (Stage refuses 1 too); the bound here lets the message name the key
+                "halvings": (0.0, 0.9999)}  # fractions in (0, 1), as the schedule requires
 LOOP_RANGES = {"seed": (0, None), "workers": (0, None), "ckpt_every": (0, None), "val_every": (0, None),
                "stage_val_points": (0, None), "log_every": (1, None), "stop_at": (0, None)}
 _SECTIONS = {"run": (RunSection, RUN_RANGES, {f.name for f in fields(RunSection)} | set(SEQUENCE_KEYS)),

@@ -117,3 +117,26 @@ def test_halvings_go_in_the_folder_and_come_back_out_of_it(tmp_path):
     assert cells["px-then-gt"]["command"].endswith(
         "--steps 1500 --gt-fraction 0.4 --halvings 0.35,0.55 --threads 1")
     assert cells["gt"]["halvings"] is None and "--halvings" not in cells["gt"]["command"]
+
+
+def test_cells_of_an_earlier_output_count_unless_out_holds_the_same_folder(tmp_path):
+    import json
+
+    from benchmarks.lr_check import checked_cells
+    from benchmarks.rate_check import with_earlier
+
+    p = "cpu-translations-student"
+    _cell(tmp_path, "gt", f"{p}_lr0.0003_steps1500_halv0.4-0.6_ema0.99w_stage2continue_stageval", 3e-4)
+    fresh = checked_cells(tmp_path, p, Path("KITTI"))
+    stale = {**fresh[0], "final_scores": {"F1-All": 99.0}, "halvings": [0.4, 0.6]}
+    old = {"row": "gt", "folder": f"{p}_lr0.0001_steps900_ema0.99w_stage2continue_stageval", "seed": 0}
+    replicate = {"row": "px", "folder": f"{p}_lr0.0001_steps900_ema0.99w_stage2continue_stageval_seed1", "seed": 1,
+                 "halvings": [0.4, 0.6]}
+    earlier = tmp_path / "rates.json"
+    earlier.write_text(json.dumps({"cells": [stale, old], "replicates": [replicate], "other_cells": []}))
+    merged = with_earlier(fresh, earlier)
+    assert [(c["row"], c["folder"]) for c in merged] == [("gt", old["folder"]), ("gt", fresh[0]["folder"]),
+                                                          ("px", replicate["folder"])]
+    assert merged[1]["final_scores"] == {"F1-All": 9.0}  # OUT's cell, not the earlier file's
+    assert merged[0]["halvings"] is None and merged[2]["halvings"] == (0.4, 0.6)  # hashable, as checked_cells'
+    assert with_earlier(fresh, None) == fresh

@@ -5,6 +5,7 @@ longer reproduces: the cells' keys would differ and every cell would be trained 
 """
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -61,3 +62,16 @@ def test_cells_match_their_preset(folder):
     # the proxies came from the preset's teacher, with its options (num_disparities, the weights' name)
     assert results["teacher"] == preset.teacher
     assert results["provenance"]["proxies"]["teacher_kwargs"] == preset.teacher_kwargs
+
+
+def test_the_1500_step_network_teacher_preset_trains_what_rate_check_chose():
+    """cpu-translations-student-1500 is the setting benchmarks/rate_check.py chose on the validation split; a preset
+    changed without a new check would no longer be the chosen one."""
+    rates = json.loads((RESULTS / "cpu_lr_check" / "student_rates.json").read_text())
+    preset, base = PRESETS["cpu-translations-student-1500"], PRESETS["cpu-translations-student"]
+    choice = rates["choice"]
+    knobs = preset.train
+    assert (knobs.steps, knobs.lr0, list(knobs.halvings)) == (choice["steps"], choice["lr0"], choice["halvings"])
+    assert replace(knobs, steps=base.train.steps, lr0=base.train.lr0, halvings=None) == base.train
+    assert (preset.teacher, preset.teacher_kwargs, preset.shipped_init) == (base.teacher, base.teacher_kwargs,
+                                                                           base.shipped_init)
