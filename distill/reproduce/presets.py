@@ -196,7 +196,7 @@ PRESETS: dict[str, ReproPreset] = {
         CPU_TRANSLATIONS_STUDENT, name="cpu-translations-student-1500",
         train=replace(CPU.train, steps=1500, lr0=8e-4, halvings=(0.3, 0.45, 0.6)),
         cost="about 2 h on a 2-core machine with two processes on one --out (estimated, not yet run: 4 min labelling "
-             "the 3200 pairs with the shipped student, then 12 cells of 1500 steps at 1060-1190 s each with two at "
+             "the 3200 pairs with the shipped student, then 12 cells of 1500 steps at 875-1190 s each with two at "
              "once, as the validation-split cells took)"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
