@@ -73,11 +73,13 @@ def main() -> None:
     from distill.reproduce.cells import ROWS, run_cell
     from distill.reproduce.presets import get_preset
     from distill.reproduce.run import Table2Request, prepare
+    from distill.training.stages import check_halvings
+    from manifests.errors import ConfigError
 
-    try:
-        halvings = tuple(float(f) for f in args.halvings.split(",")) if args.halvings else None
-    except ValueError:
-        ap.error(f"--halvings: fractions joined by commas, got {args.halvings!r}")
+    try:  # checked before the tree and labels are prepared, not when the cell's schedule is built
+        halvings = check_halvings(tuple(float(f) for f in args.halvings.split(","))) if args.halvings else None
+    except (ValueError, ConfigError) as e:
+        ap.error(f"--halvings: increasing fractions in (0, 1) joined by commas, got {args.halvings!r} ({e})")
     torch.set_num_threads(args.threads)
     preset = get_preset(args.preset)
     prep = prepare(Table2Request(preset=args.preset, out=args.out, root=args.root), preset, print)

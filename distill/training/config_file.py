@@ -27,7 +27,7 @@ import tomli_w
 
 from distill.machine import PRECISIONS
 from distill.training.loop import LoopConfig
-from distill.training.stages import ScheduleConfig
+from distill.training.stages import ScheduleConfig, check_halvings
 from manifests.atomic import write_text_atomic
 from manifests.errors import ConfigError
 
@@ -55,8 +55,7 @@ class RunSection:
 RUN_RANGES = {"seed": (0, None)}
 TRAIN_RANGES = {"steps": (1, None), "gt_steps": (1, None), "batch": (1, None), "crop": (1, None),
                 "pad_to": (1, None), "lr0": (0.0, None), "color_p": (0, 1), "zoom_p": (0, 1),
-                "ema": (0, 0.9999),  # ema < 1 (Stage refuses 1 too); the bound here lets the message name the key
-                "halvings": (0.0, 0.9999)}  # fractions in (0, 1), as the schedule requires
+                "ema": (0, 0.9999)}  # ema < 1 (Stage refuses 1 too); the bound here lets the message name the key
 LOOP_RANGES = {"seed": (0, None), "workers": (0, None), "ckpt_every": (0, None), "val_every": (0, None),
                "stage_val_points": (0, None), "log_every": (1, None), "stop_at": (0, None)}
 _SECTIONS = {"run": (RunSection, RUN_RANGES, {f.name for f in fields(RunSection)} | set(SEQUENCE_KEYS)),
@@ -83,6 +82,11 @@ def read_config(path: Path) -> dict:
 
     for name, (cls, ranges, _) in _SECTIONS.items():
         config_fields(path, name, data.get(name, {}), cls, ranges)
+    if data.get("train", {}).get("halvings") is not None:  # the schedule's own check, with the file and key named
+        try:
+            check_halvings(tuple(data["train"]["halvings"]))
+        except ConfigError as e:
+            raise ConfigError(f"{path}: [train] {e}") from e
     precision = data.get("loop", {}).get("precision", "auto")
     if precision not in PRECISIONS:
         raise ConfigError(f"{path}: [loop] precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")

@@ -107,14 +107,19 @@ _PRESET = {
 }
 
 
+def check_halvings(fractions: tuple[float, ...]) -> tuple[float, ...]:
+    """``fractions`` if they increase strictly within (0, 1), else ConfigError naming them."""
+    if any(not 0 < f < 1 for f in fractions) or list(fractions) != sorted(set(fractions)):
+        raise ConfigError(f"halvings must be increasing fractions of the steps in (0, 1), got {list(fractions)}")
+    return fractions
+
+
 def _kitti_lr(total: int, lr0: float, preset: str, fractions: tuple[float, ...] | None = None) -> LRSchedule:
     """lr0 halved after each of ``fractions`` of ``total`` steps; None: the official 25k/35k/45k of 50k, scaled."""
     if fractions is None:  # in integers, so every schedule of the official form keeps its exact boundaries
         official = KITTI_HALVINGS[:2] if preset == "paper" else KITTI_HALVINGS  # paper: 25k, 35k of the proxy stage
         return halvings(lr0, tuple(round(b * total / 50_000) for b in official))
-    if any(not 0 < f < 1 for f in fractions) or list(fractions) != sorted(set(fractions)):
-        raise ConfigError(f"halvings must be increasing fractions of the steps in (0, 1), got {list(fractions)}")
-    return halvings(lr0, tuple(round(f * total) for f in fractions))
+    return halvings(lr0, tuple(round(f * total) for f in check_halvings(fractions)))
 
 
 def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = ScheduleConfig()) -> tuple[Stage, ...]:

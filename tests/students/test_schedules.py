@@ -75,9 +75,11 @@ def test_config_reads_halvings_and_names_the_key_of_a_bad_one(tmp_path):
     f = tmp_path / "c.toml"
     f.write_text("[train]\nhalvings = [0.4, 0.6]\n")
     assert read_config(f)["train"].halvings == (0.4, 0.6)
-    f.write_text("[train]\nhalvings = [0.4, 1.5]\n")
-    with pytest.raises(ConfigError, match=r"c.toml: \[train\] halvings must be in"):
-        read_config(f)
+    for bad in ("[0.4, 1.5]", "[0.6, 0.4]", "[0.0, 0.5]"):
+        f.write_text(f"[train]\nhalvings = {bad}\n")
+        with pytest.raises(ConfigError, match=r"c.toml: \[train\] halvings must be increasing fractions of the "
+                                               r"steps in \(0, 1\), got \["):
+            read_config(f)
     f.write_text("[train]\nhalvings = 0.5\n")
-    with pytest.raises(ConfigError, match=r"c.toml: \[train\] halvings must be"):
+    with pytest.raises(ConfigError, match=r"c.toml: \[train\] halvings must be a list of numbers, got 0.5"):
         read_config(f)
