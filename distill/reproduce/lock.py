@@ -4,6 +4,9 @@ A cell being run holds ``<cell>/.lock`` (manifests.lock.LabelsLock: an flock the
 dies, even by SIGKILL). Another process skips that cell and comes back to it after its other cells; by then the
 owner has written ``cell.json`` and the cell is read, not re-run. A killed owner's lock is simply taken again:
 the cell then resumes its training run from its last checkpoint.
+
+What the cells share (the tree, the labels, the initial weights) is prepared by one process at a time: the
+others wait on ``OUT/.lock`` (held_when_free) and then find every step done.
 """
 
 from __future__ import annotations
@@ -27,6 +30,27 @@ def cell_lock(folder: Path) -> Iterator[bool]:
         return
     try:
         yield True
+    finally:
+        lock.release()
+
+
+@contextmanager
+def held_when_free(folder: Path, log, what: str, poll_s: float = 10.0) -> Iterator[None]:
+    """Hold ``folder``'s lock, waiting while another live process holds it (logged once, as waiting to
+    ``what``)."""
+    lock = LabelsLock(folder)
+    waited = False
+    while True:
+        try:
+            lock.acquire()
+            break
+        except LockedError:
+            if not waited:
+                log(f"waiting for another process to {what}")
+                waited = True
+            time.sleep(poll_s)
+    try:
+        yield
     finally:
         lock.release()
 

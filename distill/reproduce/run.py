@@ -119,11 +119,21 @@ class Prepared:
 
 
 def prepare(req: Table2Request, preset, log) -> Prepared:
-    """Synthesise, label and pre-train what is missing in ``req.out`` (each step skipped when present)."""
-    from distill.reproduce.prepare import ensure_labels, ensure_tree, pretrain
+    """Synthesise, label and pre-train what is missing in ``req.out`` (each step skipped when present).
+
+    One process prepares at a time: a second `reproduce` on the same OUT waits for the first, then finds every
+    step done."""
+    from distill.reproduce.lock import held_when_free
 
     out = Path(req.out)
     out.mkdir(parents=True, exist_ok=True)
+    with held_when_free(out, log, f"prepare {out} (labels, initial weights)"):
+        return _prepare(req, preset, out, log)
+
+
+def _prepare(req: Table2Request, preset, out: Path, log) -> Prepared:
+    from distill.reproduce.prepare import ensure_labels, ensure_tree, pretrain
+
     prov: dict = {"preset": preset.name}
     if req.root is None:
         if preset.synth is None:

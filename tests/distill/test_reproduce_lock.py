@@ -6,7 +6,7 @@ import subprocess
 import sys
 import time
 
-from distill.reproduce.lock import cell_lock, run_when_free
+from distill.reproduce.lock import cell_lock, held_when_free, run_when_free
 from manifests.atomic import write_text_atomic
 
 
@@ -111,3 +111,43 @@ def test_a_damaged_quality_file_is_scored_again_and_said_so(tmp_path, monkeypatc
     assert calls == [1] and any("quality.json: unreadable (JSONDecodeError)" in m for m in log)
     assert quality.shared_proxy_quality(out, tmp_path / "labels", False, "k1", log.append) == [{"label": "fresh"}]
     assert calls == [1]  # the rewritten file is read
+
+
+def test_a_second_process_waits_for_the_first_to_prepare(tmp_path):
+    """The second `reproduce` on one OUT waits for the first's labels instead of failing on their lock."""
+    code = ("import sys, time; from pathlib import Path; from distill.reproduce.lock import held_when_free\n"
+            "with held_when_free(Path(sys.argv[1]), print, 'prepare'):\n"
+            "    print('held', flush=True); time.sleep(float(sys.argv[2]))\n")
+    owner = subprocess.Popen([sys.executable, "-c", code, str(tmp_path), "1.5"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert owner.stdout.readline().strip() == "held"
+        log = []
+        t0 = time.perf_counter()
+        with held_when_free(tmp_path, log.append, f"prepare {tmp_path}", poll_s=0.05):
+            waited = time.perf_counter() - t0  # the first let go after its 1.5 s
+        assert log == [f"waiting for another process to prepare {tmp_path}"]  # said once, not per poll
+        assert waited > 0.5
+        assert not (tmp_path / ".lock").exists()
+    finally:
+        owner.kill()
+
+
+def test_prepare_waits_on_out_while_another_process_prepares(tmp_path, monkeypatch):
+    from distill.reproduce import run as reproduce_run
+
+    code = ("import sys, time; from pathlib import Path; from manifests.lock import LabelsLock\n"
+            "with LabelsLock(Path(sys.argv[1])):\n"
+            "    print('held', flush=True); time.sleep(1.0)\n")
+    owner = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    sleep = time.sleep
+    monkeypatch.setattr(reproduce_run, "_prepare", lambda req, preset, out, log: "done")
+    monkeypatch.setattr(time, "sleep", lambda s: sleep(0.05))  # poll fast
+    try:
+        assert owner.stdout.readline().strip() == "held"
+        log = []
+        req = reproduce_run.Table2Request(preset="smoke", out=tmp_path)
+        assert reproduce_run.prepare(req, None, log.append) == "done"
+        assert log == [f"waiting for another process to prepare {tmp_path} (labels, initial weights)"]
+        owner.wait(timeout=10)
+    finally:
+        owner.kill()
