@@ -75,3 +75,18 @@ def test_the_1500_step_network_teacher_preset_trains_what_rate_check_chose():
     assert replace(knobs, steps=base.train.steps, lr0=base.train.lr0, halvings=None) == base.train
     assert (preset.teacher, preset.teacher_kwargs, preset.shipped_init) == (base.teacher, base.teacher_kwargs,
                                                                            base.shipped_init)
+
+
+@pytest.mark.parametrize("name", ["overview", "scarcity"])
+def test_the_readme_overviews_are_read_off_the_committed_results(name):
+    """The README's overview tables are what distill.reproduce.overview writes from docs/results, not typed in."""
+    import re
+
+    from distill.reproduce.overview import overview, scarcity
+
+    readme = (RESULTS.parents[1] / "README.md").read_text()
+    m = re.search(rf"<!-- {name}: python -m distill.reproduce.overview docs/results ?(.*?) -->\n(.*?)<!-- /{name} -->",
+                  readme, re.S)
+    assert m, f"README has no {name} block"
+    folders = m.group(1).split()
+    assert m.group(2) == (scarcity(RESULTS, folders) if folders else overview(RESULTS))

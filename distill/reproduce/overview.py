@@ -1,0 +1,79 @@
+"""One line per committed Table 2 (``RESULTS/table2_*/results.json``): where its student starts, its teacher, its
+length and its headline scores; and the gt-scarcity points of chosen tables side by side. Overviews of the
+committed results are read off the files, never typed in.
+
+    python -m distill.reproduce.overview docs/results                       # every table, as the README shows it
+    python -m distill.reproduce.overview docs/results table2_cpu_translations table2_cpu_translations_student
+                                                                            # their gt-scarcity points
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+HEADER = ("| table (`docs/results/`) | start | teacher | steps, lr0 | Gt F1 / D1 | Px F1 / D1 (F1 × its proxies) "
+          "| Px→Gt F1 / D1 | proxies F1 / D1 | best on F1 | cells converged |\n"
+          "|---|---|---|---|---|---|---|---|---|---|")
+
+
+def _rate(lr: float) -> str:
+    mantissa, exp = f"{lr:.1e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exp)}"
+
+
+def _length(train: dict) -> str:
+    """"1500, 8e-4 halved after 30/45/60 %" from a Gt cell's key (the official halvings when none are named)."""
+    halv = train.get("halvings")
+    where = "50/70/90" if halv is None else "/".join(f"{100 * h:g}" for h in halv)
+    return f"{train['steps']}, {_rate(train['lr0'])} halved after {where} %"
+
+
+def _pair(stats: dict | None) -> str:
+    return "–" if stats is None else f"{stats['F1-All']['mean']:.2f} / {stats['D1-All']['mean']:.2f}"
+
+
+def line(folder: str, r: dict) -> str:
+    """The overview row of one results.json (``folder``: its folder's name)."""
+    rows = {row["label"]: row["stats"] for row in r["rows"]}
+    gt = next(c for c in r["cells"] if c["row"] == "gt")
+    init = r["provenance"].get("init", {})
+    start = f"`{init['shipped']}`" if "shipped" in init else "pre-trained in the run"
+    kw = r["provenance"]["proxies"].get("teacher_kwargs", {})
+    teacher = f"`{kw['weights']}`" if "weights" in kw else "OpenCV"
+    q = r["label_quality"][0]["scores"]  # the proxies as labelled (a masked view, when there is one, follows)
+    px = f"{_pair(rows['Px'])} ({rows['Px']['F1-All']['mean'] / q['F1-All']:.2f}×)"
+    conv = r.get("converged")
+    conv = f"{sum(conv.values())}/{len(conv)}" if conv else "not recorded"
+    return (f"| {folder} | {start} | {teacher} | {_length(gt['key']['train'])} | {_pair(rows.get('Gt'))} | {px} "
+            f"| {_pair(rows.get('Px→Gt'))} | {q['F1-All']:.2f} / {q['D1-All']:.2f} | {r['ranking']['F1-All']['ours']} "
+            f"| {conv} |")
+
+
+def overview(results: Path) -> str:
+    """The markdown table over every ``results/table2_*/results.json``, in folder order."""
+    folders = sorted(p.parent for p in Path(results).glob("table2_*/results.json"))
+    body = [line(f.name, json.loads((f / "results.json").read_text())) for f in folders]
+    return "\n".join([HEADER, *body]) + "\n"
+
+
+def scarcity(results: Path, folders: list[str]) -> str:
+    """Gt and Px→Gt F1 / D1 (means over the seeds) against the number of GT sequences, a column pair per folder
+    (``results/<folder>/scarcity.json``); "–" where a folder has no such point."""
+    points = {}
+    for f in folders:
+        for pt in json.loads((Path(results) / f / "scarcity.json").read_text())["points"]:
+            points[(f, pt["label"], pt["gt_count"])] = pt["stats"]
+    counts = sorted({n for (_, _, n) in points})
+    cols = [(f, label) for f in folders for label in ("Gt", "Px→Gt")]
+    lines = ["| GT sequences | " + " | ".join(f"{label}, {f}" for f, label in cols) + " |",
+             "|---:|" + "---|" * len(cols)]
+    for n in counts:
+        lines.append(f"| {n} | " + " | ".join(_pair(points.get((f, label, n))) for f, label in cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    where = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/results")
+    sys.stdout.write(scarcity(where, sys.argv[2:]) if len(sys.argv) > 2 else overview(where))
