@@ -22,7 +22,8 @@ cpu-translations-student  cpu-translations with the shipped student tiny-synth32
        table it gave is docs/results/table2_cpu_translations_student/.
 cpu-translations-student-1500  cpu-translations-student trained longer at a higher rate that halves early: 1500 steps
        per cell, lr 8e-4 halved after 30, 45 and 60 % of the steps, the setting that benchmarks/rate_check.py chose
-       on training sequences 140-159 (docs/results/cpu_lr_check/student_rates.json).
+       on training sequences 140-159 (docs/results/cpu_lr_check/student_rates.json): the table it gave is
+       docs/results/table2_cpu_translations_student_1500/.
 cpu-translations-300  the same with 300 steps per cell and validations over the cell: the table it gave is
        docs/results/table2_cpu_translations_300/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
@@ -195,9 +196,9 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu-translations-student-1500": replace(
         CPU_TRANSLATIONS_STUDENT, name="cpu-translations-student-1500",
         train=replace(CPU.train, steps=1500, lr0=8e-4, halvings=(0.3, 0.45, 0.6)),
-        cost="about 2 h on a 2-core machine with two processes on one --out (estimated, not yet run: 4 min labelling "
-             "the 3200 pairs with the shipped student, then 12 cells of 1500 steps at 875-1190 s each with two at "
-             "once, as the validation-split cells took)"),
+        cost="106 min on a 2-core machine with two processes on one --out: 3 min labelling the 3200 pairs with the "
+             "shipped student, then the 12 cells of 1500 steps (201 min of cell training, 931-1068 s each), with "
+             "the cpu run's tree"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",

@@ -24,6 +24,7 @@ TABLES = {
     "table2_cpu_translations": "cpu-translations",
     "table2_cpu_translations_300": "cpu-translations-300",
     "table2_cpu_translations_student": "cpu-translations-student",
+    "table2_cpu_translations_student_1500": "cpu-translations-student-1500",
     "table2_cpu_240": "cpu-240",
 }
 ROW = {r.key: r for r in ROWS}
