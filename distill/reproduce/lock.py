@@ -38,21 +38,16 @@ def cell_lock(folder: Path) -> Iterator[bool]:
 def held_when_free(folder: Path, log, what: str, poll_s: float = 10.0) -> Iterator[None]:
     """Hold ``folder``'s lock, waiting while another live process holds it (logged once, as waiting to
     ``what``)."""
-    lock = LabelsLock(folder)
     waited = False
     while True:
-        try:
-            lock.acquire()
-            break
-        except LockedError:
-            if not waited:
-                log(f"waiting for another process to {what}")
-                waited = True
-            time.sleep(poll_s)
-    try:
-        yield
-    finally:
-        lock.release()
+        with cell_lock(folder) as mine:
+            if mine:
+                yield
+                return
+        if not waited:
+            log(f"waiting for another process to {what}")
+            waited = True
+        time.sleep(poll_s)
 
 
 def run_when_free(tasks: list[Callable[[], dict | None]], log, poll_s: float = 30.0, what: str = "cell(s)") -> list:

@@ -74,6 +74,22 @@ def scarcity(results: Path, folders: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def main(argv: list[str]) -> int:
+    """``[RESULTS [FOLDER...]]`` → the overview, or the folders' gt-scarcity points; a missing or malformed results
+    file is one line on stderr and exit 1."""
+    where = Path(argv[0] if argv else "docs/results")
+    try:
+        if not where.is_dir():
+            raise FileNotFoundError(2, "not a folder of results", str(where))
+        sys.stdout.write(scarcity(where, argv[1:]) if len(argv) > 1 else overview(where))
+    except OSError as e:
+        print(f"error: {e.filename}: {e.strerror}", file=sys.stderr)
+        return 1
+    except (KeyError, ValueError, StopIteration) as e:
+        print(f"error: {where}: a results file is not as `distill reproduce` writes it ({e!r})", file=sys.stderr)
+        return 1
+    return 0
+
+
 if __name__ == "__main__":
-    where = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/results")
-    sys.stdout.write(scarcity(where, sys.argv[2:]) if len(sys.argv) > 2 else overview(where))
+    sys.exit(main(sys.argv[1:]))

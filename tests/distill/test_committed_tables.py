@@ -91,3 +91,18 @@ def test_the_readme_overviews_are_read_off_the_committed_results(name):
     assert m, f"README has no {name} block"
     folders = m.group(1).split()
     assert m.group(2) == (scarcity(RESULTS, folders) if folders else overview(RESULTS))
+
+
+def test_the_overview_command_says_what_is_missing_in_one_line(tmp_path, capsys):
+    from distill.reproduce.overview import main, overview
+
+    assert main([str(RESULTS)]) == 0 and capsys.readouterr().out == overview(RESULTS)
+    assert main([str(tmp_path / "none")]) == 1
+    assert capsys.readouterr().err == f"error: {tmp_path / 'none'}: not a folder of results\n"
+    assert main([str(RESULTS), "table2_nope"]) == 1
+    assert capsys.readouterr().err == f"error: {RESULTS / 'table2_nope' / 'scarcity.json'}: No such file or directory\n"
+    (tmp_path / "table2_x").mkdir()
+    (tmp_path / "table2_x" / "results.json").write_text("{}")
+    assert main([str(tmp_path)]) == 1
+    assert capsys.readouterr().err.startswith(f"error: {tmp_path}: a results file is not as `distill reproduce` "
+                                              "writes it")
