@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -39,7 +38,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.bench_train import training_step  # noqa: E402
-from distill.machine import machine  # noqa: E402
+from distill.machine import free_port, machine  # noqa: E402
 
 ARMS = ("baseline", "threads1", "reference", "batch8", "compile", "bf16")
 
@@ -118,13 +117,6 @@ def processes(variant: str, w: int, h: int, batch: int, steps: int) -> dict:
             "speedup": round(2 * one / two, 2),
             "one_process_all_threads_s_per_step": round(one / steps, 4),
             "ddp_two_ranks_one_thread_s_per_step": round(ddp / steps, 4), "ddp_speedup": round(one / ddp, 2)}
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on now (the DDP ranks' rendezvous)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def main() -> None:

@@ -31,6 +31,13 @@ def machine() -> dict:
     return info
 
 
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now (a rendezvous for DDP ranks or a dask scheduler)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def _cpu_model() -> str:
     try:
         with open("/proc/cpuinfo") as f:

@@ -1,8 +1,10 @@
 """distill.machine: what a result records of its machine, and the per-machine training precision."""
 
+import socket
+
 import pytest
 
-from distill.machine import cpu_features, machine, train_precision
+from distill.machine import cpu_features, free_port, machine, train_precision
 from manifests.errors import ConfigError
 
 
@@ -25,3 +27,12 @@ def test_machine_names_the_cpu_and_its_features():
     info = machine()
     assert info["cpu_count"] >= 1 and info["cpu_features"] == cpu_features()
     assert set(info["cpu_features"]) <= {"avx2", "fma", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16"}
+
+
+def test_free_port_can_be_listened_on():
+    port = free_port()
+    assert 1024 <= port <= 65535
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))
+        s.listen()
+        assert s.getsockname()[1] == port

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import time
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 import psutil
 
 from distill.generate.inspect import verify
+from distill.machine import free_port
 from manifests.errors import DataError
 from manifests.manifest import Manifest
 from manifests.store import LabelStore
@@ -108,12 +108,6 @@ def test_local_scheduler_killed_mid_run_then_same_command(mv_tree, mv_reference,
     record("distributed_faults")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class _Cluster:
     """`dask scheduler` on a fixed loopback port and 2 `dask worker` processes, all started (and ended) here."""
 
@@ -155,7 +149,7 @@ class _Cluster:
 def test_external_scheduler_killed_mid_run_then_same_command(mv_tree, mv_reference, tmp_path):
     """generate --scheduler ADDR: the scheduler dies mid-run. The run ends in one error line naming it (what arrived
     is committed, nothing else), and the same command against a new scheduler at that address completes."""
-    out, port = tmp_path / "labels", _free_port()
+    out, port = tmp_path / "labels", free_port()
     first = _Cluster(port, tmp_path / "c1").start()
     try:
         args = _args(mv_tree, out, "--scheduler", first.address)

@@ -8,22 +8,16 @@ run whose batch is the global batch.
 from __future__ import annotations
 
 import os
-import socket
 
 import torch
 import torch.multiprocessing as mp
 
+from distill.machine import free_port
 from distill.training.stages import ScheduleConfig, build_schedule
 
 STEPS, BATCH = 2, 1
 STAGES = build_schedule("gt", "smoke", ScheduleConfig(steps=STEPS, batch=BATCH, crop=(128, 64), pad_to=(128, 64),
                                                       lr0=1e-3))
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _model():
@@ -67,7 +61,7 @@ def _worker(rank: int, world: int, port: int, out_dir: str) -> None:
 
 
 def test_two_gloo_ranks_end_identical_and_match_the_global_batch(tmp_path):
-    port = _free_port()
+    port = free_port()
     mp.spawn(_worker, args=(2, port, str(tmp_path)), nprocs=2, join=True)
     r0 = torch.load(tmp_path / "rank0.pt", weights_only=True)
     r1 = torch.load(tmp_path / "rank1.pt", weights_only=True)
