@@ -13,9 +13,11 @@ import json
 import sys
 from pathlib import Path
 
+from distill.reproduce.table import compare
+
 HEADER = ("| table (`docs/results/`) | start | teacher | steps, lr0 | Gt F1 / D1 | Px F1 / D1 (F1 × its proxies) "
-          "| Px→Gt F1 / D1 | proxies F1 / D1 | best on F1 | cells converged |\n"
-          "|---|---|---|---|---|---|---|---|---|---|")
+          "| Px→Gt F1 / D1 | Px→Gt − Gt F1 (p) | proxies F1 / D1 | best on F1 | cells converged |\n"
+          "|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def _rate(lr: float) -> str:
@@ -44,11 +46,13 @@ def line(folder: str, r: dict) -> str:
     teacher = f"`{kw['weights']}`" if "weights" in kw else "OpenCV"
     q = r["label_quality"][0]["scores"]  # the proxies as labelled (a masked view, when there is one, follows)
     px = f"{_pair(rows['Px'])} ({rows['Px']['F1-All']['mean'] / q['F1-All']:.2f}×)"
+    vs = compare(r["rows"], "Px→Gt", "Gt").get("F1-All")
+    vs = "–" if vs is None else f"{vs['delta']:+.2f} ({vs['p']:.2g})"
     conv = r.get("converged")
     conv = f"{sum(conv.values())}/{len(conv)}" if conv else "not recorded"
     return (f"| {folder} | {start} | {teacher} | {_length(gt['key']['train'])} | {_pair(rows.get('Gt'))} | {px} "
-            f"| {_pair(rows.get('Px→Gt'))} | {q['F1-All']:.2f} / {q['D1-All']:.2f} | {r['ranking']['F1-All']['ours']} "
-            f"| {conv} |")
+            f"| {_pair(rows.get('Px→Gt'))} | {vs} | {q['F1-All']:.2f} / {q['D1-All']:.2f} "
+            f"| {r['ranking']['F1-All']['ours']} | {conv} |")
 
 
 def overview(results: Path) -> str:

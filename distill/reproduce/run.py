@@ -19,7 +19,7 @@ from distill.reproduce.cells import COLUMNS, ROWS, CellContext, run_cell
 from distill.reproduce.chart import render_curves, write_chart, write_png
 from distill.reproduce.lock import run_when_free
 from distill.reproduce.presets import get_preset
-from distill.reproduce.table import PAPER_TABLE2, aggregate, markdown, ranking
+from distill.reproduce.table import PAPER_TABLE2, aggregate, compare, markdown, ranking
 from manifests.atomic import write_text_atomic
 from manifests.errors import ConfigError
 from teachers.opencv_raw import MASK_PREFIX
@@ -84,6 +84,8 @@ def conclusions(rows: list[dict], quality: list[dict] = ()) -> dict:
     if all(k in by for k in PAPER_TABLE2):
         out["px_then_gt_best_on"] = {c: all(mean("Px→Gt", c) <= mean(k, c) for k in PAPER_TABLE2)
                                      for c in ("F1-All", "D2-All", "SF-All")}
+        # whether the difference the paper reports (Px→Gt below Gt) stands out of the seeds' spread
+        out["px_then_gt_vs_gt"] = compare(rows, "Px→Gt", "Gt")
         out["proxy_rows_beat_gt_on_D1"] = {k: mean(k, "D1-All") < mean("Gt", "D1-All")
                                            for k in ("Px", "Px+Gt", "Px→Gt")}
     if "Px→Gt" in by and "Px→Gt, masked" in by:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import statistics
 
 from distill.reproduce.cells import COLUMNS, ROWS
@@ -42,6 +43,34 @@ def ranking(rows: list[dict]) -> dict:
         best = min(ours, key=lambda r: r["stats"][col]["mean"]) if ours else None
         paper = min(PAPER_TABLE2, key=lambda k: PAPER_TABLE2[k][col])
         out[col] = {"ours": best["label"] if best else None, "paper": paper}
+    return out
+
+
+def permutation_p(a: list[float], b: list[float]) -> float:
+    """Two-sided exact permutation test of mean(a) = mean(b): the share of all ways to split the pooled values into
+    groups of len(a) and len(b) whose means differ at least as much as the observed ones. No distribution is
+    assumed, which matters with a handful of seeds; its smallest possible value is 2 / C(n_a + n_b, n_a) (0.1 for
+    3 against 3 seeds, 0.0022 for 6 against 6), so few seeds cannot show a difference however large."""
+    pooled, n, total = [*a, *b], len(a), sum(a) + sum(b)
+    observed = abs(statistics.fmean(a) - statistics.fmean(b))
+    splits = list(itertools.combinations(range(len(pooled)), n))
+    tol = 1e-9 * max(1.0, observed)  # equal splits in another order must count as equal
+    at_least = sum(
+        1 for idx in splits
+        if abs(sum(pooled[i] for i in idx) / n - (total - sum(pooled[i] for i in idx)) / len(b)) >= observed - tol)
+    return at_least / len(splits)
+
+
+def compare(rows: list[dict], a: str, b: str) -> dict:
+    """Row ``a`` against row ``b`` per column: the difference of their means (a − b, points; < 0: a is better) and
+    the permutation test's p over their seeds' values."""
+    by = {r["label"]: r["stats"] for r in rows}
+    out = {}
+    for col in COLS:
+        if col in by.get(a, {}) and col in by.get(b, {}):
+            x, y = by[a][col]["seeds"], by[b][col]["seeds"]
+            out[col] = {"delta": statistics.fmean(x) - statistics.fmean(y), "p": permutation_p(x, y),
+                        "seeds": [len(x), len(y)]}
     return out
 
 

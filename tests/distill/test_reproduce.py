@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from distill.reproduce.cells import COLUMNS, ROWS
-from distill.reproduce.table import PAPER_TABLE2, aggregate, markdown
+from distill.reproduce.table import PAPER_TABLE2, aggregate, compare, markdown, permutation_p
 
 
 @pytest.mark.slow  # ~2.5 CPU-min (10 min wall under the shared machine's load)
@@ -126,6 +126,27 @@ def test_aggregate_mean_spread_and_markdown():
     assert np.isclose(st["mean"], 19.03) and np.isclose(st["std"], np.sqrt(0.5))
     md = markdown(rows, [], "h")
     assert "| Gt | 19.03 ± 0.71 | 18.53 |" in md
+
+
+def test_permutation_p_is_the_exact_share_of_splits():
+    # 3 against 3 fully apart: only the observed split and its mirror are as extreme, 2 of C(6, 3) = 20
+    assert permutation_p([1.0, 2.0, 3.0], [4.0, 5.0, 6.0]) == pytest.approx(0.1)
+    assert permutation_p([4.0, 5.0, 6.0], [1.0, 2.0, 3.0]) == pytest.approx(0.1)  # two-sided
+    # 6 against 6 fully apart: 2 of C(12, 6) = 924
+    assert permutation_p([0.1 * i for i in range(6)], [5 + 0.1 * i for i in range(6)]) == pytest.approx(2 / 924)
+    assert permutation_p([1.0, 1.0], [1.0, 1.0]) == 1.0  # equal groups: every split is as extreme
+    # 2 against 2 with one overlap: splits {1,3}|{2,4} and {1,2}|{3,4} and their mirrors have |Δ| >= 1, of 6
+    assert permutation_p([1.0, 3.0], [2.0, 4.0]) == pytest.approx(4 / 6)
+
+
+def test_compare_gives_the_difference_and_its_p_per_column():
+    cells = [{"row": row, "seed": s, "scores": {"F1-All": base + s, "D1-All": 1.0}}
+             for row, base in (("gt", 10.0), ("px-then-gt", 5.0)) for s in range(3)]
+    c = compare(aggregate(cells), "Px→Gt", "Gt")
+    assert c["F1-All"]["delta"] == pytest.approx(-5.0) and c["F1-All"]["p"] == pytest.approx(0.1)
+    assert c["F1-All"]["seeds"] == [3, 3]
+    assert c["D1-All"] == {"delta": 0.0, "p": 1.0, "seeds": [3, 3]}
+    assert set(c) == {"F1-All", "D1-All"}
 
 
 @pytest.mark.parametrize(("extras", "expect"), [({"consistent_flow": True}, True),
