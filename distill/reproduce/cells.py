@@ -70,6 +70,13 @@ def cell_key(ctx: CellContext, row: Row, seed: int, gt_sequences: tuple[int, ...
     return key
 
 
+def cell_precisions(cells: list[dict]) -> list[str]:
+    """The precisions the cells trained at (each cell's ``plan``), sorted. The key leaves the precision out, so that a
+    table resumes on another machine; ``auto`` trains bf16 only on a CPU with AMX, and more than one value here means
+    the table mixes cells of both kinds of machine."""
+    return sorted({c["plan"]["precision"] for c in cells if "precision" in c.get("plan", {})})
+
+
 def _atomic_json(path: Path, obj: dict) -> None:
     write_text_atomic(path, json.dumps(obj, indent=1))
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
-from distill.reproduce.cells import COLUMNS, ROWS, CellContext, run_cell
+from distill.reproduce.cells import COLUMNS, ROWS, CellContext, cell_precisions, run_cell
 from distill.reproduce.chart import render_curves, write_chart, write_png
 from distill.reproduce.lock import run_when_free
 from distill.reproduce.presets import get_preset
@@ -201,6 +201,9 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
             continue
         tasks += [partial(run_cell, ctx, row, seed, log) for seed in range(seeds)]
     cells = run_when_free(tasks, log)
+    if len(precisions := cell_precisions(cells)) > 1:
+        notes.append(f"cells trained at different precisions ({', '.join(precisions)}), on different kinds of "
+                     "machine: each cell's plan says which")
     t0 = time.perf_counter()
     quality = shared_proxy_quality(out, labels, masks, ctx.labels_key, log)
     t_quality = time.perf_counter() - t0
@@ -215,6 +218,7 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
         "seconds": {"total_this_invocation": time.perf_counter() - t_start, "quality": t_quality,
                     "cells_train": sum(c["seconds"]["train"] for c in cells)},
         "cells_skipped": sum(1 for c in cells if c["skipped"]), "machine": _machine(), "preset_cost": preset.cost,
+        "precisions": precisions,
         **convergence_summary(cells),
     }
     write_text_atomic(out / "results.json", json.dumps(results, indent=1, ensure_ascii=False))

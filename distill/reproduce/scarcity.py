@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from distill.reproduce.cells import ROWS, run_cell
+from distill.reproduce.cells import ROWS, cell_precisions, run_cell
 from distill.reproduce.chart import COLOURS, put_title, ticks, write_png
 from distill.reproduce.lock import run_when_free
 from distill.reproduce.presets import get_preset
@@ -138,7 +138,8 @@ def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None) 
                "teacher": prep.teacher, "points": points, "cells": cells, "provenance": prep.provenance,
                "all_converged": all(v is True for p in points for v in p["converged"]),
                "seconds": {"total_this_invocation": time.perf_counter() - t_start},
-               "cells_skipped": sum(1 for c in cells if c["skipped"]), "machine": _machine()}
+               "cells_skipped": sum(1 for c in cells if c["skipped"]), "machine": _machine(),
+               "precisions": cell_precisions(cells)}
     write_text_atomic(out / "scarcity.json", json.dumps(results, indent=1, ensure_ascii=False))
     write_png(out / "scarcity.png", render(points, title))
     return results

@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from distill.reproduce.cells import COLUMNS, ROWS
+from distill.machine import train_precision
+from distill.reproduce.cells import COLUMNS, ROWS, cell_precisions
 from distill.reproduce.table import PAPER_TABLE2, aggregate, compare, markdown, permutation_p
 
 
@@ -43,6 +44,9 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
     for col in ("F1-All", "D1-All"):  # the Px student's held-out error over its proxies' own
         assert ratio[col] == round(px[col]["mean"] / raw["scores"][col], 3)
     assert res["conclusions"]["px_within_1_5x_of_proxies"] == all(v <= 1.5 for v in ratio.values())
+    vs = res["conclusions"]["px_then_gt_vs_gt"]["F1-All"]  # one seed a row: no split is less extreme
+    assert vs["p"] == 1.0 and vs["seeds"] == [1, 1]
+    assert res["precisions"] == [train_precision("auto", "cpu")[0]] and res["notes"] == []
     # stdout: the table in the paper's layout with the paper's numbers beside ours
     assert "| Px→Gt |" in r.stdout and "| 16.75 |" in r.stdout and "| 19.0 |" in r.stdout
     md = (out / "table.md").read_text()
@@ -137,6 +141,13 @@ def test_permutation_p_is_the_exact_share_of_splits():
     assert permutation_p([1.0, 1.0], [1.0, 1.0]) == 1.0  # equal groups: every split is as extreme
     # 2 against 2 with one overlap: splits {1,3}|{2,4} and {1,2}|{3,4} and their mirrors have |Δ| >= 1, of 6
     assert permutation_p([1.0, 3.0], [2.0, 4.0]) == pytest.approx(4 / 6)
+
+
+def test_cell_precisions_are_the_distinct_precisions_of_the_plans():
+    cells = [{"plan": {"precision": "fp32"}}, {"plan": {"precision": "bf16"}}, {"plan": {"precision": "fp32"}},
+             {"plan": {}}]  # a cell from before plans recorded it
+    assert cell_precisions(cells) == ["bf16", "fp32"]
+    assert cell_precisions(cells[:1]) == ["fp32"] and cell_precisions([]) == []
 
 
 def test_compare_gives_the_difference_and_its_p_per_column():
