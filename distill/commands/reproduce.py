@@ -55,9 +55,10 @@ def register(app: typer.Typer) -> None:
                                                "same from a student taught only to match, 900 steps per cell), "
                                                "cpu-translations-300 (its 300-step table), cpu-translations-student "
                                                "(the same with a network teacher), cpu-translations-student-1500 "
-                                               "(that teacher, 1500 steps at lr 8e-4 halved early), cpu-crop256 (the "
-                                               "same on 256x64 crops), cpu-240 (a short schedule), paper (real "
-                                               "KITTI, full student, 50k steps per cell: days of GPU time)."),
+                                               "(that teacher, 1500 steps at lr 8e-4 halved early, 6 seeds), "
+                                               "cpu-crop256 (the same on 256x64 crops), cpu-240 (a short schedule), "
+                                               "paper (real KITTI, full student, 50k steps per cell: days of GPU "
+                                               "time)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
         teacher: str = typer.Option(None, "--teacher", help="Proxy teacher (registry name or module:Class)."),
         teacher_weights: Path = typer.Option(None, "--teacher-weights", help="Weights file for a netdef teacher "

@@ -22,7 +22,7 @@ cpu-translations-student  cpu-translations with the shipped student tiny-synth32
        table it gave is docs/results/table2_cpu_translations_student/.
 cpu-translations-student-1500  cpu-translations-student trained longer at a higher rate that halves early: 1500 steps
        per cell, lr 8e-4 halved after 30, 45 and 60 % of the steps, the setting that benchmarks/rate_check.py chose
-       on training sequences 140-159 (docs/results/cpu_lr_check/student_rates.json): the table it gave is
+       on training sequences 140-159 (docs/results/cpu_lr_check/student_rates.json), 6 seeds: the table it gave is
        docs/results/table2_cpu_translations_student_1500/.
 cpu-translations-300  the same with 300 steps per cell and validations over the cell: the table it gave is
        docs/results/table2_cpu_translations_300/.
@@ -193,11 +193,13 @@ PRESETS: dict[str, ReproPreset] = {
     # cpu-translations-student at the setting benchmarks/rate_check.py chose on training sequences 140-159
     # (docs/results/cpu_lr_check/student_rates.json): the shortest length and there the largest rate at which
     # every row's cell meets the convergence rule; the rate's last halving lies before every stage's last fifth
+    # 6 seeds: with 3 its Gt and Px→Gt rows lay within the seed spread on F1, and an exact permutation test over
+    # 3 seeds against 3 cannot give p below 0.1 (distill.reproduce.table.permutation_p)
     "cpu-translations-student-1500": replace(
-        CPU_TRANSLATIONS_STUDENT, name="cpu-translations-student-1500",
+        CPU_TRANSLATIONS_STUDENT, name="cpu-translations-student-1500", seeds=6,
         train=replace(CPU.train, steps=1500, lr0=8e-4, halvings=(0.3, 0.45, 0.6)),
-        cost="106 min on a 2-core machine with two processes on one --out: 3 min labelling the 3200 pairs with the "
-             "shipped student, then the 12 cells of 1500 steps (201 min of cell training, 931-1068 s each), with "
+        cost="210 min on a 2-core machine with two processes on one --out: 3 min labelling the 3200 pairs with the "
+             "shipped student, then the 24 cells of 1500 steps (407 min of cell training, 931-1212 s each), with "
              "the cpu run's tree"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
