@@ -46,8 +46,8 @@ def line(folder: str, r: dict) -> str:
     teacher = f"`{kw['weights']}`" if "weights" in kw else "OpenCV"
     q = r["label_quality"][0]["scores"]  # the proxies as labelled (a masked view, when there is one, follows)
     px = f"{_pair(rows['Px'])} ({rows['Px']['F1-All']['mean'] / q['F1-All']:.2f}×)"
-    vs = compare(r["rows"], "Px→Gt", "Gt").get("F1-All")
-    vs = "–" if vs is None else f"{vs['delta']:+.2f} ({vs['p']:.2g})"
+    f1 = compare(r["rows"], "Px→Gt", "Gt").get("F1-All")
+    vs = "–" if f1 is None else f"{f1['delta']:+.2f} ({f1['p']:.2g})"
     conv = r.get("converged")
     conv = f"{sum(conv.values())}/{len(conv)}" if conv else "not recorded"
     return (f"| {folder} | {start} | {teacher} | {_length(gt['key']['train'])} | {_pair(rows.get('Gt'))} | {px} "

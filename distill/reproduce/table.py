@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import itertools
+import math
 import statistics
+
+import numpy as np
 
 from distill.reproduce.cells import COLUMNS, ROWS
 
@@ -46,19 +49,29 @@ def ranking(rows: list[dict]) -> dict:
     return out
 
 
+EXACT_SPLITS = 200_000  # up to 10 seeds against 10 (184,756 splits) the test enumerates every split
+
+
 def permutation_p(a: list[float], b: list[float]) -> float:
-    """Two-sided exact permutation test of mean(a) = mean(b): the share of all ways to split the pooled values into
-    groups of len(a) and len(b) whose means differ at least as much as the observed ones. No distribution is
-    assumed, which matters with a handful of seeds; its smallest possible value is 2 / C(n_a + n_b, n_a) (0.1 for
-    3 against 3 seeds, 0.0022 for 6 against 6), so few seeds cannot show a difference however large."""
-    pooled, n, total = [*a, *b], len(a), sum(a) + sum(b)
+    """Two-sided permutation test of mean(a) = mean(b): the share of the ways to split the pooled values into groups
+    of len(a) and len(b) whose means differ at least as much as the observed ones. No distribution is assumed,
+    which matters with a handful of seeds. Exact up to ``EXACT_SPLITS`` splits, where its smallest possible value is
+    2 / C(n_a + n_b, n_a) (0.1 for 3 against 3 seeds, 0.0022 for 6 against 6: few seeds cannot show a difference
+    however large); beyond, ``EXACT_SPLITS`` random splits (seeded, so a table reads the same each time) estimate
+    it as (hits + 1) / (draws + 1)."""
+    pooled, n = np.asarray([*a, *b], dtype=np.float64), len(a)
+    k = len(pooled)
+    exact = math.comb(k, n) <= EXACT_SPLITS
+    if exact:
+        groups = np.array(list(itertools.combinations(range(k), n)), dtype=np.int64).reshape(-1, n)
+    else:
+        groups = np.argsort(np.random.default_rng(0).random((EXACT_SPLITS, k)), axis=1)[:, :n]
+    sums = pooled[groups].sum(axis=1)
+    diffs = np.abs(sums / n - (pooled.sum() - sums) / (k - n))
     observed = abs(statistics.fmean(a) - statistics.fmean(b))
-    splits = list(itertools.combinations(range(len(pooled)), n))
-    tol = 1e-9 * max(1.0, observed)  # equal splits in another order must count as equal
-    at_least = sum(
-        1 for idx in splits
-        if abs(sum(pooled[i] for i in idx) / n - (total - sum(pooled[i] for i in idx)) / len(b)) >= observed - tol)
-    return at_least / len(splits)
+    # the same split summed in another order differs in the last bits, and must count as at least as extreme
+    hits = int((diffs >= observed - 1e-9 * max(1.0, observed)).sum())
+    return hits / len(groups) if exact else (hits + 1) / (len(groups) + 1)
 
 
 def compare(rows: list[dict], a: str, b: str) -> dict:
@@ -70,7 +83,7 @@ def compare(rows: list[dict], a: str, b: str) -> dict:
         if col in by.get(a, {}) and col in by.get(b, {}):
             x, y = by[a][col]["seeds"], by[b][col]["seeds"]
             out[col] = {"delta": statistics.fmean(x) - statistics.fmean(y), "p": permutation_p(x, y),
-                        "seeds": [len(x), len(y)]}
+                        "seed_counts": [len(x), len(y)]}
     return out
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from math import comb
 from pathlib import Path
 
 import cv2
@@ -11,7 +12,7 @@ import pytest
 
 from distill.machine import train_precision
 from distill.reproduce.cells import COLUMNS, ROWS, cell_precisions
-from distill.reproduce.table import PAPER_TABLE2, aggregate, compare, markdown, permutation_p
+from distill.reproduce.table import EXACT_SPLITS, PAPER_TABLE2, aggregate, compare, markdown, permutation_p
 
 
 @pytest.mark.slow  # ~2.5 CPU-min (10 min wall under the shared machine's load)
@@ -45,7 +46,7 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
         assert ratio[col] == round(px[col]["mean"] / raw["scores"][col], 3)
     assert res["conclusions"]["px_within_1_5x_of_proxies"] == all(v <= 1.5 for v in ratio.values())
     vs = res["conclusions"]["px_then_gt_vs_gt"]["F1-All"]  # one seed a row: no split is less extreme
-    assert vs["p"] == 1.0 and vs["seeds"] == [1, 1]
+    assert vs["p"] == 1.0 and vs["seed_counts"] == [1, 1]
     assert res["precisions"] == [train_precision("auto", "cpu")[0]] and res["notes"] == []
     # stdout: the table in the paper's layout with the paper's numbers beside ours
     assert "| Px→Gt |" in r.stdout and "| 16.75 |" in r.stdout and "| 19.0 |" in r.stdout
@@ -143,6 +144,18 @@ def test_permutation_p_is_the_exact_share_of_splits():
     assert permutation_p([1.0, 3.0], [2.0, 4.0]) == pytest.approx(4 / 6)
 
 
+
+def test_permutation_p_samples_splits_beyond_the_exact_limit():
+    # 12 against 12: C(24, 12) = 2.7M splits, so EXACT_SPLITS seeded draws; fully apart, almost none is as extreme
+    assert comb(24, 12) > EXACT_SPLITS
+    apart = permutation_p([0.1 * i for i in range(12)], [5 + 0.1 * i for i in range(12)])
+    assert apart < 5 / EXACT_SPLITS and apart == permutation_p([0.1 * i for i in range(12)],
+                                                                [5 + 0.1 * i for i in range(12)])  # seeded
+    assert permutation_p([1.0] * 12, [1.0] * 12) == 1.0
+    # two groups drawn alike: the sampled p of an interleaved pair is large
+    assert permutation_p([float(i) for i in range(0, 24, 2)], [float(i) for i in range(1, 24, 2)]) > 0.5
+
+
 def test_cell_precisions_are_the_distinct_precisions_of_the_plans():
     cells = [{"plan": {"precision": "fp32"}}, {"plan": {"precision": "bf16"}}, {"plan": {"precision": "fp32"}},
              {"plan": {}}]  # a cell from before plans recorded it
@@ -155,8 +168,8 @@ def test_compare_gives_the_difference_and_its_p_per_column():
              for row, base in (("gt", 10.0), ("px-then-gt", 5.0)) for s in range(3)]
     c = compare(aggregate(cells), "Px→Gt", "Gt")
     assert c["F1-All"]["delta"] == pytest.approx(-5.0) and c["F1-All"]["p"] == pytest.approx(0.1)
-    assert c["F1-All"]["seeds"] == [3, 3]
-    assert c["D1-All"] == {"delta": 0.0, "p": 1.0, "seeds": [3, 3]}
+    assert c["F1-All"]["seed_counts"] == [3, 3]
+    assert c["D1-All"] == {"delta": 0.0, "p": 1.0, "seed_counts": [3, 3]}
     assert set(c) == {"F1-All", "D1-All"}
 
 
