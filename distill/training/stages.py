@@ -75,7 +75,8 @@ class ScheduleConfig:
     pad_to: tuple[int, int] | None = None
     lr0: float | None = None
     # the GT stage's learning rate (ambiguous in the paper): "continue" the global piecewise schedule,
-    # "restart" it (the code's retrain: true), or a float multiplying the first stage's final value.
+    # "restart" it (the code's retrain: true), "own": lr0 halved after the same fractions of the GT stage's own
+    # steps (a restart whose halvings fall inside the stage), or a float multiplying the first stage's final value.
     stage2_lr: str | float | None = None
     # proxy stages only: AND these boolean extras into label validity (Selection.valid_with), e.g. "consistent"
     proxy_valid_with: str | None = None
@@ -150,20 +151,24 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
     base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset, cfg.halvings)
     first = Stage("px", px_sel, steps, batch, base, augment=aug, **ema)
-    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, lr0), augment=aug, **ema)
+    own = _kitti_lr(gt_steps, lr0, "ablation", cfg.halvings)
+    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, own), augment=aug, **ema)
     return (first, second)
 
 
-def second_stage_lr(first: LRSchedule, first_steps: int, mode: str | float, lr0: float) -> LRSchedule:
-    """The GT stage's schedule: "continue" the global one, "restart" it, or a factor of the last value."""
+def second_stage_lr(first: LRSchedule, first_steps: int, mode: str | float, own: LRSchedule) -> LRSchedule:
+    """The GT stage's schedule: "continue" the global one ``first``, "restart" it, the stage's ``own`` (lr0 halved
+    after the run's fractions of the GT stage's steps), or a factor of the last value."""
     if mode == "continue":
         return shifted(first, first_steps)
     if mode == "restart":
         return first
+    if mode == "own":
+        return own
     try:
         factor = float(mode)
     except (TypeError, ValueError) as e:
-        raise ConfigError(f"stage2_lr must be 'continue', 'restart' or a number, got {mode!r}") from e
+        raise ConfigError(f"stage2_lr must be 'continue', 'restart', 'own' or a number, got {mode!r}") from e
     return scaled(LRSchedule((), (lr_at(first, first_steps - 1),)), factor)
 
 

@@ -60,6 +60,13 @@ def test_halvings_move_the_lr_drops_to_fractions_of_the_whole_run():
                                                                       halvings=(0.4, 0.6)))
     assert px.lr.boundaries == (600, 900) and lr_at(px.lr, 600) == 3e-4 and lr_at(px.lr, 601) == 1.5e-4
     assert [lr_at(gt.lr, s) for s in (0, 299)] == [3e-4 / 4, 3e-4 / 4]  # the GT stage lies past both drops
+    _, own = build_schedule("px-then-gt", "ablation", ScheduleConfig(steps=1200, gt_steps=300, lr0=3e-4,
+                                                                     halvings=(0.4, 0.6), stage2_lr="own"))
+    assert own.lr.boundaries == (120, 180)  # 40 and 60 % of the GT stage's own 300 steps
+    assert [lr_at(own.lr, s) for s in (0, 120, 121, 181, 299)] == [3e-4, 3e-4, 1.5e-4, 7.5e-5, 7.5e-5]
+    _, own_official = build_schedule("px-then-gt", "ablation", ScheduleConfig(steps=800, gt_steps=200,
+                                                                              stage2_lr="own"))
+    assert own_official.lr.boundaries == (100, 140, 180)  # the official 25k/35k/45k of 50k, scaled to 200
     (one,) = build_schedule("gt", "ablation", ScheduleConfig(steps=1500, lr0=3e-4, halvings=()))
     assert lr_at(one.lr, 1499) == 3e-4  # no halvings: a constant rate
     (official,) = build_schedule("gt", "ablation", ScheduleConfig(steps=900))
