@@ -10,6 +10,10 @@ them first):
 
 Writes OUT/lr_check/<row>/lr<lr>/cell.json (the cell record, curve and verdict included).
 
+``--val 0`` measures a setting once it has been chosen that way: the cell is then Table 2's own (every training
+sequence, scored on the table's held-out set) with the knobs changed, in OUT/lr_check_heldout/, and
+benchmarks/heldout_check.py sets such cells beside a committed table's rows.
+
 ``--probe`` changes one thing of the cell to test why proxy rows level off (docs/reproduce.md):
   region    proxies only where the synthetic tree's LiDAR-like GT can exist (rows ≥ lidar_top·H and depth
             ≤ lidar_range, the depth from the proxy's own D1), so the loss sees the region the scores count;
@@ -42,7 +46,10 @@ def main() -> None:
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--row", default="px", help="a Table 2 row key (gt, px, px+gt, px-then-gt)")
     ap.add_argument("--lr", type=float, required=True, help="lr0 of the cell")
-    ap.add_argument("--val", type=int, default=20, help="training sequences held out for validation")
+    ap.add_argument("--val", type=int, default=20,
+                    help="training sequences held out for validation; 0: none, the cell is Table 2's own with the "
+                         "changed knobs, trained on every training sequence and scored on the table's held-out "
+                         "set (only after the choice was made on a validation split; OUT/lr_check_heldout/)")
     ap.add_argument("--steps", type=int, default=0, help="steps of the cell (0: the preset's)")
     ap.add_argument("--gt-fraction", type=float, default=None,
                     help="Px→Gt: the GT stage's share of the steps (default: the preset's)")
@@ -88,7 +95,11 @@ def main() -> None:
     for probe in probes:  # each wraps what the one before left, so dense-gt,region masks the dense GT
         apply_probe(probe, preset.synth, args.root or prep.ctx.root)
     train = prep.ctx.train_sequences
-    ctx = dataclasses.replace(prep.ctx, train_sequences=train[:-args.val], heldout=train[-args.val:],
+    if args.val < 0 or args.val >= len(train):
+        ap.error(f"--val: 0 to {len(train) - 1} training sequences, got {args.val}")
+    split = ({"train_sequences": train[:-args.val], "heldout": train[-args.val:]} if args.val
+             else {"train_sequences": train, "heldout": prep.ctx.heldout})
+    ctx = dataclasses.replace(prep.ctx, **split,
                               knobs=dataclasses.replace(preset.train, lr0=args.lr,
                                                         steps=args.steps or preset.train.steps,
                                                         gt_fraction=args.gt_fraction or preset.train.gt_fraction,
@@ -108,7 +119,7 @@ def main() -> None:
             f"_stage2{ctx.knobs.stage2_lr}" + ("_stageval" if ctx.knobs.val_per_stage else "")
             + (f"_init-{args.init.stem}" if args.init else "") + (f"_probe-{'+'.join(probes)}" if probes else "")
             + (f"_seed{args.seed}" if args.seed else ""))
-    cell = args.out / "lr_check" / row.key / name
+    cell = args.out / ("lr_check" if args.val else "lr_check_heldout") / row.key / name
     rec = run_cell(ctx, row, args.seed, print, cell=cell)
     print(json.dumps({"row": row.key, "probe": args.probe, "init": str(ctx.init), "lr0": args.lr,
                       "steps": ctx.knobs.steps, "gt_fraction": ctx.knobs.gt_fraction,

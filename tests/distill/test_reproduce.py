@@ -66,11 +66,20 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
     assert res["all_converged"] == all(res["converged"].values())
     curves = cv2.imread(str(out / "curves.png"))
     assert curves is not None and (curves < 255).any()
-    # second invocation: every cell is skipped, same numbers
+    # second invocation: every cell is skipped, same numbers. One cell reads as trained in bf16 (as on a CPU with
+    # AMX): the key leaves the precision out, so it is still skipped, and the table says its cells are mixed
+    other = "bf16" if res["precisions"] == ["fp32"] else "fp32"
+    done = out / "cells" / "gt" / "seed0" / "cell.json"
+    rec = json.loads(done.read_text())
+    done.write_text(json.dumps({**rec, "plan": {**rec["plan"], "precision": other}}))
     r2 = cli("reproduce", "table2", "--preset", "smoke", "--out", str(out), "--json")
     assert r2.code == 0, r2.stderr[-2000:]
     res2 = json.loads(r2.stdout)
     assert res2["cells_skipped"] == len(res2["cells"]) == len(ROWS)
+    assert res2["precisions"] == sorted({other, *res["precisions"]})
+    assert [n for n in res2["notes"] if "different precisions" in n] == [
+        f"cells trained at different precisions ({', '.join(res2['precisions'])}), on different kinds of machine: "
+        "each cell's plan says which"]
     assert [r["stats"] for r in res2["rows"]] == [r["stats"] for r in res["rows"]]
     _gt_scarcity_on_the_same_out(cli, out, res)
 
