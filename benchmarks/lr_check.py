@@ -128,15 +128,16 @@ def main() -> None:
                       "convergence": rec["convergence"]}, indent=1))
 
 
-def checked_cells(out: Path, preset: str, root: Path) -> list[dict]:
-    """Every finished check of ``preset`` in OUT/lr_check/<row>/: its settings as the folder name holds them
-    (probe, seed, init, GT share, halvings), the command that ran it (with ``--root root``), its final validation
-    scores, convergence verdict, seconds and learning curve."""
+def checked_cells(out: Path, preset: str, root: Path, base: str = "lr_check") -> list[dict]:
+    """Every finished check of ``preset`` in OUT/<base>/<row>/ (``lr_check_heldout``: the ``--val 0`` cells): its
+    settings as the folder name and key hold them (probe, seed, init, GT share, halvings, the GT stage's rate), the
+    command that ran it (with ``--root root``), its key, final validation scores, convergence verdict, seconds and
+    learning curve."""
     from distill.reproduce.presets import get_preset
 
     knobs = get_preset(preset).train
     cells = []
-    for path in sorted(out.glob(f"lr_check/*/{preset}_lr*/cell.json")):
+    for path in sorted(out.glob(f"{base}/*/{preset}_lr*/cell.json")):
         rec, name = json.loads(path.read_text()), path.parent.name
         probe = name.split("_probe-")[1].split("_seed")[0] if "_probe-" in name else None  # "region+pair10"
         init = name.split("_init-")[1].split("_probe-")[0].split("_seed")[0] if "_init-" in name else None
@@ -146,14 +147,17 @@ def checked_cells(out: Path, preset: str, root: Path) -> list[dict]:
         halvings = (tuple(float(f) for f in head.split("_halv")[1].split("-")) if "_halv" in head
                     else knobs.halvings)
         lr = rec["key"]["train"]["lr0"]
+        stage2 = rec["key"]["train"].get("stage2_lr")  # two-stage cells only
         command = (f"python benchmarks/lr_check.py --preset {preset} --root {root} --out {out} --row {rec['row']} "
                    f"--lr {lr:g}" + (f" --steps {steps}" if steps != knobs.steps else "")
                    + (f" --gt-fraction {gt:g}" if gt != knobs.gt_fraction else "")
                    + (f" --halvings {','.join(f'{f:g}' for f in halvings)}" if halvings != knobs.halvings else "")
+                   + (f" --stage2-lr {stage2}" if stage2 not in (None, knobs.stage2_lr) else "")
                    + (f" --init {init}" if init else "") + (f" --probe {probe.replace('+', ',')}" if probe else "")
-                   + (f" --seed {rec['seed']}" if rec["seed"] else "") + " --threads 1")
+                   + (f" --seed {rec['seed']}" if rec["seed"] else "") + (" --val 0" if base != "lr_check" else "")
+                   + " --threads 1")
         cells.append({"row": rec["row"], "lr0": lr, "steps": steps, "gt_fraction": gt, "halvings": halvings,
-                      "probe": probe,
+                      "stage2_lr": stage2, "probe": probe, "key": rec["key"],
                       "init": init, "seed": rec["seed"], "folder": name, "command": command,
                       "final_scores": rec["scores"], "convergence": rec["convergence"], "seconds": rec["seconds"],
                       "curve": rec["curve"]})

@@ -11,7 +11,7 @@ length the largest rate** (at a tie, the official halvings)
 decides, not the lower error: a cell that still falls has not shown where it ends; the shortest length keeps the
 table within its budget. The cells validate on the last 20 training sequences (140-159), never on Table 2's
 held-out 160-199, so the rate is chosen before the table is looked at. Cells with another GT share
-(``other_cells``) and of other seeds (``replicates``) are listed apart; the choice does not read them.
+or GT-stage rate (``other_cells``) and of other seeds (``replicates``) are listed apart; the choice does not read them.
 ``proxies_on_validation`` scores the proxies of the same pairs (benchmarks/proxy_probes.py), and each summary
 row's ``over_proxies`` is its error over theirs.
 """
@@ -76,14 +76,15 @@ def main() -> None:
     for cell in with_earlier(checked_cells(args.out, args.preset, args.root), args.earlier):
         if cell["probe"] or cell["init"] or cell["row"] not in rows:
             continue
-        (other if cell["gt_fraction"] != knobs.gt_fraction else replicates if cell["seed"] else plain).append(cell)
+        changed = cell["gt_fraction"] != knobs.gt_fraction or cell.get("stage2_lr") not in (None, knobs.stage2_lr)
+        (other if changed else replicates if cell["seed"] else plain).append(cell)
     converged: dict[Setting, dict[str, bool]] = {}
     for c in plain:
         converged.setdefault((c["steps"], c["lr0"], c["halvings"]), {})[c["row"]] = c["convergence"]["converged"]
     choice = choose(converged, rows)
     proxies = proxy_scores(args.out / "labels" / "proxies", args.root, parse_sequences(args.val))
     summary = [{"row": c["row"], "steps": c["steps"], "lr0": c["lr0"], "halvings": c["halvings"],
-                "gt_fraction": c["gt_fraction"],
+                "gt_fraction": c["gt_fraction"], "stage2_lr": c.get("stage2_lr"),
                 "seed": c["seed"],
                 **{k: round(c["final_scores"][k], 2) for k in COLUMNS},
                 "over_proxies": {k: round(c["final_scores"][k] / proxies[k], 2) for k in ("F1-All", "D1-All")},

@@ -63,14 +63,15 @@ def test_pair_items_keeps_every_gt_row_and_the_proxies_of_pair_10():
     assert pair_items(items, t_of, pair=9) == (items[0], items[2])
 
 
-def _cell(out, row, folder, lr, seed=0, converged=True):
+def _cell(out, row, folder, lr, seed=0, converged=True, base="lr_check", key=None, scores=None, curve=()):
     import json
 
-    d = out / "lr_check" / row / folder
+    d = out / base / row / folder
     d.mkdir(parents=True)
     (d / "cell.json").write_text(json.dumps({
-        "row": row, "seed": seed, "key": {"train": {"lr0": lr}}, "scores": {"F1-All": 9.0},
-        "convergence": {"converged": converged, "D1-all": 0.01, "Fl-all": 0.02}, "seconds": {}, "curve": []}))
+        "row": row, "seed": seed, "key": key or {"train": {"lr0": lr}}, "scores": scores or {"F1-All": 9.0},
+        "convergence": {"converged": converged, "D1-all": 0.01, "Fl-all": 0.02}, "seconds": {},
+        "curve": list(curve)}))
 
 
 def test_checked_cells_read_their_settings_back_from_the_folder_and_the_rule_picks_the_rate(tmp_path):
@@ -140,3 +141,83 @@ def test_cells_of_an_earlier_output_count_unless_out_holds_the_same_folder(tmp_p
     assert merged[1]["final_scores"] == {"F1-All": 9.0}  # OUT's cell, not the earlier file's
     assert merged[0]["halvings"] is None and merged[2]["halvings"] == (0.4, 0.6)  # hashable, as checked_cells'
     assert with_earlier(fresh, None) == fresh
+
+
+def test_the_gt_stage_rate_comes_back_from_the_key_and_held_out_cells_are_their_own(tmp_path):
+    from benchmarks.lr_check import checked_cells
+
+    p = "cpu-translations-student-1500"  # stage2_lr continue
+    folder = f"{p}_lr0.0008_steps1500_ema0.99w_stage2own_stageval_seed2"
+    _cell(tmp_path, "px-then-gt", folder, 8e-4, seed=2, base="lr_check_heldout",
+          key={"train": {"lr0": 8e-4, "stage2_lr": "own"}})
+    assert checked_cells(tmp_path, p, Path("KITTI")) == []  # validation cells only
+    (cell,) = checked_cells(tmp_path, p, Path("KITTI"), base="lr_check_heldout")
+    assert cell["stage2_lr"] == "own" and cell["seed"] == 2
+    assert cell["command"].endswith("--lr 0.0008 --stage2-lr own --seed 2 --val 0 --threads 1")
+
+
+def _point(stage, step, v):
+    return {"stage": stage, "step": step, "D1-all": v, "D2-all": v, "Fl-all": v, "SF-all": v}
+
+
+PROXY_STAGE = [_point(0, 0, 40.0), _point(0, 60, 9.0)]
+
+
+def _key(same, row, seed, **train):
+    return {**same, "row": row, "seed": seed, "train": {"lr0": 8e-4, **train}}
+
+
+def _table(tmp_path, gt_f1, same):
+    """A results.json of two Gt and two Px→Gt cells with the F1-All values ``gt_f1`` and 6.0, 7.0."""
+    import json
+
+    from distill.reproduce.table import aggregate
+
+    cells = [{"row": "gt", "seed": s, "key": _key(same, "gt", s), "scores": {"F1-All": f1, "D1-All": 1.0},
+              "curve": []} for s, f1 in enumerate(gt_f1)]
+    cells += [{"row": "px-then-gt", "seed": s, "key": _key(same, "px-then-gt", s, stage2_lr="continue"),
+               "scores": {"F1-All": f1, "D1-All": 1.0}, "curve": [*PROXY_STAGE, _point(1, 30, 5.0)]}
+              for s, f1 in enumerate((6.0, 7.0))]
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps({"preset": "cpu-translations-student-1500", "cells": cells, "rows": aggregate(cells)}))
+    return path, cells
+
+
+def test_heldout_check_compares_each_setting_with_the_table_and_refuses_another_experiment(tmp_path, capsys,
+                                                                                          monkeypatch):
+    import json
+    import sys
+
+    from benchmarks import heldout_check
+
+    p = "cpu-translations-student-1500"
+    same = {"variant": "tiny", "init_sha256": "a" * 64, "labels": "k", "train_sequences": [0, 1], "heldout": [2]}
+    table, cells = _table(tmp_path, (5.0, 5.5), same)
+    for seed, f1 in ((0, 4.0), (1, 4.5)):
+        folder = f"{p}_lr0.0008_steps1500_ema0.99w_stage2own_stageval" + (f"_seed{seed}" if seed else "")
+        curve = [*PROXY_STAGE[:1], _point(0, 60, 9.0 + 0.25 * seed), _point(1, 30, 4.0)]  # seed 1: not the same
+        _cell(tmp_path, "px-then-gt", folder, 8e-4, seed=seed, base="lr_check_heldout", curve=curve,
+              scores={"F1-All": f1, "D1-All": 1.25}, key=_key(same, "px-then-gt", seed, stage2_lr="own"))
+    gt_folder = f"{p}_lr0.0008_steps1500_ema0.99w_stage2continue_stageval"
+    _cell(tmp_path, "gt", gt_folder, 8e-4, base="lr_check_heldout", key=cells[0]["key"],
+          scores={"F1-All": 5.0, "D1-All": 1.0})  # the table's own Gt cell, run again
+    argv = ["heldout_check", "--out", str(tmp_path), "--preset", p, "--root", "KITTI", "--table", str(table)]
+    monkeypatch.setattr(sys, "argv", argv)
+    heldout_check.main()
+    res = json.loads(capsys.readouterr().out)
+    own = next(g for g in res["groups"] if g["row"] == "px-then-gt")
+    assert own["seeds"] == [0, 1] and own["knobs"]["stage2_lr"] == "own"
+    assert own["stats"]["F1-All"]["seeds"] == [4.0, 4.5] and own["converged"] == {"seed0": True, "seed1": True}
+    vs_gt = own["against"]["Gt"]["F1-All"]
+    assert vs_gt["delta"] == pytest.approx(-1.0) and vs_gt["p"] == pytest.approx(2 / 6)  # 2 of the 6 splits
+    assert own["against"]["Px→Gt"]["D1-All"]["delta"] == pytest.approx(0.25)
+    rep = {(r["row"], r["seed"]): (r["what"], r["max_abs_diff"]) for r in res["reproduced"]}
+    assert rep == {("gt", 0): ("scores", 0.0), ("px-then-gt", 0): ("proxy stage, 2 validations", 0.0),
+                   ("px-then-gt", 1): ("proxy stage, 2 validations", 0.25)}
+    _cell(tmp_path, "px", gt_folder, 8e-4, base="lr_check_heldout",
+          key={**_key(same, "px", 0), "heldout": [1]})  # validated elsewhere: not the table's experiment
+    with pytest.raises(SystemExit, match="px/.*: its heldout differs from the table's cells"):
+        heldout_check.main()
+    monkeypatch.setattr(sys, "argv", [*argv[:-1], str(tmp_path / "missing.json")])
+    with pytest.raises(SystemExit, match="--table .*missing.json: not a reproduce table2 results.json"):
+        heldout_check.main()
