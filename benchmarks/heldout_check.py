@@ -8,10 +8,12 @@ The cells are those of ``benchmarks/lr_check.py --val 0`` in OUT/lr_check_heldou
 cells (same tree, labels, start, training and held-out sequences, seed) with the knobs its folder names changed,
 chosen first on a validation split of the training sequences. They are grouped by row and setting; each group's
 mean over its seeds is compared with every row of the table (distill.reproduce.table.compare: the difference of
-the means, < 0 when the group is better, and the two-sided exact permutation p over the seeds). A cell whose key
-differs from the table's in anything but its training knobs and seed is refused (exit 1): it would not be the same
-experiment. A cell whose key equals one of the table's cells (nothing changed) must give that cell's scores:
-``reproduced`` lists the largest difference of each.
+the means, < 0 when the group is better, and the two-sided exact permutation p over the seeds), and with its own
+row's cells of the same seeds pair by pair (the exact sign-flip p: where a seed fixes everything but the knob,
+the pairs show what the spread over seeds hides). A cell whose key differs from the table's in anything but its
+training knobs and seed is refused (exit 1): it would not be the same experiment. ``reproduced`` lists, for each
+cell that repeats what a table cell ran, the largest difference: of the scores where nothing changed, of the proxy
+stage's validations where only the GT stage's rate did.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import statistics
 import sys
 from pathlib import Path
 
@@ -43,8 +46,26 @@ def check_same_experiment(cells: list[dict], table_cells: list[dict]) -> None:
                          "(not the table's experiment)")
 
 
+def paired(mine: list[dict], table_cells: list[dict]) -> dict:
+    """Per column, the cells against the table's cells of their row and seed: the per-seed differences (points,
+    < 0: the cells are better), their mean and the exact sign-flip p (distill.reproduce.table.paired_p). The seed
+    fixes the start's data order and, for Px→Gt with only its GT stage changed, the whole proxy stage, so each
+    seed's pair differs only by the knob."""
+    from distill.reproduce.table import paired_p
+
+    twins = {c["seed"]: c for c in table_cells if c["row"] == mine[0]["row"]}
+    common = [c for c in mine if c["seed"] in twins]
+    out = {}
+    for col in (mine[0]["final_scores"] if common else ()):
+        diffs = [c["final_scores"][col] - twins[c["seed"]]["scores"][col] for c in common]
+        out[col] = {"delta": statistics.fmean(diffs), "p": paired_p(diffs), "diffs": diffs,
+                    "seeds": [c["seed"] for c in common]}
+    return out
+
+
 def groups(cells: list[dict], table: dict) -> list[dict]:
-    """One entry per row and setting: its knobs, per-seed scores and verdicts, and its comparison with each row."""
+    """One entry per row and setting: its knobs, per-seed scores and verdicts, its comparison with each row of the
+    table over the seeds (unpaired) and with its own row seed by seed (paired)."""
     from distill.reproduce.table import aggregate, compare
 
     out = []
@@ -62,7 +83,8 @@ def groups(cells: list[dict], table: dict) -> list[dict]:
                                                         for s in c["convergence"].get("stages", [c["convergence"]])]
                                    for c in mine},
                     "seconds_train": [c["seconds"].get("train") for c in mine],
-                    "against": {r["label"]: compare(rows, label, r["label"]) for r in table["rows"]}})
+                    "against": {r["label"]: compare(rows, label, r["label"]) for r in table["rows"]},
+                    "paired_with_its_row": paired(mine, table["cells"])})
     return out
 
 

@@ -74,6 +74,24 @@ def permutation_p(a: list[float], b: list[float]) -> float:
     return hits / len(groups) if exact else (hits + 1) / (len(groups) + 1)
 
 
+def paired_p(diffs: list[float]) -> float:
+    """Two-sided sign-flip test of mean(diffs) = 0 for paired differences (two settings on the same seeds, each
+    seed's pair sharing what the seed decides): the share of the 2ⁿ ways to flip their signs whose |mean| is at
+    least the observed one. Exact up to ``EXACT_SPLITS`` patterns (n ≤ 17), where its smallest possible value is
+    2 / 2ⁿ (0.031 for 6 seeds); beyond, ``EXACT_SPLITS`` seeded random patterns estimate it as (hits + 1) /
+    (draws + 1)."""
+    d, n = np.asarray(diffs, dtype=np.float64), len(diffs)
+    exact = 2**n <= EXACT_SPLITS
+    if exact:
+        signs = 1 - 2 * ((np.arange(2**n)[:, None] >> np.arange(n)) & 1)
+    else:
+        signs = 1 - 2 * np.random.default_rng(0).integers(0, 2, (EXACT_SPLITS, n))
+    means = np.abs(signs @ d) / n
+    observed = abs(float(d.mean()))
+    hits = int((means >= observed - 1e-9 * max(1.0, observed)).sum())  # as permutation_p: ties in the last bits
+    return hits / len(signs) if exact else (hits + 1) / (len(signs) + 1)
+
+
 def compare(rows: list[dict], a: str, b: str) -> dict:
     """Row ``a`` against row ``b`` per column: the difference of their means (a − b, points; < 0: a is better) and
     the permutation test's p over their seeds' values."""

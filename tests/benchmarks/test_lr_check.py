@@ -211,6 +211,9 @@ def test_heldout_check_compares_each_setting_with_the_table_and_refuses_another_
     vs_gt = own["against"]["Gt"]["F1-All"]
     assert vs_gt["delta"] == pytest.approx(-1.0) and vs_gt["p"] == pytest.approx(2 / 6)  # 2 of the 6 splits
     assert own["against"]["Px→Gt"]["D1-All"]["delta"] == pytest.approx(0.25)
+    pairs = own["paired_with_its_row"]["F1-All"]  # 4.0 − 6.0 and 4.5 − 7.0: both seeds better
+    assert pairs["diffs"] == pytest.approx([-2.0, -2.5]) and pairs["seeds"] == [0, 1]
+    assert pairs["delta"] == pytest.approx(-2.25) and pairs["p"] == pytest.approx(2 / 4)
     rep = {(r["row"], r["seed"]): (r["what"], r["max_abs_diff"]) for r in res["reproduced"]}
     assert rep == {("gt", 0): ("scores", 0.0), ("px-then-gt", 0): ("proxy stage, 2 validations", 0.0),
                    ("px-then-gt", 1): ("proxy stage, 2 validations", 0.25)}

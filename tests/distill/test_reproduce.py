@@ -12,7 +12,7 @@ import pytest
 
 from distill.machine import train_precision
 from distill.reproduce.cells import COLUMNS, ROWS, cell_precisions
-from distill.reproduce.table import EXACT_SPLITS, PAPER_TABLE2, aggregate, compare, markdown, permutation_p
+from distill.reproduce.table import EXACT_SPLITS, PAPER_TABLE2, aggregate, compare, markdown, paired_p, permutation_p
 
 
 @pytest.mark.slow  # ~2.5 CPU-min (10 min wall under the shared machine's load)
@@ -163,6 +163,18 @@ def test_permutation_p_samples_splits_beyond_the_exact_limit():
     assert permutation_p([1.0] * 12, [1.0] * 12) == 1.0
     # two groups drawn alike: the sampled p of an interleaved pair is large
     assert permutation_p([float(i) for i in range(0, 24, 2)], [float(i) for i in range(1, 24, 2)]) > 0.5
+
+
+def test_paired_p_is_the_exact_share_of_sign_flips():
+    # 6 pairs all one way: only the observed signs and their mirror are as extreme, 2 of 2^6 = 64
+    assert paired_p([-0.8, -0.3, -0.5, -0.1, -0.2, -0.4]) == pytest.approx(2 / 64)
+    assert paired_p([0.8, 0.3, 0.5, 0.1, 0.2, 0.4]) == pytest.approx(2 / 64)  # two-sided
+    # 3 pairs: any flip brings |sum| from 2.5 down to 1.5 or 0.5, so only the 2 patterns of one sign are as extreme
+    assert paired_p([1.0, 1.0, 0.5]) == pytest.approx(2 / 8)
+    assert paired_p([1.0, -1.0]) == 1.0  # mean 0: every pattern is as extreme
+    assert paired_p([2.0, 1.0]) == pytest.approx(2 / 4)  # |±2 ± 1|: 3, 3, 1, 1
+    many = [0.1 * (i + 1) for i in range(20)]  # 2^20 patterns: seeded draws
+    assert paired_p(many) < 5 / EXACT_SPLITS and paired_p(many) == paired_p(many)
 
 
 def test_cell_precisions_are_the_distinct_precisions_of_the_plans():
