@@ -116,15 +116,17 @@ def reproduced(cells: list[dict], table_cells: list[dict]) -> list[dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="the OUT of the lr_check --val 0 cells")
-    ap.add_argument("--preset", required=True)
+    ap.add_argument("--preset", required=True, help="the table's preset (the cells' folder names start with it)")
     ap.add_argument("--root", type=Path, required=True, help="the table's --root")
     ap.add_argument("--table", type=Path, required=True, help="the committed table's results.json")
     args = ap.parse_args()
     try:
         table = json.loads(args.table.read_text())
-        table_cells = table["cells"]
-    except (OSError, ValueError, KeyError, TypeError) as e:
+    except (OSError, ValueError) as e:
         sys.exit(f"heldout_check: --table {args.table}: not a reproduce table2 results.json ({e})")
+    if not (isinstance(table, dict) and table.get("cells") and table.get("rows")):
+        sys.exit(f"heldout_check: --table {args.table}: not a reproduce table2 results.json (no cells or rows)")
+    table_cells = table["cells"]
     if table.get("preset") != args.preset:
         sys.exit(f"heldout_check: --table {args.table} is preset {table.get('preset')!r}, not {args.preset!r}")
 

@@ -1,4 +1,4 @@
-"""Choose the cpu preset's learning rate without looking at Table 2's held-out sequences.
+"""Choose the cpu preset's learning rate without looking at Table 2's held-out sequences, then measure the choice.
 
 One cell of a Table 2 row, trained as `distill reproduce table2 --preset cpu` trains it (same tree, labels,
 init, steps, schedule), except that the last ``--val`` training sequences are taken out of training and
@@ -59,7 +59,7 @@ def main() -> None:
     ap.add_argument("--ema", type=float, default=None, help="decay of the weights' average (default: the preset's)")
     ap.add_argument("--ema-warmup", choices=("on", "off"), default=None,
                     help="ramp the average's decay up from each stage's start (default: the preset's)")
-    ap.add_argument("--stage2-lr", default=None, help="Px→Gt's GT-stage lr: continue, restart or a factor "
+    ap.add_argument("--stage2-lr", default=None, help="Px→Gt's GT-stage lr: continue, restart, own or a factor "
                     "(default: the preset's)")
     ap.add_argument("--stage-val", choices=("on", "off"), default=None,
                     help="the cell's validations in each stage instead of over the cell (default: the preset's)")
@@ -69,6 +69,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="the cell's seed (its folder says so unless 0)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
+    if args.val < 0:
+        ap.error(f"--val: a number of training sequences ≥ 0, got {args.val}")
     probes = args.probe.split(",") if args.probe else []
     if set(probes) - set(PROBES):
         ap.error(f"--probe: unknown {', '.join(sorted(set(probes) - set(PROBES)))}; choose from {', '.join(PROBES)}")
@@ -95,7 +97,7 @@ def main() -> None:
     for probe in probes:  # each wraps what the one before left, so dense-gt,region masks the dense GT
         apply_probe(probe, preset.synth, args.root or prep.ctx.root)
     train = prep.ctx.train_sequences
-    if args.val < 0 or args.val >= len(train):
+    if args.val >= len(train):
         ap.error(f"--val: 0 to {len(train) - 1} training sequences, got {args.val}")
     split = ({"train_sequences": train[:-args.val], "heldout": train[-args.val:]} if args.val
              else {"train_sequences": train, "heldout": prep.ctx.heldout})

@@ -81,6 +81,8 @@ def paired_p(diffs: list[float]) -> float:
     2 / 2ⁿ (0.031 for 6 seeds); beyond, ``EXACT_SPLITS`` seeded random patterns estimate it as (hits + 1) /
     (draws + 1)."""
     d, n = np.asarray(diffs, dtype=np.float64), len(diffs)
+    if n == 0:
+        return 1.0  # no pairs: nothing shown
     exact = 2**n <= EXACT_SPLITS
     if exact:
         signs = 1 - 2 * ((np.arange(2**n)[:, None] >> np.arange(n)) & 1)

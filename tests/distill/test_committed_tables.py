@@ -106,3 +106,26 @@ def test_the_overview_command_says_what_is_missing_in_one_line(tmp_path, capsys)
     assert main([str(tmp_path)]) == 1
     assert capsys.readouterr().err.startswith(f"error: {tmp_path}: a results file is not as `distill reproduce` "
                                               "writes it")
+
+
+def test_the_gt_stage_check_is_read_off_the_table_it_names():
+    """stage2_own.json (benchmarks/heldout_check.py) sets the 1500 table's Px→Gt cells with the GT stage on its own
+    schedule beside that table: its comparisons are the committed table's values, recomputed, and every cell repeated
+    its seed's proxy stage exactly, so each pair differs only in the GT stage."""
+    from distill.reproduce.table import compare, paired_p
+
+    folder = RESULTS / "table2_cpu_translations_student_1500"
+    check = json.loads((folder / "stage2_own.json").read_text())
+    table = json.loads((folder / "results.json").read_text())
+    assert check["table"] == "docs/results/table2_cpu_translations_student_1500/results.json"
+    (group,) = check["groups"]
+    assert group["row"] == "px-then-gt" and group["knobs"]["stage2_lr"] == "own"
+    assert group["seeds"] == table["seeds"]
+    rows = [*table["rows"], {"label": group["label"], "stats": group["stats"]}]
+    assert group["against"] == {r["label"]: compare(rows, group["label"], r["label"]) for r in table["rows"]}
+    twins = {c["seed"]: c["scores"] for c in table["cells"] if c["row"] == "px-then-gt"}
+    for col, pair in group["paired_with_its_row"].items():
+        mine = group["stats"][col]["seeds"]
+        assert pair["diffs"] == pytest.approx([m - twins[s][col] for m, s in zip(mine, pair["seeds"], strict=True)])
+        assert pair["p"] == paired_p(pair["diffs"])
+    assert [(r["seed"], r["max_abs_diff"]) for r in check["reproduced"]] == [(s, 0.0) for s in table["seeds"]]

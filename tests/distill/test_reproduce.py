@@ -172,6 +172,7 @@ def test_paired_p_is_the_exact_share_of_sign_flips():
     # 3 pairs: any flip brings |sum| from 2.5 down to 1.5 or 0.5, so only the 2 patterns of one sign are as extreme
     assert paired_p([1.0, 1.0, 0.5]) == pytest.approx(2 / 8)
     assert paired_p([1.0, -1.0]) == 1.0  # mean 0: every pattern is as extreme
+    assert paired_p([]) == 1.0  # no pairs show nothing
     assert paired_p([2.0, 1.0]) == pytest.approx(2 / 4)  # |±2 ± 1|: 3, 3, 1, 1
     many = [0.1 * (i + 1) for i in range(20)]  # 2^20 patterns: seeded draws
     assert paired_p(many) < 5 / EXACT_SPLITS and paired_p(many) == paired_p(many)
