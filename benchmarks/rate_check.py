@@ -53,6 +53,12 @@ def with_earlier(cells: list[dict], earlier: Path | None) -> list[dict]:
     return sorted(cells + old, key=lambda c: (c["row"], c["folder"]))
 
 
+def listed(cells: list[dict]) -> list[dict]:
+    """The cells as the output lists them: without their keys (each a copy of its sequence lists; the folder and
+    the settings say what differs)."""
+    return [{k: v for k, v in c.items() if k != "key"} for c in cells]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="the table's OUT (lr_check cells)")
@@ -99,7 +105,8 @@ def main() -> None:
                       "preset": {"steps": knobs.steps, "lr0": knobs.lr0, "halvings": knobs.halvings},
                       "choice": dict(zip(("steps", "lr0", "halvings"), choice, strict=True)) if choice else None,
                       "proxies_on_validation": proxies, "summary": summary,
-                      "cells": plain, "replicates": replicates, "other_cells": other}, indent=1))
+                      "cells": listed(plain), "replicates": listed(replicates), "other_cells": listed(other)},
+                     indent=1))
 
 
 if __name__ == "__main__":

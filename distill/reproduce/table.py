@@ -68,10 +68,15 @@ def permutation_p(a: list[float], b: list[float]) -> float:
         groups = np.argsort(np.random.default_rng(0).random((EXACT_SPLITS, k)), axis=1)[:, :n]
     sums = pooled[groups].sum(axis=1)
     diffs = np.abs(sums / n - (pooled.sum() - sums) / (k - n))
-    observed = abs(statistics.fmean(a) - statistics.fmean(b))
-    # the same split summed in another order differs in the last bits, and must count as at least as extreme
-    hits = int((diffs >= observed - 1e-9 * max(1.0, observed)).sum())
-    return hits / len(groups) if exact else (hits + 1) / (len(groups) + 1)
+    return _share_as_extreme(diffs, abs(statistics.fmean(a) - statistics.fmean(b)), exact)
+
+
+def _share_as_extreme(stats: np.ndarray, observed: float, exact: bool) -> float:
+    """p of a resampling test: the share of the resampled ``stats`` at least as extreme as ``observed``, exact when
+    they are every resampling, else (hits + 1) / (draws + 1). The same resampling summed in another order differs
+    in the last bits, and must count as at least as extreme."""
+    hits = int((stats >= observed - 1e-9 * max(1.0, observed)).sum())
+    return hits / len(stats) if exact else (hits + 1) / (len(stats) + 1)
 
 
 def paired_p(diffs: list[float]) -> float:
@@ -88,10 +93,7 @@ def paired_p(diffs: list[float]) -> float:
         signs = 1 - 2 * ((np.arange(2**n)[:, None] >> np.arange(n)) & 1)
     else:
         signs = 1 - 2 * np.random.default_rng(0).integers(0, 2, (EXACT_SPLITS, n))
-    means = np.abs(signs @ d) / n
-    observed = abs(float(d.mean()))
-    hits = int((means >= observed - 1e-9 * max(1.0, observed)).sum())  # as permutation_p: ties in the last bits
-    return hits / len(signs) if exact else (hits + 1) / (len(signs) + 1)
+    return _share_as_extreme(np.abs(signs @ d) / n, abs(float(d.mean())), exact)
 
 
 def compare(rows: list[dict], a: str, b: str) -> dict:

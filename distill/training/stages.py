@@ -151,7 +151,7 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
     base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset, cfg.halvings)
     first = Stage("px", px_sel, steps, batch, base, augment=aug, **ema)
-    own = _kitti_lr(gt_steps, lr0, "ablation", cfg.halvings)
+    own = _kitti_lr(gt_steps, lr0, preset, cfg.halvings)  # the run's halving fractions, of the GT stage's steps
     second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, own), augment=aug, **ema)
     return (first, second)
 

@@ -45,6 +45,8 @@ def test_paper_and_options_for_the_second_stage_lr():
     assert lr_at(gt.lr, 0) == pytest.approx(3e-5 / 16)  # ×0.25 of the last value (documented default)
     _, gt2 = build_schedule("px-then-gt", "paper", ScheduleConfig(stage2_lr="restart"))
     assert lr_at(gt2.lr, 0) == 3e-5
+    _, gt3 = build_schedule("px-then-gt", "paper", ScheduleConfig(stage2_lr="own"))
+    assert gt3.lr.boundaries == (2_500, 3_500) and lr_at(gt3.lr, 0) == 3e-5  # paper's 25k/35k of 50k, of the 5k
 
 
 def test_one_stage_schedules_and_ft3d():
