@@ -48,6 +48,7 @@ class ReproducePreset(Choice):
     CPU_TRANSLATIONS_300 = "cpu-translations-300"
     CPU_TRANSLATIONS_STUDENT = "cpu-translations-student"
     CPU_TRANSLATIONS_STUDENT_1500 = "cpu-translations-student-1500"
+    CPU_TRANSLATIONS_STUDENT_1500_OWN = "cpu-translations-student-1500-own"
     CPU_240 = "cpu-240"
     PAPER = "paper"
 

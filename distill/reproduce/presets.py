@@ -145,6 +145,18 @@ CPU_TRANSLATIONS_STUDENT = replace(
          "for 17 min), then 42 min for the 8 gt-scarcity cells of --gt-sequences 8,32,160, with the cpu run's "
          "tree")
 
+# cpu-translations-student at the setting benchmarks/rate_check.py chose on training sequences 140-159
+# (docs/results/cpu_lr_check/student_rates.json): the shortest length and there the largest rate at which
+# every row's cell meets the convergence rule; the rate's last halving lies before every stage's last fifth
+# 6 seeds: with 3 its Gt and Px→Gt rows lay within the seed spread on F1, and an exact permutation test over
+# 3 seeds against 3 cannot give p below 0.1 (distill.reproduce.table.permutation_p)
+CPU_TRANSLATIONS_STUDENT_1500 = replace(
+    CPU_TRANSLATIONS_STUDENT, name="cpu-translations-student-1500", seeds=6,
+    train=replace(CPU.train, steps=1500, lr0=8e-4, halvings=(0.3, 0.45, 0.6)),
+    cost="210 min on a 2-core machine with two processes on one --out: 3 min labelling the 3200 pairs with the "
+         "shipped student, then the 24 cells of 1500 steps (407 min of cell training, 931-1212 s each), with "
+         "the cpu run's tree")
+
 PRESETS: dict[str, ReproPreset] = {
     "smoke": ReproPreset(
         name="smoke", variant="tiny", train_preset="smoke", seeds=1,
@@ -190,17 +202,14 @@ PRESETS: dict[str, ReproPreset] = {
              "other jobs) and 20 min for the 4 of N = 32 (--gt-sequences 8,16,32,160), with the cpu "
              "run's tree and labels (8 min of synthesis and labelling otherwise)"),
     "cpu-translations-student": CPU_TRANSLATIONS_STUDENT,
-    # cpu-translations-student at the setting benchmarks/rate_check.py chose on training sequences 140-159
-    # (docs/results/cpu_lr_check/student_rates.json): the shortest length and there the largest rate at which
-    # every row's cell meets the convergence rule; the rate's last halving lies before every stage's last fifth
-    # 6 seeds: with 3 its Gt and Px→Gt rows lay within the seed spread on F1, and an exact permutation test over
-    # 3 seeds against 3 cannot give p below 0.1 (distill.reproduce.table.permutation_p)
-    "cpu-translations-student-1500": replace(
-        CPU_TRANSLATIONS_STUDENT, name="cpu-translations-student-1500", seeds=6,
-        train=replace(CPU.train, steps=1500, lr0=8e-4, halvings=(0.3, 0.45, 0.6)),
-        cost="210 min on a 2-core machine with two processes on one --out: 3 min labelling the 3200 pairs with the "
-             "shipped student, then the 24 cells of 1500 steps (407 min of cell training, 931-1212 s each), with "
-             "the cpu run's tree"),
+    "cpu-translations-student-1500": CPU_TRANSLATIONS_STUDENT_1500,
+    # cpu-translations-student-1500 with Px→Gt's GT stage on its own schedule (stage2_lr "own": lr0 again, halved
+    # after the same fractions of the GT stage's steps), the choice benchmarks/lr_check.py made on training sequences
+    # 140-159 (docs/results/cpu_lr_check/stage2_own.json); only the Px→Gt cells' keys differ from the 1500 preset's
+    "cpu-translations-student-1500-own": replace(
+        CPU_TRANSLATIONS_STUDENT_1500, name="cpu-translations-student-1500-own",
+        train=replace(CPU_TRANSLATIONS_STUDENT_1500.train, stage2_lr="own"), scarcity_counts=(16, 32, 160),
+        cost="gt-scarcity (--gt-sequences 16,32,160, 2 seeds): COST"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",
