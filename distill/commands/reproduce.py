@@ -56,6 +56,8 @@ def register(app: typer.Typer) -> None:
                                                "cpu-translations-300 (its 300-step table), cpu-translations-student "
                                                "(the same with a network teacher), cpu-translations-student-1500 "
                                                "(that teacher, 1500 steps at lr 8e-4 halved early, 6 seeds), "
+                                               "cpu-translations-student-1500-own (the same with Px→Gt's GT stage "
+                                               "on its own lr schedule), "
                                                "cpu-crop256 (the same on 256x64 crops), cpu-240 (a short schedule), "
                                                "paper (real KITTI, full student, 50k steps per cell: days of GPU "
                                                "time)."),

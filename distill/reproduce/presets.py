@@ -24,6 +24,9 @@ cpu-translations-student-1500  cpu-translations-student trained longer at a high
        per cell, lr 8e-4 halved after 30, 45 and 60 % of the steps, the setting that benchmarks/rate_check.py chose
        on training sequences 140-159 (docs/results/cpu_lr_check/student_rates.json), 6 seeds: the table it gave is
        docs/results/table2_cpu_translations_student_1500/.
+cpu-translations-student-1500-own  the same with Px→Gt's GT stage on its own schedule (stage2_lr "own"), the
+       choice made on training sequences 140-159 (docs/results/cpu_lr_check/stage2_own.json): its gt-scarcity sweep
+       is docs/results/table2_cpu_translations_student_1500_own/.
 cpu-translations-300  the same with 300 steps per cell and validations over the cell: the table it gave is
        docs/results/table2_cpu_translations_300/.
 cpu-crop256  the cpu experiment on random 256×64 crops (batch 4) from tiny-synth320, pre-trained on such crops:
@@ -209,7 +212,10 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu-translations-student-1500-own": replace(
         CPU_TRANSLATIONS_STUDENT_1500, name="cpu-translations-student-1500-own",
         train=replace(CPU_TRANSLATIONS_STUDENT_1500.train, stage2_lr="own"), scarcity_counts=(16, 32, 160),
-        cost="gt-scarcity (--gt-sequences 16,32,160, 2 seeds): COST"),
+        cost="its gt-scarcity sweep (N = 16, 32, 160, 2 seeds) in the 1500 run's --out with two processes: 61 min "
+             "for the 6 cells of N = 32 and the Gt cells of N = 160, then 41 min for the 4 of N = 16 (1135-1249 s "
+             "each); the Px→Gt cells of N = 160 are its table's, trained beforehand by benchmarks/lr_check.py --val 0 "
+             "with the same keys (about 62 min with two processes for all 6 seeds)"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",

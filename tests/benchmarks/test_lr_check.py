@@ -224,3 +224,24 @@ def test_heldout_check_compares_each_setting_with_the_table_and_refuses_another_
     monkeypatch.setattr(sys, "argv", [*argv[:-1], str(tmp_path / "missing.json")])
     with pytest.raises(SystemExit, match="--table .*missing.json: not a reproduce table2 results.json"):
         heldout_check.main()
+
+
+def test_a_negative_val_is_refused_before_anything_is_prepared(tmp_path, monkeypatch, capsys):
+    import sys
+
+    from benchmarks import lr_check
+
+    monkeypatch.setattr(sys, "argv", ["lr_check.py", "--out", str(tmp_path / "out"), "--lr", "1e-4", "--val", "-1"])
+    with pytest.raises(SystemExit) as e:
+        lr_check.main()
+    assert e.value.code == 2
+    assert "--val: a number of training sequences ≥ 0, got -1" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_rate_check_lists_cells_without_their_keys():
+    from benchmarks.rate_check import listed
+
+    cells = [{"row": "gt", "seed": 0, "key": {"train_sequences": list(range(160))}, "final_scores": {"F1-All": 4.0}}]
+    assert listed(cells) == [{"row": "gt", "seed": 0, "final_scores": {"F1-All": 4.0}}]
+    assert "key" in cells[0]  # the cell itself is left as it was

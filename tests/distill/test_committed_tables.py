@@ -25,6 +25,7 @@ TABLES = {
     "table2_cpu_translations_300": "cpu-translations-300",
     "table2_cpu_translations_student": "cpu-translations-student",
     "table2_cpu_translations_student_1500": "cpu-translations-student-1500",
+    "table2_cpu_translations_student_1500_own": "cpu-translations-student-1500-own",  # gt-scarcity alone
     "table2_cpu_240": "cpu-240",
 }
 ROW = {r.key: r for r in ROWS}
@@ -58,6 +59,8 @@ def test_cells_match_their_preset(folder):
                                                else None), (folder, cell["row"])
         if init_sha:
             assert key["init_sha256"] == init_sha, (folder, cell["row"])
+    if not (RESULTS / folder / "results.json").exists():
+        return
     results = json.loads((RESULTS / folder / "results.json").read_text())
     assert len({c["seed"] for c in results["cells"]}) == preset.seeds
     # the proxies came from the preset's teacher, with its options (num_disparities, the weights' name)
@@ -76,6 +79,32 @@ def test_the_1500_step_network_teacher_preset_trains_what_rate_check_chose():
     assert replace(knobs, steps=base.train.steps, lr0=base.train.lr0, halvings=None) == base.train
     assert (preset.teacher, preset.teacher_kwargs, preset.shipped_init) == (base.teacher, base.teacher_kwargs,
                                                                            base.shipped_init)
+
+
+@pytest.mark.parametrize("folder", sorted(p.parent.name for p in RESULTS.glob("*/scarcity.json")))
+def test_scarcity_points_are_the_summary_of_their_cells(folder):
+    """Every gt-scarcity point (the README's overview and the plot read them) is what
+    distill.reproduce.scarcity.summarise makes of the committed cells, and the verdict is theirs."""
+    from distill.reproduce.scarcity import summarise
+
+    sweep = json.loads((RESULTS / folder / "scarcity.json").read_text())
+    assert json.loads(json.dumps(summarise(sweep["cells"]))) == sweep["points"]
+    assert sweep["all_converged"] == all(c.get("convergence", {}).get("converged") is True for c in sweep["cells"])
+    assert {c["gt_count"] for c in sweep["cells"]} == set(sweep["counts"])
+
+
+def test_the_own_schedule_preset_changes_px_then_gt_alone():
+    """cpu-translations-student-1500-own is the 1500 preset with the GT-stage rate chosen on the validation split
+    (cpu_lr_check/stage2_own.json): every other row keeps its key, so its Gt cells are the 1500 preset's."""
+    own, base = PRESETS["cpu-translations-student-1500-own"], PRESETS["cpu-translations-student-1500"]
+    assert own.train.stage2_lr == "own" and replace(own.train, stage2_lr=base.train.stage2_lr) == base.train
+    assert replace(own, name=base.name, train=base.train, scarcity_counts=base.scarcity_counts, cost=base.cost) == base
+    for row in ROWS:
+        same = own.train.schedule_config(row.schedule, row.valid_with) == base.train.schedule_config(row.schedule,
+                                                                                                  row.valid_with)
+        assert same == (row.schedule != "px-then-gt"), row.key
+    validation = json.loads((RESULTS / "cpu_lr_check" / "stage2_own.json").read_text())
+    assert {c["stage2_lr"] for c in validation["summary"] if c["row"] == "px-then-gt"} >= {"own"}
 
 
 @pytest.mark.parametrize("name", ["overview", "scarcity"])
