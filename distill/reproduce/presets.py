@@ -212,10 +212,11 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu-translations-student-1500-own": replace(
         CPU_TRANSLATIONS_STUDENT_1500, name="cpu-translations-student-1500-own",
         train=replace(CPU_TRANSLATIONS_STUDENT_1500.train, stage2_lr="own"), scarcity_counts=(16, 32, 160),
-        cost="its gt-scarcity sweep (N = 16, 32, 160, 2 seeds) in the 1500 run's --out with two processes: 61 min "
-             "for the 6 cells of N = 32 and the Gt cells of N = 160, then 41 min for the 4 of N = 16 (1135-1249 s "
-             "each); the Px→Gt cells of N = 160 are its table's, trained beforehand by benchmarks/lr_check.py --val 0 "
-             "with the same keys (about 62 min with two processes for all 6 seeds)"),
+        cost="its gt-scarcity sweep (N = 16, 32, 160, 2 seeds), two processes, in an --out holding the 1500 run's "
+             "labels and the 6 Px→Gt cells of its table (benchmarks/lr_check.py --val 0 writes them with the keys "
+             "reproduce gives them; about 62 min with two processes) but no Gt cell: 61 min for the 4 cells of N = "
+             "32 and the 2 Gt cells of N = 160, then 41 min for the 4 of N = 16 (1135-1249 s a cell); with the "
+             "1500 table and its sweep in the --out, 6 cells (about 61 min)"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(
         CPU, name="cpu-translations-300", shipped_init="tiny-translations",
