@@ -103,8 +103,17 @@ def test_the_own_schedule_preset_changes_px_then_gt_alone():
         same = own.train.schedule_config(row.schedule, row.valid_with) == base.train.schedule_config(row.schedule,
                                                                                                   row.valid_with)
         assert same == (row.schedule != "px-then-gt"), row.key
-    validation = json.loads((RESULTS / "cpu_lr_check" / "stage2_own.json").read_text())
-    assert {c["stage2_lr"] for c in validation["summary"] if c["row"] == "px-then-gt"} >= {"own"}
+    # the choice's evidence (validation split): own below continue on F1 in every seed that has both, at these knobs
+    knobs = (base.train.steps, base.train.lr0, list(base.train.halvings))
+
+    def f1(name: str, stage2_lr: str | None) -> dict[int, float]:
+        summary = json.loads((RESULTS / "cpu_lr_check" / name).read_text())["summary"]
+        return {c["seed"]: c["F1-All"] for c in summary if c["row"] == "px-then-gt" and c.get("stage2_lr") == stage2_lr
+                and (c["steps"], c["lr0"], c["halvings"]) == knobs}
+
+    own_f1, continue_f1 = f1("stage2_own.json", "own"), f1("student_rates.json", None)  # None: the default, continue
+    assert len(own_f1.keys() & continue_f1.keys()) >= 3
+    assert all(own_f1[s] < continue_f1[s] for s in own_f1.keys() & continue_f1.keys())
 
 
 @pytest.mark.parametrize("name", ["overview", "scarcity"])
