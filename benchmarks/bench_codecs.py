@@ -1,7 +1,7 @@
 """Shard codec choice on real teacher output (an HDF5 codec comparison run on opencv labels).
 
 Labels: the opencv teacher on the real KITTI pairs of tests/data/kitti_samples/A (1242×375), repeated to
-``--n`` samples. For each layout + filter chain, through manifests.shard: bytes per sample (all arrays, and
+``--n`` samples. For each layout + filter chain, through distill.labels.shard: bytes per sample (all arrays, and
 only d1/d2/flow with their masks, which is what KITTI PNGs hold), ms to write a sample, median ms to read one
 sample at random (everything; only the three maps and masks). The shard_version 1 layout (no predictor,
 bool masks) is measured in the same run so the ratios are fair. Prints JSON with machine().
@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from distill.labels.codec import Filters  # noqa: E402
+from distill.labels.kitti_png import read_image  # noqa: E402
+from distill.labels.shard import ShardEntry, open_shard, read_labels, write_shard  # noqa: E402
 from distill.machine import machine  # noqa: E402
-from manifests.codec import Filters  # noqa: E402
-from manifests.kitti_png import read_image  # noqa: E402
-from manifests.shard import ShardEntry, open_shard, read_labels, write_shard  # noqa: E402
-from teachers.opencv import OpenCVTeacher  # noqa: E402
+from distill.teachers.opencv import OpenCVTeacher  # noqa: E402
 
 V1 = {"predictor": "none", "pack_masks": False}  # the shard_version 1 layout: plain uint16 maps, one bool per mask
 SIDE = {"side_compressor": "zstd", "side_level": 3}  # confidences/extras on zstd-3, read only when asked for
@@ -70,7 +70,7 @@ def _map_bytes(f, n: int) -> int:
 
 def write_pngs(labels: list, tmp: Path) -> list[Path]:
     """d1, d2, flow of each sample as KITTI PNGs in tmp/png<k>/."""
-    from manifests.kitti_png import write_disp_png, write_flow_png
+    from distill.labels.kitti_png import write_disp_png, write_flow_png
 
     out = []
     for k, lab in enumerate(labels):
@@ -84,8 +84,8 @@ def write_pngs(labels: list, tmp: Path) -> list[Path]:
 
 
 def _read_png(d: Path) -> float:
-    """Seconds to decode one sample's KITTI PNGs to float32 values + masks (manifests.kitti_png)."""
-    from manifests.kitti_png import read_disp_png, read_flow_png
+    """Seconds to decode one sample's KITTI PNGs to float32 values + masks (distill.labels.kitti_png)."""
+    from distill.labels.kitti_png import read_disp_png, read_flow_png
 
     t0 = time.perf_counter()
     read_disp_png(d / "d1.png"), read_disp_png(d / "d2.png"), read_flow_png(d / "flow.png")
@@ -95,8 +95,8 @@ def _read_png(d: Path) -> float:
 def png_bytes(labels: list) -> tuple[int, int]:
     """Mean bytes per sample as PNGs (OpenCV's default zlib level): (d1, d2, flow as KITTI PNGs; that plus each
     confidence as an 8-bit gray PNG of the same uint8 quantisation the shard uses)."""
-    from manifests.codec import U8_PROB, quantize
-    from manifests.kitti_png import write_disp_png, write_flow_png, write_obj_map
+    from distill.labels.codec import U8_PROB, quantize
+    from distill.labels.kitti_png import write_disp_png, write_flow_png, write_obj_map
 
     maps, total = [], []
     with tempfile.TemporaryDirectory() as tmp:

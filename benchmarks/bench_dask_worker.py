@@ -31,8 +31,8 @@ def job(reps: int, threads: int = 2) -> float:
     import numpy as np
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from manifests.kitti_png import read_image
-    from teachers.opencv import OpenCVTeacher
+    from distill.labels.kitti_png import read_image
+    from distill.teachers.opencv import OpenCVTeacher
 
     cv2.setNumThreads(threads)
     ims = [read_image(KITTI_A / cam / f"000002_{t}.png")[None]

@@ -23,9 +23,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from distill.kitti import REQUIRED_GT as GT_FOLDERS  # noqa: E402  (the six scored GT folders)
+from distill.labels.kitti_png import read_disp_png, read_flow_png, write_disp_png, write_flow_png  # noqa: E402
 from distill.machine import machine  # noqa: E402
-from manifests.kitti_png import read_disp_png, read_flow_png, write_disp_png, write_flow_png  # noqa: E402
-from students.metrics import evaluate_dirs, interpolate_disparity  # noqa: E402
+from distill.metrics import evaluate_dirs, interpolate_disparity  # noqa: E402
 
 SAMPLES = Path(__file__).resolve().parents[1] / "tests" / "data" / "kitti_samples" / "A"
 

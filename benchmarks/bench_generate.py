@@ -20,12 +20,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from distill.generate import GenerateConfig, generate  # noqa: E402
+from distill.labels.kitti_png import read_disp_png, read_flow_png, read_image, write_disp_png, write_flow_png  # noqa: E402
+from distill.labels.manifest import inside  # noqa: E402
+from distill.labels.shard import IMAGE_KEYS  # noqa: E402
+from distill.labels.store import LabelStore  # noqa: E402
 from distill.machine import machine  # noqa: E402
-from manifests.kitti_png import read_disp_png, read_flow_png, read_image, write_disp_png, write_flow_png  # noqa: E402
-from manifests.manifest import inside  # noqa: E402
-from manifests.shard import IMAGE_KEYS  # noqa: E402
-from manifests.store import LabelStore  # noqa: E402
-from teachers.opencv import OpenCVTeacher  # noqa: E402
+from distill.teachers.opencv import OpenCVTeacher  # noqa: E402
 
 KITTI_A = Path(__file__).resolve().parents[1] / "tests" / "data" / "kitti_samples" / "A"
 
@@ -79,8 +79,8 @@ def png_compare(store: LabelStore, tmp: Path, rounds: int = 5) -> dict:
     over both). "maps" = d1, d2, flow with their validity, all that KITTI PNGs hold; "all" adds the
     confidences (and as PNGs: each as an 8-bit gray PNG of the same uint8 quantisation).
     """
-    from manifests.codec import U8_PROB, quantize
-    from manifests.kitti_png import write_obj_map
+    from distill.labels.codec import U8_PROB, quantize
+    from distill.labels.kitti_png import write_obj_map
 
     ids = store.ids()
     png_maps, png_all, png_dirs = [], [], []
@@ -122,7 +122,7 @@ def png_compare(store: LabelStore, tmp: Path, rounds: int = 5) -> dict:
 
 def _map_bytes(store: LabelStore, ids: list[str]) -> float:
     """Stored bytes per sample of d1/d2/flow and their masks (what the KITTI PNGs hold)."""
-    from manifests.shard import open_shard
+    from distill.labels.shard import open_shard
 
     total = 0
     for sid in ids:
@@ -178,9 +178,9 @@ def main() -> None:
             ratios = [r["overhead_vs_teacher_only"] for r in out["runs"] if r["workers"] == workers]
             out["overhead"][f"workers_{workers}"] = {"median": float(np.median(ratios)), "rounds": ratios}
         out["storage"] = png_compare(LabelStore(labels), tmp)
-        # The same comparison with freed memory kept in the heap (manifests.memory), as the training loader's
+        # The same comparison with freed memory kept in the heap (distill.labels.memory), as the training loader's
         # workers run: both readers then reuse their arrays' pages instead of faulting them in on every read.
-        from manifests.memory import keep_freed_memory
+        from distill.labels.memory import keep_freed_memory
 
         if keep_freed_memory():
             out["storage_kept_heap"] = png_compare(LabelStore(labels), tmp / "kept")

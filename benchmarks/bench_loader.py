@@ -6,9 +6,9 @@
 Labels: ``distill generate --split training --teacher gt`` of ROOT (default: the real KITTI samples in
 tests/data/kitti_samples/A, 1242×375), once plain and once with ``--store-images``, into DIR/plain and DIR/images
 (a temp folder unless --labels; an existing DIR is reused). Each source then runs the ablation augmentation
-(reflect-pad 1280×384, crop 896×320, colour, zoom) through students.data.TrainDataset + StepSampler + DataLoader
-(students.data.batches, the trainer's loader, when it exists) and delivers float32 [0, 1] images in the main
-process, as the trainer does (students.data.images_to_float when the dataset ships uint8), in a process that
+(reflect-pad 1280×384, crop 896×320, colour, zoom) through distill.training.data.TrainDataset + StepSampler + DataLoader
+(distill.training.data.batches, the trainer's loader, when it exists) and delivers float32 [0, 1] images in the main
+process, as the trainer does (distill.training.data.images_to_float when the dataset ships uint8), in a process that
 keeps freed memory as ``distill train`` does; the first 3 batches are warm-up. ``--images shard`` times one
 source only (A/B runs of two checkouts on the same labels).
 Also times one sample in-process (no workers). Sources alternate ``--repeats`` times; the load average is
@@ -42,9 +42,9 @@ def _generate(root: Path, out: Path, store_images: bool) -> None:
 
 
 def _dataset(labels: Path, root: Path, images: str):
-    from manifests.store import LabelStore
-    from students.augment import Augment
-    from students.data import StoreItem, StoreSource, TrainDataset
+    from distill.labels.store import LabelStore
+    from distill.training.augment import Augment
+    from distill.training.data import StoreItem, StoreSource, TrainDataset
 
     store = LabelStore(labels)
     items = [StoreItem("gt", i) for i in store.ids()]
@@ -52,7 +52,7 @@ def _dataset(labels: Path, root: Path, images: str):
 
 
 def _to_float(batch: dict) -> dict:
-    import students.data as data
+    import distill.training.data as data
 
     return data.images_to_float(batch) if hasattr(data, "images_to_float") else batch
 
@@ -61,7 +61,7 @@ def measure(labels: Path, root: Path, images: str, workers: int, batches: int, b
     import torch
     from torch.utils.data import DataLoader
 
-    import students.data as data
+    import distill.training.data as data
 
     ds = _dataset(labels, root, images)
     sampler = data.StepSampler(len(ds), batch, WARMUP + batches, seed=0)
@@ -118,7 +118,7 @@ def main() -> None:
     args = ap.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # workers are processes; no thread oversubscription inside them
     try:  # as distill.training.run does for a training process
-        from manifests.memory import keep_freed_memory
+        from distill.labels.memory import keep_freed_memory
 
         keep_freed_memory()
     except ImportError:  # an older checkout (A/B runs)

@@ -6,12 +6,12 @@
 
 Per variant: batch 1, torch.inference_mode, fp32 and bf16 autocast (fp16 too on CUDA), min/median latency (all
 variants and precisions, and the matmul reference, timed in turns rep by rep),
-FLOPs (students.dwarf.info: FlopCounterMode convs + analytic correlations), achieved FLOP/s and its ratio to a
+FLOPs (distill.student.info: FlopCounterMode convs + analytic correlations), achieved FLOP/s and its ratio to a
 large torch.matmul measured here in the same dtype, and the relative error ||bf16 − fp32|| / ||fp32|| of the
 refined level-2 output. Prints one JSON object with distill.machine.machine().
 
 ``--compare-impl``: per variant, the reference backend (``shift`` correlation, unfused estimator) and the
-default one (``band`` correlation, fused backend, students/dwarf/backend.py) with the SAME weights, timed interleaved
+default one (``band`` correlation, fused backend, distill/student/backend.py) with the SAME weights, timed interleaved
 (before, after, before, after, ...) in fp32, best of reps, with the 1-min load average at every rep: on a loaded
 machine only such interleaved ratios mean anything.
 """
@@ -29,8 +29,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from distill.machine import machine  # noqa: E402
-from students.dwarf import build_student  # noqa: E402
-from students.dwarf.info import student_info  # noqa: E402
+from distill.student import build_student  # noqa: E402
+from distill.student.info import student_info  # noqa: E402
 
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
 

@@ -22,7 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from distill.machine import machine  # noqa: E402
-from teachers.registry import get_teacher, list_teachers  # noqa: E402
+from distill.teachers.registry import get_teacher, list_teachers  # noqa: E402
 
 H, W = 375, 1242
 
@@ -31,7 +31,7 @@ def inputs(root: Path | None, batch: int) -> tuple[np.ndarray, ...]:
     """Four N×375×1242×3 uint8 RGB batches."""
     if root is not None:
         from distill.kitti import list_samples
-        from manifests.kitti_png import read_image
+        from distill.labels.kitti_png import read_image
 
         s = list_samples(root, "training")[0]
         imgs = [read_image(p) for p in (s.l1, s.r1, s.l2, s.r2)]

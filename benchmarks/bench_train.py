@@ -4,7 +4,7 @@
         [--batch 4] [--steps 2] [--warmup 1] [--threads N] [--device cpu|cuda]
 
 Inputs are random images and targets at the crop size (the loader is measured by bench_loader.py); the step is
-exactly distill.training.loop's: students.losses.total_loss on the model's pyramid, Adam (0.9, 0.999, 1e-8).
+exactly distill.training.loop's: distill.training.losses.total_loss on the model's pyramid, Adam (0.9, 0.999, 1e-8).
 Prints one JSON object with distill.machine.machine().
 """
 
@@ -20,9 +20,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from distill.machine import machine  # noqa: E402
+from distill.student import build_student  # noqa: E402
 from distill.training.loop import forward_loss  # noqa: E402
-from students.dwarf import build_student  # noqa: E402
-from students.losses import LossConfig  # noqa: E402
+from distill.training.losses import LossConfig  # noqa: E402
 
 VARIANTS = ("full", "dense-3dcorr", "dense", "baseline", "tiny")
 

@@ -4,7 +4,7 @@
 
 For every pair 10→11 of ``--sequences`` with flow GT (``flow_occ``), the pixels are binned by the length of
 their GT flow; per bin and source (each ``--checkpoint``, default the shipped ``tiny-synth320``, and the
-teacher's DIS flow, ``teachers.opencv_flow.dense_flow`` with its default config: the proxies' flow) it
+teacher's DIS flow, ``distill.teachers.opencv_flow.dense_flow`` with its default config: the proxies' flow) it
 reports the share of the GT pixels, the devkit outlier rate (> 3 px and > 5 %), the mean end-point error,
 the mean length of the estimate along the GT direction over the GT length (1 = right length) and the mean
 error across it (px). It also splits the outliers by where the pixels lie: 8 bands of rows and 10 of columns,
@@ -28,7 +28,7 @@ BINS = (0.0, 2.0, 5.0, 10.0, 20.0, 40.0, float("inf"))  # |GT flow| in px
 
 def bin_stats(est: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Per bin of |gt|: [pixels, outliers, Σ EPE, Σ along/|gt|, Σ |across|]. est, gt: H×W×2 px; valid: H×W."""
-    from students.metrics import flow_outliers
+    from distill.metrics import flow_outliers
 
     out, err = flow_outliers(gt, est)  # the devkit's rule and end-point distance
     mag = np.linalg.norm(gt, axis=-1)
@@ -44,7 +44,7 @@ def bin_stats(est: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 def band_stats(est: np.ndarray, gt: np.ndarray, valid: np.ndarray, bands: tuple[int, int] = (8, 10)):
     """Per band of rows and of columns: ([pixels, outliers] × row bands, [pixels, outliers] × column bands)."""
-    from students.metrics import flow_outliers
+    from distill.metrics import flow_outliers
 
     out = flow_outliers(gt, est)[0] & valid
     per_axis = []
@@ -95,12 +95,12 @@ def main() -> None:
 
     import torch
 
+    from distill import load_checkpoint, predict_pair
     from distill.kitti.sequences import parse_sequences
+    from distill.labels.kitti_png import read_flow_png, read_image
     from distill.machine import machine
-    from manifests.kitti_png import read_flow_png, read_image
-    from students import load_checkpoint, predict_pair
-    from students.pretrained import load_pretrained, pretrained_path
-    from teachers.opencv_flow import FlowConfig, dense_flow
+    from distill.student.pretrained import load_pretrained, pretrained_path
+    from distill.teachers.opencv_flow import FlowConfig, dense_flow
 
     torch.set_num_threads(args.threads)
     seqs = parse_sequences(args.sequences)

@@ -43,7 +43,7 @@ def _textures(kind: str, tree: Path | None):
             base = torch.from_numpy(rng.random((n, 3, h // 2, (w + 2 * MARGIN) // 2), dtype=np.float32))
             return F.interpolate(base, size=(h, w + 2 * MARGIN), mode="bilinear", align_corners=False)
         return draw
-    from manifests.kitti_png import read_image
+    from distill.labels.kitti_png import read_image
 
     files = sorted((tree / "data_scene_flow_multiview" / "training" / "image_2").glob("*.png"))[::7][:200]
     if not files:
@@ -78,7 +78,7 @@ def batch(draw, rng, n: int = 4):
     """(l1, r1, l2, r2), d1 B×1×H×W, flow B×2×H×W (px): the moves of one texture each."""
     import torch
 
-    from students.translations import Moves
+    from distill.training.translations import Moves
 
     m = Moves()  # the ranges of the pre-training's matching stage
     tex = draw(rng, n)
@@ -94,8 +94,8 @@ def batch(draw, rng, n: int = 4):
 def run(config: str, steps: int, draw, seed: int = 0, every: int = 50) -> list[dict]:
     import torch
 
-    from students.dwarf import build_student
-    from students.losses import LossConfig, masks4, targets, total_loss
+    from distill.student import build_student
+    from distill.training.losses import LossConfig, masks4, targets, total_loss
 
     torch.manual_seed(seed)
     model = build_student("tiny", **CONFIGS[config])

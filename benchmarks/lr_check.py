@@ -3,7 +3,7 @@
 One cell of a Table 2 row, trained as `distill reproduce table2 --preset cpu` trains it (same tree, labels,
 init, steps, schedule), except that the last ``--val`` training sequences are taken out of training and
 serve as the held-out set: the learning curve (RUN/val.jsonl) and the convergence verdict of
-students.curves are read on them. Run after the table's labels exist in OUT (`reproduce table2` prepares
+distill.training.curves are read on them. Run after the table's labels exist in OUT (`reproduce table2` prepares
 them first):
 
     python benchmarks/lr_check.py --out runs/table2_cpu --row px --lr 1e-4 --threads 1
@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
-from manifests.labels import Labels  # noqa: E402
+from distill.labels.schema import Labels  # noqa: E402
 
 
 def main() -> None:
@@ -79,11 +79,11 @@ def main() -> None:
 
     import torch
 
+    from distill.labels.errors import ConfigError
     from distill.reproduce.cells import ROWS, run_cell
     from distill.reproduce.presets import get_preset
     from distill.reproduce.run import Table2Request, prepare
     from distill.training.stages import check_halvings
-    from manifests.errors import ConfigError
 
     try:  # checked before the tree and labels are prepared, not when the cell's schedule is built
         halvings = check_halvings(tuple(float(f) for f in args.halvings.split(","))) if args.halvings else None
@@ -208,8 +208,8 @@ def apply_probe(probe: str, synth, root) -> None:
     from distill.kitti import list_samples
     from distill.training import plan as plan_mod
     from distill.training import stages
+    from distill.training.data import StoreSource, gt_labels
     from distill.training.lr import halvings
-    from students.data import StoreSource, gt_labels
 
     if multiprocessing.get_context().get_start_method() != "fork":  # the DataLoader's context: the default one
         raise SystemExit("--probe patches this process: it needs loader workers that fork (Linux, Python < 3.14)")

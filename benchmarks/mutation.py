@@ -38,12 +38,12 @@ from distill.machine import machine  # noqa: E402
 
 # module → the default-suite test files that cover it
 MODULES = {
-    "students/metrics/outliers.py": ["tests/students/test_metrics.py"],
-    "students/metrics/interpolate.py": ["tests/students/test_metrics.py"],
-    "students/metrics/counts.py": ["tests/students/test_metrics.py"],
-    "distill/predict.py": ["tests/distill/test_predict_oracle.py", "tests/distill/test_predict.py"],
-    "manifests/kitti_png.py": ["tests/manifests/test_codecs.py"],
-    "students/losses.py": ["tests/students/test_losses.py"],
+    "distill/metrics/outliers.py": ["tests/metrics/test_metrics.py"],
+    "distill/metrics/interpolate.py": ["tests/metrics/test_metrics.py"],
+    "distill/metrics/counts.py": ["tests/metrics/test_metrics.py"],
+    "distill/student/predict.py": ["tests/student/test_predict_oracle.py", "tests/student/test_predict.py"],
+    "distill/labels/kitti_png.py": ["tests/labels/test_codecs.py"],
+    "distill/training/losses.py": ["tests/training/test_losses.py"],
 }
 SWAPS = {"d1": "d2", "d2": "d1", "disp_0": "disp_1", "disp_1": "disp_0", "l1": "r1", "r1": "l1", "l2": "r2",
          "r2": "l2", "occ": "noc", "noc": "occ"}

@@ -19,7 +19,7 @@ one-augmented           1        every one on: random crop, colour, zoom        
 ======================  =======  =============================================  ====================
 
 A misaligned label, a wrong sign or scale in the augmentation or the loader, a loss on the wrong channels or an
-optimiser that never sees the scheduled LR makes a case miss its bar. tests/students/test_overfit.py runs the
+optimiser that never sees the scheduled LR makes a case miss its bar. tests/training/test_overfit.py runs the
 ``one`` case in the suite; this script prints all three as JSON with the machine (figures: docs/training.md).
 """
 
@@ -85,8 +85,8 @@ def errors(model, samples) -> dict:
     and the devkit outlier rates (%)."""
     import torch
 
-    from manifests.shard import IMAGE_KEYS
-    from students.validate import evaluate_model, load_val
+    from distill.labels.shard import IMAGE_KEYS
+    from distill.training.validate import evaluate_model, load_val
 
     sums = {"d1": [0.0, 0], "d2": [0.0, 0], "flow": [0.0, 0]}
     model.eval()
@@ -116,11 +116,11 @@ def run_case(case: Case, out: Path, log=None) -> dict:
 
     from distill.generate import GenerateConfig, generate
     from distill.kitti import list_samples
+    from distill.student import build_student
+    from distill.student.checkpoint import load_checkpoint
     from distill.training.plan import TrainRequest, make_plan
     from distill.training.run import run
-    from students.checkpoint import load_checkpoint
-    from students.dwarf import build_student
-    from students.validate import ValSample
+    from distill.training.validate import ValSample
 
     size = AUG_IMAGE if case.augment else IMAGE
     root = _tree(out, case.samples, size)

@@ -31,9 +31,9 @@ METRICS = {"F1-All": "flow_occ", "F1-Noc": "flow_noc", "D1-All": "disp_occ_0", "
 def proxy_scores(labels: Path, root: Path, sequences: list[int]) -> dict:
     """Devkit rates (%) of the proxies of pairs <seq>_10 against the training split's sparse GT."""
     from distill.kitti import list_samples
-    from manifests.kitti_png import read_disp_png, read_flow_png, read_obj_map
-    from manifests.store import LabelStore
-    from students.metrics import evaluate_sample
+    from distill.labels.kitti_png import read_disp_png, read_flow_png, read_obj_map
+    from distill.labels.store import LabelStore
+    from distill.metrics import evaluate_sample
 
     store = LabelStore(labels)
     train = {s.sample_id: s for s in list_samples(root, "training", usable_only=False)}
@@ -54,7 +54,7 @@ def flow_errors(flow_of, root: Path, sequences: list[int]) -> dict:
     [1, 3) px. ``flow_of(seq)`` is an H×W×2 flow in px."""
     import numpy as np
 
-    from manifests.kitti_png import read_flow_png
+    from distill.labels.kitti_png import read_flow_png
 
     errs = []
     for seq in sequences:
@@ -67,8 +67,8 @@ def flow_errors(flow_of, root: Path, sequences: list[int]) -> dict:
 
 def student_scores(checkpoint: Path, root: Path, sequences: list[int]) -> dict:
     """The checkpoint's devkit rates (%) on the training split's pairs <seq>_10."""
-    from distill.predict import predict_split
-    from students.metrics import evaluate_dirs
+    from distill.metrics import evaluate_dirs
+    from distill.student.predict import predict_split
 
     with tempfile.TemporaryDirectory() as tmp:
         predict_split(checkpoint, root, "training", tmp, sequences=sequences)
@@ -88,9 +88,9 @@ def main() -> None:
 
     from benchmarks.lr_check import checked_cells
     from distill.kitti.sequences import parse_sequences
+    from distill.labels.kitti_png import read_flow_png
+    from distill.labels.store import LabelStore
     from distill.machine import machine
-    from manifests.kitti_png import read_flow_png
-    from manifests.store import LabelStore
 
     val, train = parse_sequences(args.val), parse_sequences(args.train_pairs)
     labels = args.out / "labels" / "proxies"

@@ -7,7 +7,7 @@ Collects the plain cells of ``benchmarks/lr_check.py`` in OUT (no probe, the pre
 per row, rate, length (``--steps``) and lr halvings (``--halvings``) at seed 0, and names what the preset should
 train: **the shortest length at which some setting's cells of every row meet the convergence rule, and at that
 length the largest rate** (at a tie, the official halvings)
-(students.curves: the last 20 % of each stage improve held-out D1-all and Fl-all by < 5 % relative). The rule
+(distill.training.curves: the last 20 % of each stage improve held-out D1-all and Fl-all by < 5 % relative). The rule
 decides, not the lower error: a cell that still falls has not shown where it ends; the shortest length keeps the
 table within its budget. The cells validate on the last 20 training sequences (140-159), never on Table 2's
 held-out 160-199, so the rate is chosen before the table is looked at. Cells with another GT share

@@ -1,4 +1,4 @@
-"""Score a teacher's D1/D2/Fl/SF with the devkit metrics (students.metrics) on KITTI-layout samples; JSON out.
+"""Score a teacher's D1/D2/Fl/SF with the devkit metrics (distill.metrics) on KITTI-layout samples; JSON out.
 
 Two ways of scoring each configuration:
 - ``dense``: the prediction with the teacher's validity as the submission's validity, so the devkit's
@@ -28,13 +28,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from distill.labels.kitti_png import read_disp_png, read_flow_png, read_image, read_obj_map  # noqa: E402
 from distill.machine import machine  # noqa: E402
-from manifests.kitti_png import read_disp_png, read_flow_png, read_image, read_obj_map  # noqa: E402
-from students.metrics import Counts, evaluate_sample  # noqa: E402
-from teachers.opencv import OpenCVConfig  # noqa: E402
-from teachers.opencv_flow import FlowConfig  # noqa: E402
-from teachers.opencv_stereo import StereoConfig  # noqa: E402
-from teachers.registry import get_teacher  # noqa: E402
+from distill.metrics import Counts, evaluate_sample  # noqa: E402
+from distill.teachers.opencv import OpenCVConfig  # noqa: E402
+from distill.teachers.opencv_flow import FlowConfig  # noqa: E402
+from distill.teachers.opencv_stereo import StereoConfig  # noqa: E402
+from distill.teachers.registry import get_teacher  # noqa: E402
 
 _D = OpenCVConfig()
 VARIANTS: dict[str, OpenCVConfig] = {

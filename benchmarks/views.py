@@ -1,4 +1,4 @@
-"""Does a checkpoint look at R1, L2 and R2? students.views' two probes on a tree's pairs, as JSON.
+"""Does a checkpoint look at R1, L2 and R2? distill.student.views' two probes on a tree's pairs, as JSON.
 
     .venv/bin/python benchmarks/views.py --root TREE [--split multiview] [--sequences 44-47] CKPT [CKPT ...]
 
@@ -30,10 +30,10 @@ def main() -> None:
 
     from distill.kitti import list_samples
     from distill.kitti.sequences import parse_sequences
+    from distill.labels.kitti_png import read_image
     from distill.machine import machine
-    from manifests.kitti_png import read_image
-    from students.checkpoint import load_checkpoint
-    from students.views import view_reliance
+    from distill.student.checkpoint import load_checkpoint
+    from distill.student.views import view_reliance
 
     torch.set_num_threads(1)
     samples = list_samples(args.root, args.split, parse_sequences(args.sequences))[:: args.every]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from manifests.errors import ConfigError, DataError
+from distill.labels.errors import ConfigError, DataError
 
 EXIT_OK = 0
 EXIT_FAILURE = 1

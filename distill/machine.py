@@ -6,7 +6,7 @@ import os
 import platform
 import socket
 
-from manifests.errors import ConfigError
+from distill.labels.errors import ConfigError
 
 
 def machine() -> dict:

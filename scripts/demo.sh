@@ -19,7 +19,7 @@ step "5/9 the labels: stats, integrity, and their quality against the synthetic 
 $D manifest stats "$OUT/labels/proxies"
 $D manifest verify "$OUT/labels/proxies"
 $D manifest quality "$OUT/labels/proxies"
-INIT=students/pretrained/tiny-synth320-long.pt
+INIT=distill/student/pretrained/tiny-synth320-long.pt
 step "6/9 fine-tune the pre-trained tiny student ($INIT): 100 steps on the proxies, then 25 on GT (configs/demo.toml; validation on sequence 3)"
 $D train --schedule px-then-gt --preset smoke --variant tiny --config configs/demo.toml --init "$INIT" \
   --root "$OUT/kitti" --labels "$OUT/labels/proxies" --gt-labels "$OUT/labels/gt" --out "$OUT/run" --workers 1 \

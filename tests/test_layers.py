@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ("distill", "students", "manifests", "teachers")
+PACKAGES = ("distill",)
 
 
 def test_import_layers_hold():

@@ -30,8 +30,8 @@ def api_block(text: str) -> str:
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory) -> Path:
     """KITTI/ (2 synthetic sequences, 128×64), LABELS/ (its GT) and RUN/stage1_gt.pt (a fresh tiny student)."""
+    from distill import build_student, save_checkpoint
     from distill.synth import SynthConfig, generate_tree
-    from students import build_student, save_checkpoint
 
     base = tmp_path_factory.mktemp("readme_api")
     generate_tree(base / "KITTI", SynthConfig(sequences=2, width=W, height=H, frames=12))
@@ -53,7 +53,7 @@ def ran(workdir, monkeypatch, one_thread) -> dict:
 
 
 def test_readme_api_example(ran, workdir):
-    from manifests import LabelStore, read_disp_png, read_image
+    from distill.labels import LabelStore, read_disp_png, read_image
 
     store = LabelStore(workdir / "LABELS")
     _dataset(ran, store, read_image)
@@ -97,7 +97,7 @@ def _augmented(ns):
 
 def _prediction(ns, workdir, read_image, read_disp_png):
     """predict_pair is DWARF.predict on the four PNGs, in px; arrays give what paths give; predict_split agrees."""
-    from students import predict_pair
+    from distill import predict_pair
 
     model, pred = ns["model"], ns["pred"]
     assert ns["meta"]["variant"] == "tiny"
@@ -133,11 +133,10 @@ def _scores(ns):
 def test_public_names_resolve():
     """Every name in the packages' __all__ imports (they are loaded on first use)."""
     import distill
-    import manifests
-    import students
+    import distill.labels
 
-    for pkg in (students, distill, manifests):
+    for pkg in (distill, distill.labels):
         for name in pkg.__all__:
             assert getattr(pkg, name) is not None, f"{pkg.__name__}.{name}"
     with pytest.raises(AttributeError):
-        students.no_such_name  # noqa: B018
+        distill.no_such_name  # noqa: B018

@@ -102,7 +102,7 @@ def test_guide_covers_the_whole_path():
 
 def test_imported_weights_have_the_names_the_ensemble_reads():
     """``--weights WEIGHTS`` works only if the imports wrote the fixed file names of a weights DIR."""
-    from teachers.netdef.names import NETS
+    from distill.teachers.netdef.names import NETS
 
     for ctx in (parse(a) for a in COMMANDS):
         if _path(ctx) == "teachers import":
@@ -120,7 +120,7 @@ def test_guide_names_the_official_downloads():
 
 def test_the_unzipped_layout_is_what_discovery_reads(tmp_path):
     """The guide's three `unzip -d` targets, in miniature (24×8 PNGs, 2 sequences), give all four splits."""
-    from tests.distill.kitti_trees import CALIB, multiview_split, scene_flow_split
+    from tests.kitti.kitti_trees import CALIB, multiview_split, scene_flow_split
 
     root = tmp_path / "KITTI"
     seqs = (0, 1)

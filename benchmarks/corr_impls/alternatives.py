@@ -1,6 +1,6 @@
 """Correlation implementations that were measured against the model's and serve no default (benchmarks only).
 
-Each has the contract of ``students.dwarf.corr.correlation(a, b, rx, ry)``: B×C×H×W inputs, the channel mean of
+Each has the contract of ``distill.student.corr.correlation(a, b, rx, ry)``: B×C×H×W inputs, the channel mean of
 products over (2ry+1)(2rx+1) displacements, zero padded, dy outer. Figures: docs/student.md.
 - ``unfold``: channels-last, per dy a strided window over x and one batched matmul for all 2rx+1 dx.
 - ``grouped``: a depthwise (groups = C) conv of b with one one-hot kernel per displacement makes every shifted
@@ -15,7 +15,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from students.dwarf.corr import correlation
+from distill.student.corr import correlation
 
 _COMPILED: dict[tuple[int, int], object] = {}
 

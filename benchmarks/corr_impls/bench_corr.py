@@ -5,7 +5,7 @@
 Shapes are DWARF's level-2 and level-3 volumes at 1280×384, batch 1 (2D: 81 shifts; 1D: 9; 3D: 9-channel input),
 on NCHW inputs and (``_cl``) on channels_last ones, the model's layout; the naive loop runs on the same inputs.
 Peak memory: growth of the peak RSS of a fresh process over one forward+backward (subprocess per impl).
-Timing runs with glibc keeping freed memory (manifests.memory, as in ``distill train``) and the order of the
+Timing runs with glibc keeping freed memory (distill.labels.memory, as in ``distill train``) and the order of the
 implementations rotating rep by rep.
 ``compiled`` is timed after its first call (the compile, whose seconds are reported apart).
 Prints one JSON object (with distill.machine.machine()).
@@ -25,9 +25,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from benchmarks.corr_impls import IMPLS  # noqa: E402
+from distill.labels.memory import keep_freed_memory  # noqa: E402
 from distill.machine import machine  # noqa: E402
-from manifests.memory import keep_freed_memory  # noqa: E402
-from students.dwarf.corr import default_impl  # noqa: E402
+from distill.student.corr import default_impl  # noqa: E402
 
 CASES = {  # name: (C, H, W, rx, ry, channels_last)
     "2d_level2": (32, 96, 320, 4, 4, False),

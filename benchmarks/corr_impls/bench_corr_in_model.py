@@ -19,10 +19,10 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-import students.dwarf.corr as corr_mod  # noqa: E402
+import distill.student.corr as corr_mod  # noqa: E402
 from benchmarks.corr_impls import IMPLS  # noqa: E402
 from distill.machine import machine  # noqa: E402
-from students.dwarf import build_student  # noqa: E402
+from distill.student import build_student  # noqa: E402
 
 
 def main() -> None:

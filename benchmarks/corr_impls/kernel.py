@@ -27,7 +27,7 @@ from pathlib import Path
 
 import torch
 
-from manifests.atomic import atomic_path
+from distill.labels.atomic import atomic_path
 
 SOURCE = Path(__file__).with_name("kernel.c")
 CFLAGS = ("-O3", "-march=native", "-fopenmp", "-fPIC", "-std=c99")
@@ -152,7 +152,7 @@ class _KernelCorr(torch.autograd.Function):
 
 
 def corr_kernel(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int) -> torch.Tensor:
-    """The correlation (students.dwarf.corr.correlation's contract) by the C kernel: B×K×H×W in a's layout.
+    """The correlation (distill.student.corr.correlation's contract) by the C kernel: B×K×H×W in a's layout.
 
     Raises ValueError for non-CPU tensors and KernelBuildError when the kernel cannot be built."""
     if a.device.type != "cpu" or b.device.type != "cpu":

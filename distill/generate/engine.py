@@ -14,7 +14,7 @@ from contextlib import contextmanager
 
 from distill.generate.plan import GenerateConfig, ShardTask
 from distill.generate.worker import TaskResult, run_shard
-from manifests.errors import ConfigError, DataError
+from distill.labels.errors import ConfigError, DataError
 
 WAIT_WORKERS_S = 60
 

@@ -6,10 +6,10 @@ from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
-from manifests.errors import DataError
-from manifests.manifest import Manifest, inside, label_set_problem
-from manifests.shard import open_shard, read_labels, sha256_file, verify_shard
-from manifests.store import LabelStore, row_quant
+from distill.labels.errors import DataError
+from distill.labels.manifest import Manifest, inside, label_set_problem
+from distill.labels.shard import open_shard, read_labels, sha256_file, verify_shard
+from distill.labels.store import LabelStore, row_quant
 
 SHOW_COLUMNS = ("sample_id", "source", "status", "shard", "shard_index", "valid_d1", "valid_d2", "valid_flow",
                 "error")

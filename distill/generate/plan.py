@@ -15,9 +15,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from manifests.codec import DEFAULT_FILTERS, Filters
-from manifests.errors import ConfigError
-from manifests.shard import IMAGE_KEYS
+from distill.labels.codec import DEFAULT_FILTERS, Filters
+from distill.labels.errors import ConfigError
+from distill.labels.shard import IMAGE_KEYS
 
 # Bytes per pixel of a sample's labels in a shard (docs/generation.md): a teacher's dense labels (measured on
 # opencv's), the sparse ones a FileSource reads (KITTI GT), the four stored images; used only for the dry-run
@@ -58,14 +58,14 @@ def check_config(cfg: GenerateConfig) -> None:
         raise ConfigError("--drop-unselected goes with --overwrite (it drops what overwriting would leave)")
     if cfg.workers < 0:
         raise ConfigError(f"--workers must be ≥ 0, got {cfg.workers}")
-    from distill.commands import _checks
+    import distill.checks as _checks
 
     # with --scheduler the GPUs are the remote workers' (the engine checks their GPU resource)
     _checks.device(cfg.device, "--device", local=not cfg.scheduler)
     _checks.out_dir(cfg.out, "--out")
     if cfg.scheduler:
         check_scheduler(cfg.scheduler)
-    from teachers.registry import check_labels, check_options
+    from distill.teachers.registry import check_labels, check_options
 
     check_labels(cfg.teacher, cfg.split)
     check_options(cfg.teacher, dict(cfg.teacher_kwargs))

@@ -2,7 +2,7 @@
 
 GT comes from discovery (``Sample.gt``): KITTI's 10→11 pairs of the training split, and every multiview
 pair of a synthetic tree (its dense-GT side folder). Rows whose sample has no GT are skipped.
-Rows read from files (source ``gt``, teachers.registry.labels_from_files) are skipped too (GT scored against
+Rows read from files (source ``gt``, distill.teachers.registry.labels_from_files) are skipped too (GT scored against
 itself says nothing).
 """
 
@@ -11,10 +11,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from manifests.kitti_png import read_disp_png, read_flow_png, read_obj_map
-from manifests.labels import Labels
-from manifests.store import LabelStore
-from teachers.registry import labels_from_files
+from distill.labels.kitti_png import read_disp_png, read_flow_png, read_obj_map
+from distill.labels.schema import Labels
+from distill.labels.store import LabelStore
+from distill.teachers.registry import labels_from_files
 
 _READERS = {"flow_occ": read_flow_png, "flow_noc": read_flow_png}
 
@@ -26,7 +26,7 @@ def quality(labels: Path, split: str | None = None, source: str | None = None,
     ``transform(sample_id, labels)`` may change the labels before scoring (e.g. stricter validity masks).
     """
     from distill.kitti import list_samples
-    from students.metrics import evaluate_sample
+    from distill.metrics import evaluate_sample
 
     store = LabelStore(labels)
     rows = [r for r in store.table(split=split, source=source).to_pylist() if not labels_from_files(r["source"])]

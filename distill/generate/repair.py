@@ -7,7 +7,7 @@
 3. The affected samples are labelled again by ``generate``, with the teacher, split, root and options the
    rows record: the run's configuration is rebuilt and must give the rows' run key, so the new labels are
    those of an undamaged run. A moved tree is given with ``--root``; one whose images are not those the rows
-   were labelled from is refused (manifests.tree). A configuration that cannot be rebuilt (teacher options or
+   were labelled from is refused (distill.labels.tree). A configuration that cannot be rebuilt (teacher options or
    weights the rows do not record, a root that moved and no --root) is reported with the samples it leaves;
    running the original ``distill generate`` command relabels them.
 """
@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from distill.generate.inspect import shard_problems, verify
-from manifests.errors import ConfigError, DataError
-from manifests.lock import LabelsLock
-from manifests.manifest import Manifest, inside
-from manifests.tree import check_tree
+from distill.labels.errors import ConfigError, DataError
+from distill.labels.lock import LabelsLock
+from distill.labels.manifest import Manifest, inside
+from distill.labels.tree import check_tree
 
 REPAIRED = "damaged shard, relabelled by distill manifest repair"
 

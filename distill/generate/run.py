@@ -23,9 +23,9 @@ from distill.generate.plan import (
     shard_tasks,
 )
 from distill.generate.progress import progress
-from manifests.errors import ConfigError
-from manifests.lock import LabelsLock
-from manifests.manifest import Manifest, inside
+from distill.labels.errors import ConfigError
+from distill.labels.lock import LabelsLock
+from distill.labels.manifest import Manifest, inside
 
 
 @dataclass
@@ -46,8 +46,8 @@ class GenerateResult:
 
 def provenance(cfg: GenerateConfig) -> Provenance:
     """Provenance of this run; builds the label source in the client once to read its info and config hash."""
-    from distill import __version__
     from distill.generate.worker import load_teacher
+    from distill.version import __version__
 
     teacher = load_teacher(cfg.teacher, dict(cfg.teacher_kwargs), "cpu")
     info = teacher.info()
@@ -105,8 +105,8 @@ def _intact_shards(out: Path, shards) -> set[str]:
 
 
 def _reads_files(cfg: GenerateConfig) -> bool:
-    from teachers.base import reads_files
-    from teachers.registry import teacher_class
+    from distill.teachers.base import reads_files
+    from distill.teachers.registry import teacher_class
 
     return reads_files(teacher_class(cfg.teacher))
 

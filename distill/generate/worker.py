@@ -20,16 +20,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from distill.generate.plan import SampleTask, ShardTask
-from manifests.codec import quant_for
-from manifests.faults import fault_point
-from manifests.kitti_png import read_image
-from manifests.labels import Labels
-from manifests.manifest import inside
-from manifests.memory import keep_freed_memory
-from manifests.shard import IMAGE_KEYS, ShardEntry, write_shard
-from manifests.tree import relative
-from teachers.base import reads_files
-from teachers.registry import get_teacher
+from distill.labels.codec import quant_for
+from distill.labels.faults import fault_point
+from distill.labels.kitti_png import read_image
+from distill.labels.manifest import inside
+from distill.labels.memory import keep_freed_memory
+from distill.labels.schema import Labels
+from distill.labels.shard import IMAGE_KEYS, ShardEntry, write_shard
+from distill.labels.tree import relative
+from distill.teachers.base import reads_files
+from distill.teachers.registry import get_teacher
 
 _TEACHERS: dict[str, object] = {}  # per worker process: built once, reused by every task
 
@@ -44,7 +44,7 @@ class TaskResult:
 
 
 def _limit_threads() -> None:
-    """Keep freed arrays in this process's heap (manifests.memory), and apply the engine's per-worker thread
+    """Keep freed arrays in this process's heap (distill.labels.memory), and apply the engine's per-worker thread
     share (DISTILL_WORKER_THREADS) to OpenCV and torch."""
     keep_freed_memory()
     share = os.environ.get("DISTILL_WORKER_THREADS")
@@ -58,7 +58,7 @@ def _limit_threads() -> None:
 
 
 def load_teacher(name: str, kwargs: dict, device: str) -> object:
-    """This worker process's instance of the label source ``name`` (teachers.registry), built once and reused."""
+    """This worker process's instance of the label source ``name`` (teachers registry), built once and reused."""
     key = json.dumps([name, kwargs, device], sort_keys=True)
     if key not in _TEACHERS:
         _limit_threads()
@@ -88,7 +88,7 @@ def label_stats(labels: Labels) -> dict:
 
 
 def _base_row(task: ShardTask, s: SampleTask, device: str | None = None) -> dict:
-    """A sample's row before its outcome; image paths relative to the KITTI root (manifests.tree), ``device``
+    """A sample's row before its outcome; image paths relative to the KITTI root (distill.labels.tree), ``device``
     where it was labelled (None: nothing ran)."""
     p = task.provenance
     return {

@@ -18,7 +18,7 @@ from distill.kitti.model import GT_FOLDERS, REQUIRED_GT, SPLITS, Discovery, Samp
 from distill.kitti.samples import build_split
 from distill.kitti.scan import Checker
 from distill.kitti.sequences import check_selection, parse_sequences
-from manifests.errors import ConfigError, DataError
+from distill.labels.errors import ConfigError, DataError
 
 __all__ = ["GT_FOLDERS", "REQUIRED_GT", "SPLITS", "Discovery", "Sample", "check_sequences", "discover",
            "list_samples", "parse_sequences", "past_the_end", "sample_id"]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from distill.kitti.model import GT_FOLDERS, GT_PAIR, MULTIVIEW_FRAMES
-from manifests.errors import DataError
+from distill.labels.errors import DataError
 
 ZIP_SCENE_FLOW = "data_scene_flow"
 ZIP_MULTIVIEW = "data_scene_flow_multiview"

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from manifests.gt import GT_FOLDERS, OBJ_MAP
+from distill.labels.gt import GT_FOLDERS, OBJ_MAP
 
 REQUIRED_GT = tuple(f for f in GT_FOLDERS if f != OBJ_MAP)
 # The split names (docs/design.md, Splits), in display order.

@@ -8,8 +8,8 @@ from pathlib import Path
 from distill.kitti.layout import PAIR_TS, SplitSource
 from distill.kitti.model import GT_FOLDERS, GT_PAIR, REQUIRED_GT, Sample, sample_id
 from distill.kitti.scan import Checker, FolderScan, kind_of, scan_folder
-from manifests.calib import read_calib_cam_to_cam
-from manifests.errors import DataError
+from distill.labels.calib import read_calib_cam_to_cam
+from distill.labels.errors import DataError
 
 IMAGE_DIRS = ("image_2", "image_3")
 # Folders KITTI ships beside the images; anything else in a split folder is a stray name.

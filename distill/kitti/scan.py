@@ -7,8 +7,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from manifests.errors import DataError
-from manifests.kitti_png import png_info
+from distill.labels.errors import DataError
+from distill.labels.kitti_png import png_info
 
 NAME = re.compile(r"^(\d{6})_(\d{2})\.png$")
 SEQ_PREFIX = re.compile(r"^(\d{6})(?:_(\d{2}))?")

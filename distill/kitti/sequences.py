@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from manifests.errors import ConfigError
+from distill.labels.errors import ConfigError
 
 MAX_SEQ = 999_999  # sample ids hold six digits
 _PART = re.compile(r"^(\d+)(?:-(\d+))?$")

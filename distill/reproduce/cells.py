@@ -13,9 +13,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from manifests.atomic import atomic_path, write_text_atomic
-from manifests.errors import ConfigError
-from manifests.shard import sha256_file
+from distill.labels.atomic import atomic_path, write_text_atomic
+from distill.labels.errors import ConfigError
+from distill.labels.shard import sha256_file
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ def _atomic_json(path: Path, obj: dict) -> None:
 
 
 def scores(result) -> dict:
-    """Table columns (percent) of a students.metrics EvalResult, All and Noc."""
+    """Table columns (percent) of a distill.metrics EvalResult, All and Noc."""
     out = {}
     for col, metric in {**COLUMNS, **NOC}.items():
         if metric in result.metrics:
@@ -91,7 +91,7 @@ def scores(result) -> dict:
 
 
 def final_weights(run_dir: Path, stage: int, name: str, dest: Path) -> Path:
-    """The stage's export ``run_dir/stage<stage>_<name>.pt`` (students.checkpoint), hard-linked as ``dest``."""
+    """The stage's export ``run_dir/stage<stage>_<name>.pt`` (distill.student.checkpoint), hard-linked as ``dest``."""
     found = run_dir / f"stage{stage}_{name}.pt"
     if not found.is_file():
         raise ConfigError(f"{run_dir}: training finished without a stage{stage}_{name}.pt export")
@@ -116,13 +116,13 @@ def run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[int
 
 
 def _run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[int, ...] | None, cell: Path) -> dict:
-    from distill.predict import predict_split
+    from distill.metrics import evaluate_dirs
+    from distill.student.predict import predict_split
+    from distill.training.curves import CURVE, convergence, read_curve
     from distill.training.loop import STATE
     from distill.training.plan import TrainRequest, describe, make_plan
     from distill.training.run import run
     from distill.training.stages import ScheduleConfig
-    from students.curves import CURVE, convergence, read_curve
-    from students.metrics import evaluate_dirs
 
     done = cell / "cell.json"
     key = cell_key(ctx, row, seed, gt_sequences)

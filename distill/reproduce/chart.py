@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from distill.labels.atomic import atomic_path
 from distill.reproduce.table import COLS
-from manifests.atomic import atomic_path
 
 # BGR colours, one per row
 COLOURS = ((180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148), (75, 86, 140))

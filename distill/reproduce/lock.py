@@ -1,6 +1,6 @@
 """Cells shared by processes: two `reproduce` commands on one OUT split its cells instead of running one twice.
 
-A cell being run holds ``<cell>/.lock`` (manifests.lock.LabelsLock: an flock the kernel drops when its holder
+A cell being run holds ``<cell>/.lock`` (distill.labels.lock.LabelsLock: an flock the kernel drops when its holder
 dies, even by SIGKILL). Another process skips that cell and comes back to it after its other cells; by then the
 owner has written ``cell.json`` and the cell is read, not re-run. A killed owner's lock is simply taken again:
 the cell then resumes its training run from its last checkpoint.
@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from manifests.lock import LabelsLock, LockedError
+from distill.labels.lock import LabelsLock, LockedError
 
 
 @contextmanager

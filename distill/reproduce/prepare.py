@@ -11,8 +11,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+from distill.labels.errors import ConfigError
 from distill.reproduce.presets import Pretrain, ReproPreset
-from manifests.errors import ConfigError
 
 
 def ensure_tree(path: Path, cfg, log) -> dict:
@@ -37,8 +37,8 @@ def ensure_labels(root: Path, out: Path, split: str, teacher: str, sequences, pr
     A FileSource (the GT import) runs in this process: reading PNGs takes less than starting dask workers.
     """
     from distill.generate import GenerateConfig, generate
-    from teachers.base import reads_files
-    from teachers.registry import teacher_class
+    from distill.teachers.base import reads_files
+    from distill.teachers.registry import teacher_class
 
     workers = 0 if reads_files(teacher_class(teacher)) else preset.gen_workers
     cfg = GenerateConfig(root=root, split=split, teacher=teacher, out=out, sequences=tuple(sequences),
@@ -61,7 +61,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     """Pre-train ``variant`` on every multiview pair of ``tree`` (dense GT) with the FT3D loss form.
 
     ``heldout`` sequences of ``tree`` are left out of training; every 4th of their multiview pairs is
-    validated every ``val_every`` steps and at the end, into ``out/val.jsonl`` (students.curves).
+    validated every ``val_every`` steps and at the end, into ``out/val.jsonl`` (distill.training.curves).
     Returns provenance; the weights are ``out/init.pt``, and ``out/info.json`` keeps the provenance of the run
     that trained them, so a later call on a finished folder returns the same record. Deterministic for seed 0.
     """
@@ -70,13 +70,13 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     import torch
 
     from distill.kitti import list_samples
+    from distill.student import build_student
+    from distill.student.checkpoint import save_checkpoint
+    from distill.training.augment import Augment
+    from distill.training.data import TrainDataset, TreeGTPairs
     from distill.training.loop import STATE, Hooks, LoopConfig, train
     from distill.training.lr import halvings
     from distill.training.stages import Selection, Stage, ft3d_lr
-    from students.augment import Augment
-    from students.checkpoint import save_checkpoint
-    from students.data import KittiGTSource, TrainDataset
-    from students.dwarf import build_student
 
     final = out / "init.pt"
     info = {"path": str(final), "tree": str(tree), "variant": variant, "steps": cfg.steps, "lr0": cfg.lr0,
@@ -87,8 +87,8 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     if final.exists():
         done = out / "info.json"
         return {**(json.loads(done.read_text()) if done.is_file() else info), "trained_now": False}
-    from students.curves import CURVE, append_curve, convergence, read_curve
-    from students.validate import ValSample, evaluate_model
+    from distill.training.curves import CURVE, append_curve, convergence, read_curve
+    from distill.training.validate import ValSample, evaluate_model
 
     if cfg.steps + cfg.match_steps < 1:
         raise ConfigError("a pre-training needs steps or match_steps")
@@ -99,8 +99,8 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
     if not samples:
         raise ConfigError(f"{tree}: no multiview pair with dense GT to pre-train on")
     stages, sources = [], []
-    if cfg.match_steps:  # first: pure translations of the training sequences' left images (students.translations)
-        from students.translations import TranslationSource
+    if cfg.match_steps:  # first: pure translations of the training sequences' left images (training.translations)
+        from distill.training.translations import TranslationSource
 
         frames = sorted({p for s in samples for p in (s.l1, s.l2)})
         stages.append(Stage("match", Selection("gt", "multiview"), cfg.match_steps, cfg.match_batch,
@@ -111,7 +111,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
         stages.append(Stage("pretrain", Selection("gt", "multiview"), cfg.steps, cfg.batch, ft3d_lr(cfg.lr0, cfg.steps),
                             loss="ft3d", augment=Augment(pad_to=cfg.crop, crop=cfg.crop, color_p=cfg.color_p,
                                                          zoom_p=cfg.zoom_p), ema=cfg.ema))
-        sources.append(KittiGTSource([(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
+        sources.append(TreeGTPairs([(s.sample_id, {"l1": s.l1, "r1": s.r1, "l2": s.l2, "r2": s.r2}, dict(s.gt))
                                       for s in samples]))
     stage = stages[-1]  # the validated one: the tree stage, or the translations alone (steps 0)
     torch.manual_seed(0)
@@ -146,7 +146,7 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
         info["validation"] = {"pairs": len(vals), "last": read_curve(out / CURVE)[-1],
                               "convergence": convergence(read_curve(out / CURVE), stage.steps),
                               "views": held_out_views(model, vals, cache)}
-    from manifests.atomic import write_text_atomic
+    from distill.labels.atomic import write_text_atomic
 
     write_text_atomic(out / "info.json", json.dumps(info, indent=1))  # before init.pt: a finished run has both
     save_checkpoint(final, model, provenance={"reproduce": "pretrain", **{k: str(v) for k, v in info.items()}})
@@ -154,9 +154,9 @@ def pretrain(tree: Path, out: Path, variant: str, cfg: Pretrain, device: str, wo
 
 
 def held_out_views(model, vals, cache: dict, pairs: int = 8) -> dict:
-    """students.views' probes on the first ``pairs`` validation pairs (0: the views matched, 1: ignored)."""
-    from students.validate import load_val
-    from students.views import view_reliance
+    """distill.student.views' probes on the first ``pairs`` validation pairs (0: the views matched, 1: ignored)."""
+    from distill.student.views import view_reliance
+    from distill.training.validate import load_val
 
     images = [(cache[v.sample_id] if v.sample_id in cache else load_val(v))[0] for v in vals[:pairs]]
     return {k: round(x, 4) for k, x in view_reliance(model, images).items()}
@@ -174,11 +174,11 @@ def pretrain_student(recipe, out: Path, device: str, log) -> dict:
     import torch
 
     from distill.kitti import list_samples
-    from manifests.atomic import write_text_atomic
-    from manifests.shard import sha256_file
-    from students.checkpoint import load_checkpoint, save_checkpoint
-    from students.curves import CURVE, read_curve
-    from students.validate import ValSample, evaluate_model
+    from distill.labels.atomic import write_text_atomic
+    from distill.labels.shard import sha256_file
+    from distill.student.checkpoint import load_checkpoint, save_checkpoint
+    from distill.training.curves import CURVE, read_curve
+    from distill.training.validate import ValSample, evaluate_model
 
     torch.set_num_threads(recipe.threads)
     tree = out / "tree"

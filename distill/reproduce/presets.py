@@ -12,7 +12,7 @@ cpu    the same experiment scaled to a 2-core machine: a synthetic KITTI tree of
        `distill reproduce pretrain` rebuilds it). Why each setting: docs/reproduce.md.
 cpu-fixed-ema  the cpu experiment with a fixed-decay average: the table it gave is docs/results/table2_cpu_fixed_ema/.
 cpu-frame  the cpu experiment from tiny-synth320-frame, a student that reads D1 and the flow off L1 alone
-       (students/views.py): the table of monocular students it gave is docs/results/table2_cpu_frame/.
+       (distill/student/views.py): the table of monocular students it gave is docs/results/table2_cpu_frame/.
 cpu-translations  the cpu experiment from tiny-translations, a student taught only to match on translations of
        images (the FlyingChairs stand-in): it starts far behind its teacher, as the paper's FlyingThings3D student
        does on KITTI; 900 steps per cell, the length at which its proxy stages converge; the table it gave is
@@ -40,8 +40,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from distill.labels.errors import ConfigError
 from distill.synth import SynthConfig
-from manifests.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class TrainKnobs:
     pad_to: tuple[int, int] = (1280, 384)
     lr0: float = 3e-5
     stage2_lr: str = "continue"
-    val_points: int = 10  # held-out validations per cell (the learning curve; students.curves judges convergence)
+    val_points: int = 10  # held-out validations per cell (the learning curve; training.curves judges it)
     val_per_stage: bool = False  # val_points validations in each stage instead (LoopConfig.stage_val_points)
     color_p: float | None = None  # None: the schedule's (the paper's KITTI augmentation)
     zoom_p: float | None = None
@@ -94,7 +94,7 @@ class Pretrain:
     color_p: float = 1.0  # FlyingThings3D's colour augmentation (the official pre-training always applies it)
     zoom_p: float = 0.5
     ema: float = 0.0  # decay of the weights' moving average (Stage.ema; 0: none)
-    # a first stage on pure translations of the tree's own training images (students.translations), at lr0
+    # a first stage on pure translations of the tree's own training images (distill.training.translations), at lr0
     # constant on random match_crop windows: it teaches the correlations to carry the answer (0: none)
     match_steps: int = 0
     match_batch: int = 4
@@ -102,8 +102,8 @@ class Pretrain:
     model: dict = field(default_factory=dict)  # DwarfConfig overrides of the variant (build_student(variant, **model))
 
 
-# the tiny variant before it took He init and the correlation of unit features (students/dwarf/variants.py): the
-# students trained that way ignore R1, L2 and R2 (students/views.py)
+# the tiny variant before it took He init and the correlation of unit features (distill/student/variants.py): the
+# students trained that way ignore R1, L2 and R2 (distill/student/views.py)
 OFFICIAL_TINY = {"init": "xavier", "cosine": False}
 
 
@@ -112,11 +112,11 @@ class ReproPreset:
     name: str
     variant: str
     train: TrainKnobs
-    train_preset: str  # students.stages preset whose structure the cells use ("ablation" | "smoke")
+    train_preset: str  # distill.training.stages preset whose structure the cells use ("ablation" | "smoke")
     seeds: int
     synth: SynthConfig | None = None  # the KITTI stand-in generated into OUT when --root is omitted
     pretrain: Pretrain | None = None  # None: --init is required (unless shipped_init)
-    shipped_init: str | None = None  # a student of students/pretrained/ (sha256 checked) instead of pre-training
+    shipped_init: str | None = None  # a student of distill/student/pretrained/ (sha256 checked) instead of pre-training
     scarcity_counts: tuple[int, ...] = (8, 32, 160)  # `reproduce gt-scarcity`: numbers of GT sequences
     scarcity_seeds: int = 2
     heldout: tuple[int, ...] | None = None  # None: distill.train.split_sequences (160–199 on a full tree)
@@ -139,10 +139,10 @@ CPU = ReproPreset(
          "and labelling (200 synthetic sequences at 320x128, tiny)")
 
 # cpu-translations with a network teacher in place of OpenCV: the shipped tiny-synth320-long, trained on the
-# dense GT of its own tree as the paper's teachers on FlyingThings3D, labels the proxies (distill.student_teacher)
+# dense GT of its own tree as the paper's teachers on FlyingThings3D, labels the proxies (distill.teachers.student)
 CPU_TRANSLATIONS_STUDENT = replace(
     CPU, name="cpu-translations-student", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
-    teacher="distill.student_teacher:StudentTeacher", teacher_kwargs={"weights": "tiny-synth320-long"},
+    teacher="distill.teachers.student:StudentTeacher", teacher_kwargs={"weights": "tiny-synth320-long"},
     cost="79 min on a 2-core machine with two processes on one --out: 6 min labelling the 3200 pairs with the "
          "shipped student, then the 12 cells of 900 steps (140 min of cell training; a make demo run beside them "
          "for 17 min), then 42 min for the 8 gt-scarcity cells of --gt-sequences 8,32,160, with the cpu run's "
@@ -248,9 +248,9 @@ def get_preset(name: str) -> ReproPreset:
 
 @dataclass(frozen=True)
 class StudentRecipe:
-    """A pre-trained student the repository ships (students/pretrained/): how ``distill reproduce pretrain``
+    """A pre-trained student the repository ships (distill/student/pretrained/): how ``distill reproduce pretrain``
     rebuilds it. ``heldout`` sequences of the tree are never trained on; their dense multiview GT is the
-    learning curve (students.curves) and the figures recorded beside the weights."""
+    learning curve (distill.training.curves) and the figures recorded beside the weights."""
 
     name: str
     variant: str
@@ -277,7 +277,7 @@ STUDENTS: dict[str, StudentRecipe] = {
         pretrain=Pretrain(PRETRAIN_TREE, steps=3000, lr0=1e-3, batch=2, crop=(320, 128), color_p=0.0, zoom_p=0.0,
                           ema=0.99, model=OFFICIAL_TINY), threads=1),
     # the tiny variant as it stands (He init, correlation of unit features), first taught to match on pure
-    # translations of the tree's images (Pretrain.match_steps): it uses R1, L2 and R2 (students/views.py), which
+    # translations of the tree's images (Pretrain.match_steps): it uses R1, L2 and R2 (distill/student/views.py), which
     # the two above, trained from scratch on the tree alone, do not
     "tiny-synth320-match": StudentRecipe(
         name="tiny-synth320-match", variant="tiny", heldout=(44, 45, 46, 47), val_every=250,

@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from distill.labels.atomic import write_text_atomic
 from distill.reproduce.cells import COLUMNS
 from distill.reproduce.lock import cell_lock, run_when_free
-from manifests.atomic import write_text_atomic
-from teachers.opencv_raw import MASK_PREFIX
+from distill.teachers.opencv_raw import MASK_PREFIX
 
 QUALITY = "quality.json"  # OUT/quality.json: the rows of proxy_quality for one label set (its run key)
 
@@ -25,7 +25,7 @@ def _row(label: str, results: list[dict], scored: int) -> dict:
 def masked_quality(labels: Path, split: str = "multiview") -> dict:
     """distill.generate.quality.quality with valid[c] ANDed with the ``consistent_<c>`` extras."""
     from distill.generate.quality import quality
-    from students.data import and_extras
+    from distill.training.data import and_extras
 
     return quality(labels, split=split, transform=lambda sid, lab: and_extras(lab, MASK_PREFIX, sid))
 

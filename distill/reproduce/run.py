@@ -15,14 +15,14 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
+from distill.labels.atomic import write_text_atomic
+from distill.labels.errors import ConfigError
 from distill.reproduce.cells import COLUMNS, ROWS, CellContext, cell_precisions, run_cell
 from distill.reproduce.chart import render_curves, write_chart, write_png
 from distill.reproduce.lock import run_when_free
 from distill.reproduce.presets import get_preset
 from distill.reproduce.table import PAPER_TABLE2, aggregate, compare, markdown, ranking
-from manifests.atomic import write_text_atomic
-from manifests.errors import ConfigError
-from teachers.opencv_raw import MASK_PREFIX
+from distill.teachers.opencv_raw import MASK_PREFIX
 
 
 @dataclass(frozen=True)
@@ -61,8 +61,8 @@ def _splits(root: Path, heldout: tuple[int, ...] | None) -> tuple[tuple[int, ...
 
 def _has_masks(labels: Path) -> bool:
     """Whether the masked row can train: the first multiview row has extras training masks with (and_extras)."""
-    from manifests.store import LabelStore
-    from students.data import masked_components
+    from distill.labels.store import LabelStore
+    from distill.training.data import masked_components
 
     store = LabelStore(labels)
     ids = store.ids(split="multiview")
@@ -105,7 +105,7 @@ def curve_series(cells: list[dict]) -> list[dict]:
 
 
 def convergence_summary(cells: list[dict]) -> dict:
-    """Per cell whether its learning curve converged (students.curves), and whether every cell did."""
+    """Per cell whether its learning curve converged (distill.training.curves), and whether every cell did."""
     per = {f"{c['row']}/seed{c['seed']}": c.get("convergence", {}).get("converged") for c in cells}
     return {"converged": per, "all_converged": bool(per) and all(v is True for v in per.values())}
 
@@ -173,8 +173,8 @@ def _prepare(req: Table2Request, preset, out: Path, log) -> Prepared:
 
 
 def shipped_student(name: str) -> tuple[Path, dict]:
-    """The path of a pre-trained student shipped in students/pretrained/, checked against its recorded sha256."""
-    from students.pretrained import pretrained_path
+    """The path of a pre-trained student shipped in distill/student/pretrained/, checked against its recorded sha256."""
+    from distill.student.pretrained import pretrained_path
 
     path, record = pretrained_path(name)
     return path, {"path": str(path), "shipped": name, "sha256": record["sha256"], "command": record["command"],

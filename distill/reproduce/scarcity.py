@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from distill.labels.atomic import write_text_atomic
+from distill.labels.errors import ConfigError
 from distill.reproduce.cells import ROWS, cell_precisions, run_cell
 from distill.reproduce.chart import COLOURS, put_title, ticks, write_png
 from distill.reproduce.lock import run_when_free
 from distill.reproduce.presets import get_preset
-from manifests.atomic import write_text_atomic
-from manifests.errors import ConfigError
 
 SCARCITY_ROWS = tuple(r for r in ROWS if r.key in ("gt", "px-then-gt"))
 METRICS = ("F1-All", "D1-All")

@@ -1,5 +1,5 @@
 """Fast KITTI PNG writing for the synthetic tree: float32 encoders that give exactly the values of
-manifests.kitti_png's (float64) ones, and per-kind PNG filter/zlib settings.
+distill.labels.kitti_png's (float64) ones, and per-kind PNG filter/zlib settings.
 
 Measured on one full-size frame (docs/synth.md, 2-core VM under load): an image 12.7 ms / 758 KiB with
 SUB + Huffman-only (OpenCV default: 14.6 ms, same size); a disparity 2.0 ms / 12 KiB with UP at zlib
@@ -14,9 +14,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from manifests.atomic import atomic_path
-from manifests.errors import DataError
-from manifests.kitti_png import DISP_SCALE, FLOW_OFFSET, FLOW_SCALE
+from distill.labels.atomic import atomic_path
+from distill.labels.errors import DataError
+from distill.labels.kitti_png import DISP_SCALE, FLOW_OFFSET, FLOW_SCALE
 
 _L, _F, _S = cv2.IMWRITE_PNG_COMPRESSION, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_STRATEGY
 PARAMS = {
@@ -52,7 +52,7 @@ def encode_flow(flow: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 def write_png(path: Path, arr: np.ndarray, kind: str) -> None:
     """Encode ``arr`` (already in PNG layout: BGR / uint16 codes) with ``PARAMS[kind]`` and write it
-    atomically (``manifests.atomic``), so a crash never leaves a half-written PNG.
+    atomically (``distill.labels.atomic``), so a crash never leaves a half-written PNG.
 
     Without fsync: a sequence writes about 190 PNGs, and an fsync each (≈ 3 ms) would add a third to the
     synthesis time; the tree is complete only once SYNTH.json, written last and fsynced, exists."""

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from manifests.calib import Calib
+from distill.labels.calib import Calib
 
 # KITTI 2011_09_26 P_rect_02 at 1242×375 (calib_cam_to_cam of that day gives a 0.5327 m
 # baseline); 0.54 m, as most codebases use.

@@ -23,12 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from distill.kitti.model import GT_FOLDERS, GT_PAIR
+from distill.labels.atomic import atomic_path, write_text_atomic
+from distill.labels.calib import format_calib_cam_to_cam
 from distill.synth.config import SynthConfig
 from distill.synth.gt import PairGT
 from distill.synth.pngio import write_disp, write_flow, write_image, write_obj_map
 from distill.synth.sequence import Sequence
-from manifests.atomic import atomic_path, write_text_atomic
-from manifests.calib import format_calib_cam_to_cam
 
 SIDE_DIR = "synthetic_gt_multiview"
 DONE_FILE = "SYNTH.json"

@@ -6,6 +6,6 @@
     stages.py  training schedules as data: Stage, Selection, ScheduleConfig, build_schedule, the presets
     lr.py      learning-rate schedules: piecewise-constant LRSchedule and its pure functions of the step
 
-`distill train` (distill/commands/train.py), `distill reproduce` (distill/reproduce/) and the tests call
-``make_plan`` and ``run``; the augmentation's parameters are ``students.augment.Augment``.
+`distill train` (distill/cli/train.py), `distill reproduce` (distill/reproduce/) and the tests call
+``make_plan`` and ``run``; the augmentation's parameters are ``distill.training.augment.Augment``.
 """

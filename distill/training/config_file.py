@@ -25,11 +25,11 @@ except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
 
 import tomli_w
 
+from distill.labels.atomic import write_text_atomic
+from distill.labels.errors import ConfigError
 from distill.machine import PRECISIONS
 from distill.training.loop import LoopConfig
 from distill.training.stages import ScheduleConfig, check_halvings
-from manifests.atomic import write_text_atomic
-from manifests.errors import ConfigError
 
 CONFIG = "config.toml"
 PATH_KEYS = ("root", "labels", "gt_labels", "ft3d", "init")
@@ -78,7 +78,7 @@ def read_config(path: Path) -> dict:
         unknown += sorted(set(section) - keys)
     if unknown:
         raise ConfigError(f"{path}: unknown config keys {unknown}")
-    from distill.commands._checks import config_fields
+    from distill.checks import config_fields
 
     for name, (cls, ranges, _) in _SECTIONS.items():
         config_fields(path, name, data.get(name, {}), cls, ranges)

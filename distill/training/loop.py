@@ -1,11 +1,11 @@
 """One explicit training loop over a schedule's stages, with exact resume and optional DDP.
 
 Full state goes to ``RUN/state.pt`` every ``ckpt_every`` steps, at the end of every stage and when ``stop_at`` is
-reached: a students.checkpoint file (atomic, read with weights_only) whose ``optimizer`` holds Adam's state and
+reached: a distill.student.checkpoint file (atomic, read with weights_only) whose ``optimizer`` holds Adam's state and
 whose ``trainer_state`` holds the loop's position: ``stage``, ``step``, ``torch_rng``, ``cuda_rng`` and ``done``
 (the names of the finished stages); its ``provenance`` is what the caller passes (distill.training.run: the
 run's configuration, so a resume needs nothing beside state.pt). Because the
-data order and the augmentation are functions of (seed, stage, step) (students.data), a resumed
+data order and the augmentation are functions of (seed, stage, step) (distill.training.data), a resumed
 run replays exactly the batches of an uninterrupted one: same weights, bit for bit, on CPU.
 Each stage starts a fresh Adam (the official second stage is a new run restoring the weights).
 
@@ -27,13 +27,13 @@ import torch
 import torch.distributed as dist
 from torch.optim.swa_utils import AveragedModel
 
+from distill.labels.errors import DataError
+from distill.labels.faults import fault_point
+from distill.student.checkpoint import read_checkpoint, save_checkpoint
+from distill.training.data import StepSampler, TrainDataset, batches, images_to_float
+from distill.training.losses import LossConfig, masks4, targets, total_loss
 from distill.training.lr import lr_at
 from distill.training.stages import Stage
-from manifests.errors import DataError
-from manifests.faults import fault_point
-from students.checkpoint import read_checkpoint, save_checkpoint
-from students.data import StepSampler, TrainDataset, batches, images_to_float
-from students.losses import LossConfig, masks4, targets, total_loss
 
 STATE = "state.pt"
 
@@ -46,7 +46,7 @@ class LoopConfig:
     val_every: int = 0  # steps between validations inside a stage (0: only at each stage's end); make_plan
     # sets it to a tenth of the run unless the config says otherwise, so every run has a learning curve
     # validations inside each stage, spread over its own steps (0: val_every): a short stage after a long one
-    # (Px→Gt's GT stage) still gets a curve dense enough for students.curves to read its tail
+    # (Px→Gt's GT stage) still gets a curve dense enough for distill.training.curves to read its tail
     stage_val_points: int = 0
     log_every: int = 10
     stop_at: int | None = None  # global step (over all stages) at which to checkpoint and return (tests, kill drills)
@@ -154,7 +154,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
           device: str = "cpu", provenance: Mapping = MappingProxyType({})) -> dict:
     """Train every stage in order. Returns {"stage": i, "step": s, "finished": bool, "val": last metrics}.
 
-    ``provenance``: plain values recorded in every RUN/state.pt (students.checkpoint refuses anything else).
+    ``provenance``: plain values recorded in every RUN/state.pt (distill.student.checkpoint refuses anything else).
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

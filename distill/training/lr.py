@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from manifests.errors import ConfigError
+from distill.labels.errors import ConfigError
 
 
 @dataclass(frozen=True)

@@ -18,13 +18,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from distill.kitti.sequences import format_sequences as _ranges  # "0-159,170"
+from distill.labels.errors import ConfigError
+from distill.labels.store import LabelStore
 from distill.machine import train_precision
+from distill.training.data import StoreItem, masked_components
 from distill.training.loop import LoopConfig
 from distill.training.lr import change_points
 from distill.training.stages import ScheduleConfig, Stage, build_schedule
-from manifests.errors import ConfigError
-from manifests.store import LabelStore
-from students.data import StoreItem, masked_components
 
 ABLATION_VAL = tuple(range(160, 200))
 VAL_POINTS = 10  # validations per run by default (the learning curve's resolution; [loop] val_every overrides)
@@ -49,7 +49,7 @@ class TrainRequest:
     # GT rows (gt stages, the px+gt mix) only from these training sequences; proxies still cover them all
     # (how much GT a run has: `distill reproduce gt-scarcity`)
     gt_sequences: tuple[int, ...] | None = None
-    images: str = "auto"  # "auto" | "kitti" | "shard" (students.data.StoreSource; the same pixels either way)
+    images: str = "auto"  # "auto" | "kitti" | "shard" (distill.training.data.StoreSource; the same pixels either way)
     workers: int = 2
     train: ScheduleConfig = field(default_factory=ScheduleConfig)  # over the preset's values
     loop: Mapping[str, int] = field(default_factory=dict)  # LoopConfig fields over the plan's defaults
@@ -86,7 +86,7 @@ def split_sequences(tree_sequences: list[int], preset: str) -> tuple[tuple[int, 
 def _store(path: Path | None, what: str, schedule: str) -> LabelStore:
     if path is None:
         raise ConfigError(f"schedule {schedule} needs {what}")
-    from distill.commands._checks import labels_dir
+    from distill.checks import labels_dir
 
     return LabelStore(labels_dir(path, what.split()[0]))
 
@@ -117,7 +117,7 @@ def _check_stored_images(stores: dict, items: tuple[tuple[StoreItem, ...], ...],
 def _check_valid_with(stages: tuple[Stage, ...], stores: dict, items: tuple[tuple[StoreItem, ...], ...],
                       req: TrainRequest) -> None:
     """[train] proxy_valid_with = PREFIX: the proxy labels must carry boolean extras PREFIX_<component> (the
-    opencv-raw teacher's consistent_d1/_d2/_flow), by the rule training masks with (students.data.and_extras),
+    opencv-raw teacher's consistent_d1/_d2/_flow), by the rule training masks with (distill.training.data.and_extras),
     checked on the first proxy row before any step."""
     for stage, chosen in zip(stages, items, strict=True):
         prefix = stage.selection.valid_with
@@ -152,7 +152,7 @@ def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainReques
 
 def make_plan(req: TrainRequest) -> Plan:
     """Stages, per-stage selections and the validation split; raises ConfigError on any inconsistency."""
-    from distill.commands import _checks
+    import distill.checks as _checks
 
     _checks.at_least(req.seed, 0, "--seed")
     _checks.at_least(req.workers, 0, "--workers")

@@ -8,14 +8,14 @@ from pathlib import Path
 
 import torch
 
+from distill.labels.errors import ConfigError
+from distill.labels.memory import keep_freed_memory
 from distill.training.config_file import resolved_config, write_config
+from distill.training.curves import CURVE, append_curve, read_curve
+from distill.training.data import StoreSource, TrainDataset
 from distill.training.loop import STATE, Hooks, finished_stages, read_state, train
 from distill.training.plan import Plan
-from manifests.errors import ConfigError
-from manifests.memory import keep_freed_memory
-from students.curves import CURVE, append_curve, read_curve
-from students.data import StoreSource, TrainDataset
-from students.validate import ValSample, evaluate_model
+from distill.training.validate import ValSample, evaluate_model
 
 
 def _init_distributed(device: str) -> tuple[str, int]:
@@ -38,11 +38,11 @@ def build_model(plan: Plan):
     """A fresh network of the variant, or with --init the stored one: its own config (an older checkpoint of a
     variant whose definition changed since, e.g. DwarfConfig.cosine, keeps the network it was trained as)."""
     if plan.request.init is not None:
-        from students.checkpoint import load_checkpoint
+        from distill.student.checkpoint import load_checkpoint
 
         model, _ = load_checkpoint(plan.request.init, variant=plan.request.variant)
         return model.train()
-    from students.dwarf import build_student
+    from distill.student import build_student
 
     return build_student(plan.request.variant)
 
@@ -50,7 +50,7 @@ def build_model(plan: Plan):
 def _datasets(plan: Plan):
     req = plan.request
     if req.schedule == "ft3d":
-        from students.ft3d import FT3DSource
+        from distill.training.ft3d import FT3DSource
 
         src = FT3DSource(req.ft3d, "train")
         return lambda si, stage: TrainDataset(src, stage.augment, req.seed, si)
@@ -85,8 +85,8 @@ def val_samples(plan: Plan) -> list[ValSample]:
 
 
 def _export(out: Path, model, stage_index: int, stage, plan: Plan) -> Path:
-    """``stage<i>_<name>.pt`` (students.checkpoint) and the same weights as ``.safetensors`` + ``.json``."""
-    from students.checkpoint import save_checkpoint, save_safetensors
+    """``stage<i>_<name>.pt`` (distill.student.checkpoint) and the same weights as ``.safetensors`` + ``.json``."""
+    from distill.student.checkpoint import save_checkpoint, save_safetensors
 
     path = out / f"stage{stage_index}_{stage.name}.pt"
     prov = {"schedule": plan.request.schedule, "preset": plan.request.preset, "stage": stage.name,
@@ -99,10 +99,10 @@ def _export(out: Path, model, stage_index: int, stage, plan: Plan) -> Path:
 
 def _panels(writer, step: int, batch: dict, preds: list) -> None:
     try:
-        from students.viz import disp_to_color, flow_to_color
+        from distill.viz.colors import disp_to_color, flow_to_color
     except ImportError:  # visualisation is optional
         return
-    from students.dwarf import from_model_units
+    from distill.student import from_model_units
 
     out = from_model_units(preds[0][:1].float().cpu(), tuple(batch["l1"].shape[-2:]))
     gt_flow = batch["flow"][0].permute(1, 2, 0).cpu().numpy()

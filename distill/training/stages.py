@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from distill.labels.errors import ConfigError
+from distill.training.augment import Augment
 from distill.training.lr import LRSchedule, halvings, lr_at, scaled, shifted
-from manifests.errors import ConfigError
-from students.augment import Augment
 
 SCHEDULES = ("gt", "px", "px+gt", "px-then-gt", "ft3d")
 PRESETS = ("ablation", "paper", "smoke")

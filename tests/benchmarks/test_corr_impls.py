@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from benchmarks.corr_impls import IMPLS
-from students.dwarf.corr import IMPLS as MODEL_IMPLS
-from tests.students._corr_reference import reference_correlation
+from distill.student.corr import IMPLS as MODEL_IMPLS
+from tests.student._corr_reference import reference_correlation
 
 ALTERNATIVES = ("unfold", "grouped")  # eager; ``compiled`` and ``kernel`` have their own tests
 

@@ -10,9 +10,9 @@ import pytest
 
 from benchmarks.lr_check import in_region, lidar_region, pair_items, within
 from distill.kitti import list_samples
+from distill.labels.kitti_png import read_disp_png, read_flow_png
 from distill.synth import SynthConfig, generate_tree
-from manifests.kitti_png import read_disp_png, read_flow_png
-from students.data import StoreItem, gt_labels
+from distill.training.data import StoreItem, gt_labels
 
 # a LiDAR of 30 m reach, so that the depth cut removes pixels below the top rows too
 CFG = SynthConfig(sequences=1, width=192, height=64, seed=11, frames=12, lidar_range=30.0)

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from benchmarks.profile_train import profile_step
-from students.dwarf.info import student_info
+from distill.student.info import student_info
 
 
 def test_conv_flops_are_the_students_and_the_bound_follows_the_shares(one_thread):
     run = profile_step("tiny", 128, 64, 1, 1)
     conv = run["conv"]
-    # the profiler's conv2d/conv_transpose2d FLOPs of one forward = the student's own count (students.dwarf.info)
+    # the profiler's conv2d/conv_transpose2d FLOPs of one forward = the student's own count (distill.student.info)
     expect = student_info("tiny", (64, 128))["flops_counted"] / 1e9
     assert abs(conv["forward_gflop"] - expect) <= 0.02 * expect, (conv["forward_gflop"], expect)
     assert 0 < conv["share"] < 1 and conv["forward_s"] > 0 and conv["backward_s"] > 0

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from manifests.store import LabelStore
-from tests.distill._tree import make_multiview
+from distill.labels.store import LabelStore
+from tests.generate._tree import make_multiview
 
 REPO = Path(__file__).resolve().parents[2]
 SLOW = "tests.reliability._teacher:SlowDetTeacher"
@@ -91,7 +91,7 @@ def leftovers(out: Path) -> list[str]:
     """What a crash left that could be mistaken for data or block the next run: temp files under a name a
     reader globs (``*.h5``, ``*.parquet``), or a lock whose holder is alive. (Dot-named temp files that a
     no-op resume did not need to clean, and a dead process's lock, which the next writer takes over, are fine.)"""
-    from manifests.lock import LabelsLock, _alive
+    from distill.labels.lock import LabelsLock, _alive
 
     bad = [str(p.relative_to(out)) for p in out.rglob("*")
            if ".tmp" in p.name and (p.suffix in (".h5", ".parquet") or not p.name.startswith("."))

@@ -1,4 +1,4 @@
-"""DetTeacher (tests/distill/_teacher.py) with an optional per-batch delay, so that kill drills have a window.
+"""DetTeacher (tests/teachers/_teacher.py) with an optional per-batch delay, so that kill drills have a window.
 
 The delay comes from DISTILL_TEST_TEACHER_DELAY (seconds) rather than a teacher option, so that it does not
 enter the config hash: a slowed run and a fast resume label with the same configuration.
@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from tests.distill._teacher import DetTeacher
+from tests.teachers._teacher import DetTeacher
 
 
 class SlowDetTeacher(DetTeacher):

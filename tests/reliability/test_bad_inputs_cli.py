@@ -15,11 +15,11 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import run_cli
-from tests.distill._tree import make_multiview
-from tests.distill.kitti_trees import scene_flow_split
+from tests.generate._tree import make_multiview
+from tests.kitti.kitti_trees import scene_flow_split
 from tests.reliability.figures import record
 
-DET = "tests.distill._teacher:DetTeacher"
+DET = "tests.teachers._teacher:DetTeacher"
 
 
 @dataclass(frozen=True)
@@ -59,8 +59,8 @@ def world(tmp_path_factory) -> World:
     _ok(*gen, "--split", "training", "--teacher", DET, "--out", w.px_train)
     import torch
 
-    from students.checkpoint import save_checkpoint
-    from students.dwarf import build_student
+    from distill.student import build_student
+    from distill.student.checkpoint import save_checkpoint
 
     torch.manual_seed(0)
     save_checkpoint(w.ckpt, build_student("tiny"), provenance={"test": True})
@@ -117,7 +117,7 @@ def _generate_cases() -> list[Case]:
         Case("generate/--teacher/unimportable-module", 2, lambda w, n: _gen(w, n, "--teacher", "no_such_mod:Cls"),
              lambda w, n: ("--teacher no_such_mod:Cls", "cannot import")),
         Case("generate/--teacher/missing-class", 2,
-             lambda w, n: _gen(w, n, "--teacher", "tests.distill._teacher:Nope"), lambda w, n: ("has no class",)),
+             lambda w, n: _gen(w, n, "--teacher", "tests.teachers._teacher:Nope"), lambda w, n: ("has no class",)),
         Case("generate/--teacher/unknown-name", 2, lambda w, n: _gen(w, n, "--teacher", "opencvv"),
              lambda w, n: ("unknown teacher 'opencvv'",)),
         Case("generate/--teacher/gt-on-multiview", 2, lambda w, n: _gen(w, n, "--teacher", "gt"),

@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 
 from distill.generate.inspect import verify
-from manifests import faults
-from manifests.kitti_png import read_image, write_disp_png, write_image
-from manifests.manifest import inside
-from manifests.store import LabelStore
-from tests.distill._tree import make_multiview
-from tests.distill.kitti_trees import scene_flow_split
+from distill.labels import faults
+from distill.labels.kitti_png import read_image, write_disp_png, write_image
+from distill.labels.manifest import inside
+from distill.labels.store import LabelStore
+from tests.generate._tree import make_multiview
+from tests.kitti.kitti_trees import scene_flow_split
 from tests.reliability.figures import record
 
-DET = "tests.distill._teacher:DetTeacher"
+DET = "tests.teachers._teacher:DetTeacher"
 MV = "data_scene_flow_multiview/training"
 
 

@@ -9,7 +9,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from manifests.manifest import SAMPLE_SCHEMA, SCHEMA_VERSION, Manifest
+from distill.labels.manifest import SAMPLE_SCHEMA, SCHEMA_VERSION, Manifest
 from tests.reliability.figures import record
 from tests.reliability.test_bad_inputs_generate import DET, _gen
 
@@ -26,7 +26,7 @@ def _digest(folder) -> str:
 
 @pytest.fixture
 def labelled(cli, tmp_path):
-    from tests.distill._tree import make_multiview
+    from tests.generate._tree import make_multiview
 
     root = make_multiview(tmp_path / "kitti", seqs=2, frames=MV_ROOT_FRAMES, w=48, h=32, seed=5)
     out = tmp_path / "labels"
@@ -93,7 +93,7 @@ def test_manifest_path_outside_labels(cli, labelled, tmp_path):
 
 
 def test_train_validation_overlap_refused(cli, tmp_path):
-    from tests.distill.kitti_trees import scene_flow_split
+    from tests.kitti.kitti_trees import scene_flow_split
 
     scene_flow_split(tmp_path / "kitti" / "data_scene_flow" / "training", seqs=(0, 1, 2, 3))
     gt = tmp_path / "gt"
@@ -109,8 +109,8 @@ def test_train_validation_overlap_refused(cli, tmp_path):
 def test_checkpoint_of_another_variant(cli, tmp_path):
     import torch
 
-    from students.checkpoint import save_checkpoint
-    from students.dwarf import build_student
+    from distill.student import build_student
+    from distill.student.checkpoint import save_checkpoint
 
     torch.manual_seed(0)
     ck = save_checkpoint(tmp_path / "tiny.pt", build_student("tiny"), provenance={"test": True})

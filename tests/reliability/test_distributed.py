@@ -20,10 +20,10 @@ from pathlib import Path
 import psutil
 
 from distill.generate.inspect import verify
+from distill.labels.errors import DataError
+from distill.labels.manifest import Manifest
+from distill.labels.store import LabelStore
 from distill.machine import free_port
-from manifests.errors import DataError
-from manifests.manifest import Manifest
-from manifests.store import LabelStore
 from tests.reliability import _gen
 from tests.reliability.figures import record
 
@@ -214,7 +214,7 @@ def test_manifest_read_survives_a_compaction_under_it(mv_reference, tmp_path, mo
     older generation) that a read has just listed. The read reads again and sees the new generation."""
     import shutil
 
-    import manifests.manifest as mm
+    import distill.labels.manifest as mm
 
     out = shutil.copytree(mv_reference[0], tmp_path / "labels")
     m = Manifest(out)

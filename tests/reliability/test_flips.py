@@ -9,9 +9,9 @@ import shutil
 import h5py
 
 from distill.generate.inspect import verify
-from manifests.errors import DataError
-from manifests.manifest import Manifest, inside
-from manifests.shard import open_shard, read_labels
+from distill.labels.errors import DataError
+from distill.labels.manifest import Manifest, inside
+from distill.labels.shard import open_shard, read_labels
 from tests.conftest import FULL
 from tests.reliability.figures import record
 

@@ -25,10 +25,10 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from manifests.calib import Calib, format_calib_cam_to_cam, read_calib_cam_to_cam
-from manifests.errors import DataError
-from manifests.flo import read_flo, write_flo
-from manifests.kitti_png import (
+from distill.labels.calib import Calib, format_calib_cam_to_cam, read_calib_cam_to_cam
+from distill.labels.errors import DataError
+from distill.labels.flo import read_flo, write_flo
+from distill.labels.kitti_png import (
     PNG_MAGIC,
     read_disp_png,
     read_flow_png,
@@ -39,11 +39,11 @@ from manifests.kitti_png import (
     write_image,
     write_obj_map,
 )
-from manifests.labels import Labels
-from manifests.manifest import Manifest
-from manifests.pfm import read_pfm, write_pfm
-from manifests.shard import ShardEntry, open_shard, read_images, read_labels, verify_shard, write_shard
-from manifests.store import LabelStore
+from distill.labels.manifest import Manifest
+from distill.labels.pfm import read_pfm, write_pfm
+from distill.labels.schema import Labels
+from distill.labels.shard import ShardEntry, open_shard, read_images, read_labels, verify_shard, write_shard
+from distill.labels.store import LabelStore
 from tests.reliability.figures import record
 
 EXAMPLES = 60
@@ -255,7 +255,7 @@ def test_calib_refuses_damaged_files(valid, work, data):
 
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory) -> dict:
-    from teachers.tfbundle import write_bundle
+    from distill.teachers.tfbundle import write_bundle
 
     d = tmp_path_factory.mktemp("fuzz_bundle")
     rng = np.random.default_rng(1)
@@ -266,7 +266,7 @@ def bundle(tmp_path_factory) -> dict:
 
 
 def _read_bundle(prefix: Path) -> dict:
-    from teachers.tfbundle import BundleReader
+    from distill.teachers.tfbundle import BundleReader
 
     r = BundleReader(prefix)
     return {n: r.get(n) for n in r.names()}
@@ -294,8 +294,8 @@ def test_checkpoint_index_refuses_damage(bundle, work, data):
 
 
 def _entry(**kw) -> bytes:
-    from teachers.tfbundle.crc import crc32c, mask
-    from teachers.tfbundle.proto import Entry, encode_entry
+    from distill.teachers.tfbundle.crc import crc32c, mask
+    from distill.teachers.tfbundle.proto import Entry, encode_entry
 
     return encode_entry(Entry(crc32c=mask(crc32c(b"")), **kw))
 
@@ -309,7 +309,7 @@ def _entry(**kw) -> bytes:
          entries=[(b"w", _entry(dtype=1, shape=(1 << 32, 1 << 32), size=0))])
 def test_checkpoint_index_refuses_well_formed_tables_of_garbage(bundle, work, header, entries):
     """A valid sstable (good block CRCs) whose header and entries are arbitrary protobuf bytes."""
-    from teachers.tfbundle.sstable import build_table
+    from distill.teachers.tfbundle.sstable import build_table
 
     items = [(b"", header), *sorted({k: v for k, v in entries}.items())]
     got = _bundle_case(bundle, work, build_table(items))
@@ -331,7 +331,7 @@ def _labels(rng) -> Labels:
 def _label_set(root: Path, legacy: bool = False) -> Path:
     """A LABELS folder of one 2-sample shard (with images) and its rows (with the quant column generate writes)."""
     from distill.generate.worker import label_stats
-    from manifests import shard
+    from distill.labels import shard
 
     rng = np.random.default_rng(2)
     entries = [ShardEntry(f"kitti15/multiview/000000_0{k}", _labels(rng),

@@ -12,7 +12,7 @@ import random
 import pytest
 
 from distill.generate.inspect import verify
-from manifests.manifest import Manifest
+from distill.labels.manifest import Manifest
 from tests.conftest import FULL
 from tests.reliability import _gen
 from tests.reliability.figures import record

@@ -7,11 +7,11 @@ import json
 
 import pytest
 
-from manifests.store import LabelStore
-from tests.distill._tree import make_multiview
+from distill.labels.store import LabelStore
+from tests.generate._tree import make_multiview
 from tests.reliability.test_bad_inputs_manifest import _digest
 
-DET = "tests.distill._teacher:DetTeacher"
+DET = "tests.teachers._teacher:DetTeacher"
 SEQ0 = ["kitti15/multiview/000000_00", "kitti15/multiview/000000_01"]
 SEQ1 = ["kitti15/multiview/000001_00", "kitti15/multiview/000001_01"]
 

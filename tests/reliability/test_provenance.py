@@ -1,6 +1,6 @@
 """Provenance that tells the truth: rows record the device that ran, and images resolve against --root.
 
-A label set's rows hold image paths relative to the KITTI root and the images' byte sizes (manifests.tree):
+A label set's rows hold image paths relative to the KITTI root and the images' byte sizes (distill.labels.tree):
 a moved tree trains and iterates from its new root, another tree is refused in one line naming it, and a
 label set of manifest schema 2 (absolute paths) still reads.
 """
@@ -14,11 +14,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from manifests.errors import ConfigError, DataError
-from manifests.kitti_png import read_image
-from manifests.manifest import Manifest
-from manifests.store import LabelStore
-from students.dataset import LabelDataset
+from distill.labels.errors import ConfigError, DataError
+from distill.labels.kitti_png import read_image
+from distill.labels.manifest import Manifest
+from distill.labels.store import LabelStore
+from distill.training.dataset import LabelDataset
 from tests.conftest import run_cli
 from tests.reliability.figures import record
 
@@ -139,7 +139,7 @@ def test_row_device_is_the_teachers_not_the_request(tmp_path):
     from distill.generate.run import provenance
     from distill.generate.worker import run_shard
     from distill.kitti import list_samples
-    from tests.distill._tree import make_multiview
+    from tests.generate._tree import make_multiview
 
     root = make_multiview(tmp_path / "kitti", seqs=1, frames=2, w=48, h=32)
     cfg = GenerateConfig(root=root, split="multiview", teacher="tests.reliability._teacher:CPUOnlyTeacher",

@@ -9,7 +9,7 @@ import shutil
 
 import pytest
 
-from manifests.manifest import Manifest
+from distill.labels.manifest import Manifest
 from tests.reliability import _gen
 from tests.reliability.figures import record
 

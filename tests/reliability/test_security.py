@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from manifests.errors import DataError
+from distill.labels.errors import DataError
 from tests.reliability.figures import record
 
 REPO = Path(__file__).resolve().parents[2]
@@ -29,8 +29,8 @@ class _Boom:
 def test_a_pickle_that_runs_code_is_refused_and_does_not_run(tmp_path):
     import torch
 
+    from distill.student.checkpoint import load_checkpoint
     from distill.training.loop import read_state
-    from students.checkpoint import load_checkpoint
 
     marker = tmp_path / "pwned"
     bad = tmp_path / "evil.pt"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from students.checkpoint import read_checkpoint
+from distill.student.checkpoint import read_checkpoint
 from tests.conftest import FULL
 from tests.reliability import _gen
 from tests.reliability.figures import record

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from teachers.netdef import deploy
-from teachers.netdef.blocks import correlation_1d, correlation_2d, tf_resize, warp
+from distill.teachers.netdef import deploy
+from distill.teachers.netdef.blocks import correlation_1d, correlation_2d, tf_resize, warp
 
 
 def test_model_size():

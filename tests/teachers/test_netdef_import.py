@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from teachers.netdef.importer import expected, load_weights
-from teachers.tfbundle import write_bundle
+from distill.teachers.netdef.importer import expected, load_weights
+from distill.teachers.tfbundle import write_bundle
 from tests.conftest import FULL
 
 torch.set_num_threads(1)
@@ -51,7 +51,7 @@ def _check_import(cli, tmp_path, teacher: str, first: str, scope_module: str, ci
     assert res.code == 0, res.stderr
     assert "ignored extra variable: global_step" in res.stderr and "/Adam" in res.stderr
     assert f"{sum(v.size for k, v in tf.items() if k in expected(teacher)):,} parameters" in res.stdout
-    from teachers.netdef.importer import build_stack
+    from distill.teachers.netdef.importer import build_stack
 
     model = build_stack(teacher)
     load_weights(model, out, teacher)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from teachers.netdef import names
-from teachers.netdef.importer import build_stack
+from distill.teachers.netdef import names
+from distill.teachers.netdef.importer import build_stack
 from tests.conftest import NETDEF_VARIABLES as VARS
 
 COUNTS = {"netdef-dispnet-css": (116_058_783, 126), "netdef-flownet-css": (117_010_618, 126),

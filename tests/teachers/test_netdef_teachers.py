@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from manifests.errors import ConfigError
-from teachers.registry import get_teacher
+from distill.labels.errors import ConfigError
+from distill.teachers.registry import get_teacher
 from tests.conftest import FULL
 
 torch.set_num_threads(1)

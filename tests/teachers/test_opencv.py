@@ -10,13 +10,13 @@ import cv2
 import numpy as np
 import pytest
 
-from manifests.errors import ConfigError
-from teachers.base import Teacher, config_digest
-from teachers.opencv import OpenCVConfig, OpenCVTeacher
-from teachers.opencv_flow import FlowConfig
-from teachers.opencv_stereo import StereoConfig, lr_check
-from teachers.registry import describe_teacher, get_teacher
-from teachers.warp import backward_warp
+from distill.labels.errors import ConfigError
+from distill.teachers.base import Teacher, config_digest
+from distill.teachers.opencv import OpenCVConfig, OpenCVTeacher
+from distill.teachers.opencv_flow import FlowConfig
+from distill.teachers.opencv_stereo import StereoConfig, lr_check
+from distill.teachers.registry import describe_teacher, get_teacher
+from distill.teachers.warp import backward_warp
 
 H, W = 96, 224
 M = 24  # margin of the big texture around the crops
@@ -161,7 +161,7 @@ def test_bad_batches_are_refused(teacher):
 
 def test_describe_does_not_import_torch():
     code = (
-        "import sys; from teachers.registry import describe_teacher; "
+        "import sys; from distill.teachers.registry import describe_teacher; "
         "i = describe_teacher('opencv'); assert i.parameters == 0; print('torch' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

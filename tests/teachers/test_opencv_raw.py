@@ -5,8 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from teachers.opencv import OpenCVTeacher
-from teachers.opencv_raw import RawOpenCVTeacher
+from distill.teachers.opencv import OpenCVTeacher
+from distill.teachers.opencv_raw import RawOpenCVTeacher
 
 
 def test_raw_teacher_keeps_dense_values_and_the_default_checks_as_extras():

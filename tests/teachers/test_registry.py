@@ -1,4 +1,4 @@
-"""teachers.registry: every label source the project ships is registered and resolved here, one factory builds
+"""distill.teachers.registry: every label source the project ships is registered and resolved here, one factory builds
 them, and a registered name that cannot label says so before any work."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from manifests.errors import ConfigError
-from teachers.base import reads_files
-from teachers.registry import (
+from distill.labels.errors import ConfigError
+from distill.teachers.base import reads_files
+from distill.teachers.registry import (
     check_labels,
     check_options,
     get_teacher,
@@ -27,20 +27,20 @@ def test_every_shipped_source_is_registered():
 
 
 def test_the_table2_module_name_resolves_to_the_registered_class():
-    from teachers.opencv_raw import RawOpenCVTeacher
+    from distill.teachers.opencv_raw import RawOpenCVTeacher
 
     assert teacher_class("distill.reproduce.teacher:RawOpenCVTeacher") is RawOpenCVTeacher
     assert teacher_class("opencv-raw") is RawOpenCVTeacher
 
 
 def test_module_class_names_resolve_in_the_registry():
-    from tests.distill._teacher import DetTeacher
+    from tests.teachers._teacher import DetTeacher
 
-    assert teacher_class("tests.distill._teacher:DetTeacher") is DetTeacher
+    assert teacher_class("tests.teachers._teacher:DetTeacher") is DetTeacher
     with pytest.raises(ConfigError, match="--teacher no_such_mod:Cls: cannot import"):
         teacher_class("no_such_mod:Cls")
     with pytest.raises(ConfigError, match="has no class 'Nope'"):
-        teacher_class("tests.distill._teacher:Nope")
+        teacher_class("tests.teachers._teacher:Nope")
     with pytest.raises(ConfigError, match="unknown teacher 'opencvv'"):
         teacher_class("opencvv")
 

@@ -9,11 +9,11 @@ import shutil
 import numpy as np
 import pytest
 
-from manifests.errors import DataError
-from teachers.tfbundle import BundleReader, read_bundle, write_bundle
-from teachers.tfbundle.crc import crc32c, crc32c_py, mask, unmask
-from teachers.tfbundle.proto import decode_entry, encode_entry
-from teachers.tfbundle.sstable import build_table, read_table
+from distill.labels.errors import DataError
+from distill.teachers.tfbundle import BundleReader, read_bundle, write_bundle
+from distill.teachers.tfbundle.crc import crc32c, crc32c_py, mask, unmask
+from distill.teachers.tfbundle.proto import decode_entry, encode_entry
+from distill.teachers.tfbundle.sstable import build_table, read_table
 from tests.conftest import TF_BUNDLE as FIX
 
 TINY = FIX / "netdef_tiny" / "snapshot-200000"

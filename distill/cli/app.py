@@ -1,0 +1,94 @@
+"""The typer app. Commands live one per module in ``distill/cli/``; this file only dispatches.
+
+Each command module defines ``register(app: typer.Typer) -> None`` and imports its heavy
+dependencies (torch, dask, cv2) inside the command, so ``distill --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+from pathlib import Path
+
+import typer
+
+from distill.errors import EXIT_FAILURE, EXIT_USAGE, ConfigError
+from distill.version import __version__
+
+app = typer.Typer(
+    name="distill",
+    help="Distil stereo/flow teachers into a DWARF scene-flow student on KITTI 2015.\n\n"
+    "Exit codes: 0 ok, 1 failure, 2 usage or config error, 3 finished with failed samples.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    # Plain click help for every command and group (they inherit this): rich markup would swallow bracketed
+    # text such as the TOML sections "[train]" and "[loop]".
+    rich_markup_mode=None,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"distill {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+) -> None:
+    """Distil stereo/flow teachers into a DWARF scene-flow student on KITTI 2015."""
+
+
+def _register_commands() -> None:
+    # The command modules sit beside this file; reading the folder (not the package) keeps `distill.cli` out of
+    # the import graph of its own app.
+    for info in sorted(pkgutil.iter_modules([str(Path(__file__).parent)]), key=lambda m: m.name):
+        if info.name.startswith("_") or info.name == "app":
+            continue
+        module = importlib.import_module(f"distill.cli.{info.name}")
+        module.register(app)
+
+
+_register_commands()
+
+
+def err(message: str) -> None:
+    """Print an error line on stderr (data goes to stdout, messages to stderr)."""
+    typer.echo(f"error: {message}", err=True)
+
+
+def main() -> None:
+    """Console entry point: run the app, turning known errors into messages and exit codes."""
+    from distill.labels.errors import DataError
+    from distill.labels.schema import LabelError
+
+    try:
+        # standalone_mode=False makes click *return* a typer.Exit's code instead of exiting with it.
+        rc = app(standalone_mode=False)
+    except SystemExit:
+        raise
+    except typer.Exit as e:
+        sys.exit(e.exit_code)
+    except ConfigError as e:
+        err(str(e))
+        sys.exit(EXIT_USAGE)
+    except (DataError, LabelError, FileNotFoundError) as e:
+        err(str(e))
+        sys.exit(EXIT_FAILURE)
+    except KeyboardInterrupt:
+        err("interrupted")
+        sys.exit(130)
+    except Exception as e:
+        # click's usage errors (no such command, bad option) carry their own exit code (2). typer >= 0.20
+        # vendors click as typer._click, so match by behaviour, not by the `click` package's classes.
+        if callable(getattr(e, "show", None)) and isinstance(getattr(e, "exit_code", None), int):
+            e.show()
+            sys.exit(e.exit_code)
+        if type(e).__name__ == "Abort":
+            err("aborted")
+            sys.exit(EXIT_FAILURE)
+        raise
+    sys.exit(rc if isinstance(rc, int) else 0)

@@ -1,0 +1,176 @@
+"""``distill reproduce table2``: the paper's Table 2 (Gt, Px, Px+Gt, Px→Gt) plus a masked row and label quality."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from distill.cli._choices import DEVICE_HELP, Device, ReproducePreset, resolve_device
+
+
+def _check_arguments(out: Path, root: Path | None, teacher: str | None, weights: Path | None, init: Path | None,
+                     device: str) -> None:
+    """Refuse what the run could not honour before it synthesises or labels anything (minutes of work)."""
+    from distill.cli import _checks
+    from distill.labels.errors import DataError
+    from distill.teachers.registry import check_labels, check_options
+
+    _checks.out_dir(out, "--out")
+    _checks.device(device)
+    if root is not None:
+        _checks.in_dir(root, "--root")
+    if init is not None:
+        _checks.in_file(init, "--init")
+    if weights is not None and not weights.exists():
+        raise DataError(weights, "does not exist (--teacher-weights)")
+    if teacher is not None:
+        check_labels(teacher)
+        check_options(teacher, {"weights": str(weights)} if weights else {}, "--teacher-weights")
+
+
+def _set_threads(threads: int) -> None:
+    if threads < 0:
+        from distill.labels.errors import ConfigError
+
+        raise ConfigError(f"--threads must be >= 0, got {threads}")
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
+def register(app: typer.Typer) -> None:
+    group = typer.Typer(help="Reproduce the paper's experiments.", no_args_is_help=True)
+    app.add_typer(group, name="reproduce")
+
+    @group.command("table2")
+    def table2(
+        out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
+        preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke (about a minute: a "
+                                               "check that it runs), cpu (about 1 h with two processes: 200 "
+                                               "synthetic sequences, tiny student, whole frames), cpu-fixed-ema (the "
+                                               "same with a fixed-decay weight average), cpu-frame (the "
+                                               "same from a monocular student), cpu-translations (the "
+                                               "same from a student taught only to match, 900 steps per cell), "
+                                               "cpu-translations-300 (its 300-step table), cpu-translations-student "
+                                               "(the same with a network teacher), cpu-translations-student-1500 "
+                                               "(that teacher, 1500 steps at lr 8e-4 halved early, 6 seeds), "
+                                               "cpu-translations-student-1500-own (the same with Px→Gt's GT stage "
+                                               "on its own lr schedule), "
+                                               "cpu-crop256 (the same on 256x64 crops), cpu-240 (a short schedule), "
+                                               "paper (real KITTI, full student, 50k steps per cell: days of GPU "
+                                               "time)."),
+        root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
+        teacher: str = typer.Option(None, "--teacher", help="Proxy teacher (registry name or module:Class)."),
+        teacher_weights: Path = typer.Option(None, "--teacher-weights", help="Weights file for a netdef teacher "
+                                             "(`distill teachers import`)."),
+        seeds: int = typer.Option(None, "--seeds", help="Seeds per cell (default: the preset's)."),
+        init: Path = typer.Option(None, "--init", help="Initial weights (default: pre-train; paper: required)."),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where teachers and students run. "
+                                      f"{DEVICE_HELP}"),
+        as_json: bool = typer.Option(False, "--json", help="Print results.json instead of the table."),
+        threads: int = typer.Option(0, "--threads", help="Torch threads of this process (0: every core). Two "
+                                    "processes on one --out share its cells (each cell is locked while it runs): "
+                                    "on a 2-core machine give each --threads 1."),
+    ) -> None:
+        """Run the paper's Table 2: label, train every cell, score the held-out pairs, print the table.
+
+        Resumable: what is already in OUT (labels, finished cells) is reused.
+        """
+        import json
+
+        from rich.console import Console
+
+        from distill.reproduce import Table2Request, reproduce_table2
+
+        if seeds is not None and seeds < 1:
+            from distill.labels.errors import ConfigError
+
+            raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+        _check_arguments(out, root, teacher, teacher_weights, init, str(device))
+        _set_threads(threads)
+        console = Console(stderr=True)
+        req = Table2Request(preset=preset.value, out=out, root=root, teacher=teacher,
+                            teacher_weights=teacher_weights, seeds=seeds, init=init, device=resolve_device(device))
+        res = reproduce_table2(req, log=lambda s: console.print(s, highlight=False, markup=False))
+        if as_json:
+            typer.echo(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1, ensure_ascii=False))
+        else:
+            typer.echo(res["markdown"], nl=False)
+            typer.echo(f"results: {out / 'results.json'}  chart: {out / 'table2.png'}  "
+                       f"cells skipped (already done): {res['cells_skipped']}/{len(res['cells'])}")
+
+    @group.command("pretrain")
+    def pretrain_cmd(
+        out: Path = typer.Option(..., "--out", help="Output folder (resumable): tree/, pretrain/ and the weights."),
+        student: str = typer.Option("tiny-synth320-match", "--student", help="Which shipped student to rebuild "
+                                    "(distill/student/pretrained/): tiny-synth320-match, tiny-synth320-long, "
+                                    "tiny-synth320-frame, tiny-synth320, tiny-translations."),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the student trains. {DEVICE_HELP}"),
+    ) -> None:
+        """Rebuild a pre-trained student the repository ships, with the exact recipe behind it.
+
+        Writes OUT/<student>.pt (float16 weights) and OUT/<student>.json (sha256, held-out rates, learning curve).
+        """
+        from rich.console import Console
+
+        from distill.cli import _checks
+        from distill.labels.errors import ConfigError
+        from distill.reproduce.prepare import pretrain_student
+        from distill.reproduce.presets import STUDENTS
+
+        if student not in STUDENTS:
+            raise ConfigError(f"--student: unknown student {student!r}; choose one of {', '.join(STUDENTS)}")
+        _checks.out_dir(out, "--out")
+        console = Console(stderr=True)
+        rec = pretrain_student(STUDENTS[student], out, resolve_device(device),
+                               log=lambda s: console.print(s, highlight=False, markup=False))
+        typer.echo(f"{out / rec['file']}  sha256 {rec['sha256']}  held-out " + ", ".join(
+            f"{k} {v:.2f} %" for k, v in rec["heldout"].items() if k.endswith("-all")))
+
+    @group.command("gt-scarcity")
+    def gt_scarcity(
+        out: Path = typer.Option(..., "--out", help="Output folder, shared with `reproduce table2` of the same "
+                                 "preset (its tree, labels and initial student are reused; resumable)."),
+        preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke | cpu | paper, as "
+                                               "for table2."),
+        gt_sequences: str = typer.Option(None, "--gt-sequences", help="Comma-separated numbers of GT sequences "
+                                         "(default: the preset's; cpu: 8,32,160)."),
+        root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
+        seeds: int = typer.Option(None, "--seeds", help="Seeds per point (default: the preset's; cpu: 2)."),
+        init: Path = typer.Option(None, "--init", help="Initial weights (default: the preset's)."),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where teachers and students run. {DEVICE_HELP}"),
+        threads: int = typer.Option(0, "--threads", help="Torch threads of this process (0: every core). Two "
+                                    "processes on one --out share its cells (each cell is locked while it runs): "
+                                    "on a 2-core machine give each --threads 1."),
+    ) -> None:
+        """How much GT before proxies stop helping: Gt against Px→Gt for several numbers of GT sequences.
+
+        Writes OUT/scarcity.json and OUT/scarcity.png (held-out F1-all and D1-all against the number of GT sequences).
+        """
+        from rich.console import Console
+
+        from distill.labels.errors import ConfigError
+        from distill.reproduce import Table2Request
+        from distill.reproduce.scarcity import reproduce_gt_scarcity
+
+        try:
+            counts = tuple(int(x) for x in gt_sequences.split(",")) if gt_sequences else None
+        except ValueError as e:
+            raise ConfigError(f"--gt-sequences must be comma-separated integers, got {gt_sequences!r}") from e
+        if seeds is not None and seeds < 1:
+            raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+        _check_arguments(out, root, None, None, init, str(device))
+        _set_threads(threads)
+        console = Console(stderr=True)
+        req = Table2Request(preset=preset.value, out=out, root=root, seeds=seeds, init=init,
+                            device=resolve_device(device))
+        res = reproduce_gt_scarcity(req, counts, log=lambda s: console.print(s, highlight=False, markup=False))
+        typer.echo("| row | GT sequences | F1-All | D1-All | seeds |")
+        typer.echo("|---|---:|---:|---:|---|")
+        for p in res["points"]:
+            f1, d1 = p["stats"]["F1-All"], p["stats"]["D1-All"]
+            typer.echo(f"| {p['label']} | {p['gt_count']} | {f1['mean']:.2f} ({f1['min']:.2f}-{f1['max']:.2f}) | "
+                       f"{d1['mean']:.2f} ({d1['min']:.2f}-{d1['max']:.2f}) | {len(f1['seeds'])} |")
+        typer.echo(f"results: {out / 'scarcity.json'}  plot: {out / 'scarcity.png'}")

@@ -1,0 +1,142 @@
+"""``distill train --schedule gt|px|px+gt|px-then-gt|ft3d ...``: train DWARF on a schedule of manifest selections."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from distill.cli._choices import (
+    DEVICE_HELP,
+    Device,
+    Images,
+    Schedule,
+    TrainPrecision,
+    TrainPreset,
+    Variant,
+    resolve_device,
+)
+from distill.labels.errors import ConfigError
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("train")
+    def train_cmd(
+        schedule: Schedule = typer.Option(None, "--schedule", help="What the student learns from: gt (KITTI GT), px "
+                                          "(proxy labels), px+gt (both mixed), px-then-gt (proxies, then GT "
+                                          "fine-tuning), ft3d (FlyingThings3D pre-training). Required unless --config "
+                                          "gives [run] schedule."),
+        out: Path = typer.Option(..., "--out", help="Run folder to write: config.toml, state.pt, tb/, per-stage "
+                         "weights."),
+        root: Path = typer.Option(None, "--root", help="KITTI root: the images and the validation GT."),
+        labels: Path = typer.Option(None, "--labels", help="Proxy LABELS folder (`distill generate`)."),
+        gt_labels: Path = typer.Option(None, "--gt-labels", help="GT LABELS folder (`distill generate --teacher gt`)."),
+        ft3d: Path = typer.Option(None, "--ft3d", help="FlyingThings3D subset root (schedule ft3d)."),
+        variant: Variant = typer.Option(None, "--variant", help="DWARF variant (`distill student info`; "
+                                        "default full)."),
+        preset: TrainPreset = typer.Option(None, "--preset", help="Steps, batch, crop and learning rates: ablation "
+                                           "(the default; Table 2: 50k steps), paper (the submission: 50k + 5k), "
+                                           "smoke (a few steps, a check that it runs)."),
+        config: Path = typer.Option(None, "--config", help="TOML file (a run's RUN/config.toml, or a part of one): "
+                                    "[run] any of the options above and below by name; [train] steps, gt_steps, "
+                                    "batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema, "
+                                    "ema_warmup over the preset; [loop] seed, workers, ckpt_every, val_every, "
+                                    "stage_val_points, log_every, stop_at, precision. "
+                                    "Options given on the command line win."),
+        init: Path = typer.Option(None, "--init", help="Start from these weights (distill.student.checkpoint)."),
+        resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly where it stopped."),
+        dry_run: bool = typer.Option(False, "--dry-run", help="Print stages, samples, steps, learning rates; exit."),
+        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where to train. {DEVICE_HELP}"),
+        seed: int = typer.Option(None, "--seed", help="Random seed (weights, sampling, augmentation; default 0)."),
+        train_sequences: str = typer.Option(None, "--train-sequences", help="Sequences to train on, e.g. 0-159 "
+                                            "(default: all but the validation ones)."),
+        val_sequences: str = typer.Option(None, "--val-sequences", help="Sequences to validate on, e.g. "
+                                          "160-199 (default: 160-199 when the tree has them, else its last fifth)."),
+        images: Images = typer.Option(Images.AUTO, "--images", help="Where input images come from: auto (from "
+                                      "the shards where stored, else the PNGs), kitti (the PNGs), shard (the "
+                                      "shards only)."),
+        workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+        precision: TrainPrecision = typer.Option(None, "--precision", help="The forward's arithmetic: auto (the "
+                                                 "default: bf16 autocast on a CPU with AMX, fp32 elsewhere), fp32 "
+                                                 "or bf16. Weights, Adam and the loss stay fp32; validation runs "
+                                                 "in fp32."),
+        as_json: bool = typer.Option(False, "--json", help="With --dry-run: print the plan as JSON."),
+    ) -> None:
+        """Train the DWARF student on labels and validate it on held-out sequences.
+
+        Writes the run folder (exact resume with --resume); progress goes to stderr, the final summary (JSON)
+        to stdout.
+        """
+        import json
+
+        from distill.kitti import parse_sequences
+        from distill.training.config_file import read_config
+        from distill.training.plan import TrainRequest, describe, make_plan
+
+        given = {"schedule": schedule and schedule.value, "root": root, "labels": labels, "gt_labels": gt_labels,
+                 "ft3d": ft3d, "variant": variant and variant.value, "preset": preset and preset.value,
+                 "init": init, "seed": seed,
+                 "train_sequences": parse_sequences(train_sequences) if train_sequences else None,
+                 "val_sequences": parse_sequences(val_sequences) if val_sequences else None}
+        fields = {**(read_config(config) if config is not None else {}),
+                  **{k: v for k, v in given.items() if v is not None}}
+        if "schedule" not in fields:
+            raise ConfigError("--schedule is required (or [run] schedule in the --config file)")
+        if precision is not None:  # over [loop] precision of the config, as every option given
+            fields["loop"] = {**fields.get("loop", {}), "precision": precision.value}
+        req = TrainRequest(**fields, out=out, resume=resume, device=resolve_device(device), images=images.value,
+                           workers=workers)
+        plan = make_plan(req)
+        check_image_tree(plan)
+        info = describe(plan)
+        if dry_run:
+            if as_json:
+                typer.echo(json.dumps(info, indent=1))
+                return
+            typer.echo(f"schedule {info['schedule']} (preset {info['preset']}, variant {info['variant']})")
+            typer.echo(f"train sequences {info['train_sequences']}; {info['validation']}; {info['precision_note']}")
+            for i, st in enumerate(info["stages"]):
+                lrs = ", ".join(f"{lr:.3g} from step {s}" for s, lr in st["lr"])
+                typer.echo(f"stage {i} {st['name']}: {st['samples']} samples ({st['of_which_gt']} GT) of "
+                           f"{st['labels']}/{st['split']}, {st['steps']} steps, batch {st['batch']}, "
+                           f"crop {st['crop'][0]}x{st['crop'][1]}, loss {st['loss']}, lr {lrs}"
+                           + (f", weights averaged (ema {st['ema']:g})" if st["ema"] else ""))
+            return
+        from rich.console import Console
+
+        from distill.training.run import run
+
+        console = Console(stderr=True)
+        result = run(plan, log=lambda s: console.print(s, highlight=False, markup=False))
+        typer.echo(json.dumps({"out": str(out), **result}))
+
+
+def check_image_tree(plan) -> None:
+    """Before anything runs: ``--root`` must hold the images the labels were made from (distill.labels.tree), for every
+    row whose images a stage reads from the tree (not those ``--images auto`` reads from their shard). A moved
+    tree passes; another tree is refused in one line naming it."""
+    req = plan.request
+    if req.images == "shard" or req.schedule == "ft3d":
+        return
+    from distill.labels.tree import check_tree
+
+    wanted: dict[str, set[str]] = {}
+    for stage in plan.items:
+        for item in stage:
+            wanted.setdefault(item.store, set()).add(item.sample_id)
+    for role, ids in sorted(wanted.items()):
+        path = req.labels if role == "proxy" else req.gt_labels
+        store = plan.stores[role]
+        rows = [r for r in store.table(status="ok").to_pylist() if r["sample_id"] in ids]
+        if req.images == "auto":
+            rows = _without_stored_images(store, rows)
+        check_tree(rows, req.root, path)
+
+
+def _without_stored_images(store, rows: list[dict]) -> list[dict]:
+    """The rows whose shard holds no input images (one sample looked at per shard: a shard is written whole)."""
+    stored: dict[str, bool] = {}
+    for r in rows:
+        if r["shard"] not in stored:
+            stored[r["shard"]] = store.has_images(r["sample_id"])
+    return [r for r in rows if not stored[r["shard"]]]

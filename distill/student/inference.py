@@ -1,0 +1,78 @@
+"""Predict one pair with a trained DWARF: four RGB images in, D1, D2 and flow in px out."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from distill.labels.errors import ConfigError
+from distill.labels.kitti_png import read_image
+from distill.labels.shard import IMAGE_KEYS
+
+PRECISIONS = ("fp32", "bf16", "fp16")
+ImageLike = str | Path | np.ndarray
+
+
+def as_image(image: ImageLike, name: str = "image") -> np.ndarray:
+    """A path (read as RGB; DataError naming a bad file) or an H×W×3 uint8 RGB array (ValueError otherwise)."""
+    if isinstance(image, str | Path):
+        return read_image(image)
+    arr = np.asarray(image)
+    if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
+        raise ValueError(f"{name}: expected an H×W×3 uint8 RGB array, got {arr.dtype} of shape {arr.shape}")
+    return arr
+
+
+def to_tensor(image: np.ndarray, device: str | torch.device) -> torch.Tensor:
+    """H×W×3 uint8 → 1×3×H×W float32 in [0, 1] on ``device`` (the model's input convention)."""
+    return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float().div_(255).to(device)
+
+
+def _autocast(device: torch.device, precision: str):
+    if precision not in PRECISIONS:
+        raise ConfigError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float16
+    return torch.autocast(device_type=device.type, dtype=dtype)
+
+
+def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: ImageLike, r2: ImageLike, *,
+                 precision: str = "fp32") -> dict[str, np.ndarray]:
+    """Run ``model`` (a DWARF, e.g. from :func:`distill.student.checkpoint.load_checkpoint`) on one pair.
+
+    Args:
+        l1, r1, l2, r2: left/right at t and left/right at t+1, each a file path or an H×W×3 uint8 RGB array;
+            all four of one size, any size (``DWARF.predict`` pads to multiples of 64 and crops back).
+        precision: "fp32", or "bf16" / "fp16" autocast (bf16 ran the forward 1.8–3.5× faster than fp32 on the
+            AMX CPU of the README's Results, within 1e-2 relative error).
+    Returns:
+        d1 H×W and d2 H×W float32 disparities in positive px (d2 at t+1 on the L1 grid), flow H×W×2 float32
+        in px (L1 → L2, u right, v down): the arrays ``distill.student.predict.write_prediction`` writes as KITTI PNGs.
+        The model runs on the device its weights are on, in eval mode.
+    """
+    images = [as_image(im, name) for im, name in zip((l1, r1, l2, r2), IMAGE_KEYS, strict=True)]
+    _same_size(images)
+    device = next(model.parameters()).device
+    was_training = model.training
+    model.eval()
+    try:
+        with torch.inference_mode(), _autocast(device, precision):
+            out = model.predict(*(to_tensor(im, device) for im in images))
+    finally:
+        model.train(was_training)
+    return {
+        "d1": out["d1"][0, 0].float().cpu().numpy(),
+        "d2": out["d2"][0, 0].float().cpu().numpy(),
+        "flow": out["flow"][0].float().permute(1, 2, 0).contiguous().cpu().numpy(),
+    }
+
+
+def _same_size(images: Sequence[np.ndarray]) -> None:
+    shapes = [im.shape for im in images]
+    if len(set(shapes)) != 1:
+        raise ValueError(f"the four images differ in size: {shapes} (l1, r1, l2, r2)")

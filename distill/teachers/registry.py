@@ -1,0 +1,130 @@
+"""The lazy registry of label sources: name → "module:Class". A source's heavy imports load only when used.
+
+``--teacher`` takes a registered name or ``module:Class`` (a custom Teacher); both resolve here, in
+:func:`teacher_class`, and :func:`get_teacher` is the one factory. ``ALIASES`` maps the ``module:Class``
+names that label sets and presets record for a registered class to its name.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from typing import Any
+
+from distill.labels.errors import ConfigError, DataError
+from distill.teachers.base import LabelSource, TeacherInfo, reads_files
+
+TEACHERS: dict[str, str] = {
+    "gt": "distill.teachers.gt:KittiGTSource",
+    "opencv": "distill.teachers.opencv:OpenCVTeacher",
+    "opencv-raw": "distill.teachers.opencv_raw:RawOpenCVTeacher",
+    "netdef-dispnet-css": "distill.teachers.netdef.adapters:DispNetCSSTeacher",
+    "netdef-flownet-css": "distill.teachers.netdef.adapters:FlowNetCSSTeacher",
+    "netdef-occ-fill": "distill.teachers.netdef.adapters:OccFillTeacher",
+    "netdef-sceneflow": "distill.teachers.netdef.adapters:SceneFlowTeacher",
+}
+# The Table 2 presets name opencv-raw by the module it lived in; their label sets record that name.
+ALIASES: dict[str, str] = {"distill.reproduce.teacher:RawOpenCVTeacher": "opencv-raw"}
+
+
+def teacher_class(name: str) -> type:
+    """The class of a registered name, an alias, or ``module:Class``; ConfigError naming --teacher otherwise."""
+    name = ALIASES.get(name, name)
+    if name in TEACHERS:
+        module, _, cls = TEACHERS[name].partition(":")
+        return getattr(importlib.import_module(module), cls)
+    if ":" not in name:
+        raise ConfigError(f"unknown teacher {name!r}; known: {', '.join(sorted(TEACHERS))}")
+    module, _, cls = name.partition(":")
+    try:
+        found = getattr(importlib.import_module(module), cls, None)
+    except ImportError as e:
+        raise ConfigError(f"--teacher {name}: cannot import module {module!r} ({e})") from None
+    if not isinstance(found, type):
+        raise ConfigError(f"--teacher {name}: module {module!r} has no class {cls!r}")
+    return found
+
+
+def teacher_options(cls: type) -> list[str]:
+    """The options a source takes: the keyword parameters its constructor names (``device`` is set apart)."""
+    params = inspect.signature(cls).parameters.values()
+    return [p.name for p in params if p.name != "device"
+            and p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)]
+
+
+def check_options(name: str, options: dict, weights_arg: str = "--weights") -> None:
+    """ConfigError for an option (or weights) the source ``name`` does not take: it would be ignored silently."""
+    takes = teacher_options(teacher_class(name))
+    if options and not takes:
+        raise ConfigError(f"--teacher {name} takes no {weights_arg} or --teacher-option (got {sorted(options)})")
+    for key in options:
+        if key in takes:
+            continue
+        if key == "weights":
+            raise ConfigError(f"{weights_arg}: teacher {name} takes no weights file")
+        listed = ", ".join(k for k in takes if k != "weights") or "none"
+        raise ConfigError(f"--teacher-option {key}: teacher {name} takes no option {key!r} (its options: {listed})")
+
+
+def check_labels(name: str, split: str | None = None) -> None:
+    """ConfigError when ``name`` cannot label (its ``cannot_label``), or cannot label ``split`` (its ``splits``)."""
+    cls = teacher_class(name)
+    why = getattr(cls, "cannot_label", None)
+    if why:
+        raise ConfigError(f"--teacher {name} cannot label: {why}")
+    splits = getattr(cls, "splits", None)
+    if split is not None and splits is not None and split not in splits:
+        raise ConfigError(f"--teacher {name} labels only the {' and '.join(splits)} split (got --split {split})")
+
+
+def get_teacher(name: str, device: str = "cpu", **options: Any) -> LabelSource:
+    """The one factory: the source ``name`` on ``device`` with its keyword options (weights=..., ...).
+
+    ConfigError for an option it does not take or a value its constructor refuses (e.g. scale=abc).
+    """
+    cls = teacher_class(name)
+    check_options(name, options)
+    try:
+        return cls(device=device, **options)
+    except (ConfigError, DataError):
+        raise
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"--teacher {name}: cannot build it with options {options} ({e})") from None
+
+
+def labels_from_files(source: str) -> bool:
+    """Whether the manifest rows of ``source`` (a row's ``source`` column) were read from files by a registered
+    FileSource (the GT import), not predicted; False for a name the registry does not hold (a custom teacher)."""
+    name = ALIASES.get(source, source)
+    return name in TEACHERS and reads_files(teacher_class(name))
+
+
+def list_teachers() -> list[str]:
+    """Registered names, sorted."""
+    return sorted(TEACHERS)
+
+
+def describe_teacher(name: str) -> TeacherInfo | str:
+    """A source's ``TeacherInfo`` without loading weights, or ``"unavailable: <reason>"``.
+
+    Uses the class's ``describe()`` classmethod when it has one (cheap: no model built), else builds the
+    source with its defaults and asks ``info()``. Never raises for a source whose module is missing or
+    broken: that is reported in the string, so ``distill teachers list`` always prints every row.
+    """
+    try:
+        cls = teacher_class(name)
+        describe = getattr(cls, "describe", None)
+        return describe() if callable(describe) else cls().info()
+    except ConfigError:
+        raise
+    except Exception as e:  # a missing optional module, a missing dependency, a broken import
+        return f"unavailable: {type(e).__name__}: {e}"
+
+
+def teacher_status(name: str) -> str:
+    """``ok``, ``cannot label: <why>`` or ``unavailable: <reason>``: what ``distill teachers list`` shows."""
+    info = describe_teacher(name)
+    if isinstance(info, str):
+        return info
+    why = getattr(teacher_class(name), "cannot_label", None)
+    return f"cannot label: {why}" if why else "ok"

@@ -1,0 +1,83 @@
+"""A trained DWARF as a teacher: a student checkpoint, or a shipped pre-trained student, labels D1, F1 and D2.
+
+    distill generate --teacher distill.teachers.student:StudentTeacher --weights RUN/stage1_gt.pt ...
+    distill generate --teacher distill.teachers.student:StudentTeacher --teacher-option weights=tiny-synth320-long
+
+The paper's teachers learned on FlyingThings3D and label KITTI; a student pre-trained on a synthetic tree of its
+own (distill/student/pretrained/) labels another tree the same way. Its labels are dense: valid wherever the network's
+value is finite and its disparities are not negative, without confidence (the network gives none). It lives
+here, above distill/teachers/ and distill/training/, because it is both: a Teacher built from a student.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from distill.labels.errors import ConfigError, DataError
+from distill.labels.schema import Labels
+from distill.labels.shard import sha256_file
+from distill.teachers.base import TeacherInfo, check_batch, check_device, config_digest
+
+
+def resolve_weights(weights: str | Path | None) -> tuple[Path, str]:
+    """(path, sha256) of a shipped student's name (its sha256 checked against its record) or of a checkpoint
+    file's path; ConfigError / DataError else."""
+    from distill.student.pretrained import names, pretrained_path
+
+    if weights is None or str(weights) == "":
+        raise ConfigError("teacher student: needs weights= a student checkpoint (.pt) or a shipped student "
+                          f"({', '.join(names())})")
+    if str(weights) in names():
+        path, record = pretrained_path(str(weights))  # hashes the file and compares: the record's digest is its own
+        return path, record["sha256"]
+    path = Path(weights)
+    if not path.is_file():
+        raise DataError(path, "no such student checkpoint (teacher weights)")
+    return path, sha256_file(path)
+
+
+class StudentTeacher:
+    """DWARF → Labels. ``predict`` takes N×H×W×3 uint8 RGB batches (L1, R1, L2, R2) and returns N ``Labels``."""
+
+    name = "student"
+    version = "1.0"
+    components = ("d1", "d2", "flow")
+
+    def __init__(self, weights: str | Path | None = None, device: str = "cpu") -> None:
+        from distill.student.checkpoint import load_checkpoint
+
+        self.weights_path, self.weights_sha256 = resolve_weights(weights)
+        self.model, _ = load_checkpoint(self.weights_path, map_location="cpu")
+        self.model.eval()
+        self.device = "cpu"
+        self.to(device)
+
+    def info(self) -> TeacherInfo:
+        n = sum(p.numel() for p in self.model.parameters())
+        return TeacherInfo(self.name, self.version, self.components, ("valid",), n, True, True,
+                           self.weights_sha256, self.device)
+
+    def config_hash(self) -> str:
+        return config_digest({"name": self.name, "version": self.version, "weights": self.weights_sha256})
+
+    def to(self, device: str) -> StudentTeacher:
+        self.device = check_device(device)
+        self.model.to(self.device)
+        return self
+
+    def predict(self, l1: np.ndarray, r1: np.ndarray, l2: np.ndarray, r2: np.ndarray) -> list[Labels]:
+        """Label a batch: each input N×H×W×3 uint8 RGB; N Labels of D1, D2 (t+1 on the L1 grid) and F1, in px."""
+        from distill.student.inference import predict_pair
+
+        n, _, _ = check_batch(l1, r1, l2, r2)
+        return [self._labels(predict_pair(self.model, l1[i], r1[i], l2[i], r2[i])) for i in range(n)]
+
+    def _labels(self, out: dict[str, np.ndarray]) -> Labels:
+        valid = {"d1": np.isfinite(out["d1"]) & (out["d1"] >= 0), "d2": np.isfinite(out["d2"]) & (out["d2"] >= 0),
+                 "flow": np.isfinite(out["flow"]).all(axis=-1)}
+        flow = np.where(valid["flow"][..., None], out["flow"], 0.0).astype(np.float32)
+        return Labels(d1=np.where(valid["d1"], out["d1"], 0.0).astype(np.float32),
+                      d2=np.where(valid["d2"], out["d2"], 0.0).astype(np.float32),
+                      flow=flow, valid=valid).validate(self.name)

@@ -1,0 +1,1 @@
+"""Pictures: flow and disparity colour maps, error maps, sample panels."""
