@@ -93,7 +93,7 @@ def register(app: typer.Typer) -> None:
 
         if as_json and as_csv:
             raise ConfigError("--json and --csv: choose one")
-        from distill.cli import _checks
+        import distill.checks as _checks
 
         _checks.in_dir(gt, "--gt")
         _checks.in_dir(pred, "--pred")

@@ -35,7 +35,7 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-        from distill.cli import _checks
+        import distill.checks as _checks
         from distill.kitti import check_sequences, parse_sequences
         from distill.student.predict import predict_split
 

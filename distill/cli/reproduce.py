@@ -12,7 +12,7 @@ from distill.cli._choices import DEVICE_HELP, Device, ReproducePreset, resolve_d
 def _check_arguments(out: Path, root: Path | None, teacher: str | None, weights: Path | None, init: Path | None,
                      device: str) -> None:
     """Refuse what the run could not honour before it synthesises or labels anything (minutes of work)."""
-    from distill.cli import _checks
+    import distill.checks as _checks
     from distill.labels.errors import DataError
     from distill.teachers.registry import check_labels, check_options
 
@@ -115,7 +115,7 @@ def register(app: typer.Typer) -> None:
         """
         from rich.console import Console
 
-        from distill.cli import _checks
+        import distill.checks as _checks
         from distill.labels.errors import ConfigError
         from distill.reproduce.prepare import pretrain_student
         from distill.reproduce.presets import STUDENTS

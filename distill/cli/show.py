@@ -22,7 +22,7 @@ def register(app: typer.Typer) -> None:
         the devkit's log colours. Either --gt/--pred with --seq, or --labels with --id."""
         import sys
 
-        from distill.cli import _checks
+        import distill.checks as _checks
         from distill.errors import ConfigError
         from distill.labels.kitti_png import write_image
         from distill.viz.colors import panel

@@ -142,7 +142,7 @@ CPU = ReproPreset(
 # dense GT of its own tree as the paper's teachers on FlyingThings3D, labels the proxies (distill.teachers.student)
 CPU_TRANSLATIONS_STUDENT = replace(
     CPU, name="cpu-translations-student", shipped_init="tiny-translations", train=replace(CPU.train, steps=900),
-    teacher="distill.teachers.student:StudentTeacher", teacher_kwargs={"weights": "tiny-synth320-long"},
+    teacher="distill.student_teacher:StudentTeacher", teacher_kwargs={"weights": "tiny-synth320-long"},
     cost="79 min on a 2-core machine with two processes on one --out: 6 min labelling the 3200 pairs with the "
          "shipped student, then the 12 cells of 900 steps (140 min of cell training; a make demo run beside them "
          "for 17 min), then 42 min for the 8 gt-scarcity cells of --gt-sequences 8,32,160, with the cpu run's "

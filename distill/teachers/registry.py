@@ -22,9 +22,13 @@ TEACHERS: dict[str, str] = {
     "netdef-flownet-css": "distill.teachers.netdef.adapters:FlowNetCSSTeacher",
     "netdef-occ-fill": "distill.teachers.netdef.adapters:OccFillTeacher",
     "netdef-sceneflow": "distill.teachers.netdef.adapters:SceneFlowTeacher",
+    "student": "distill.teachers.student:StudentTeacher",
 }
-# The Table 2 presets name opencv-raw by the module it lived in; their label sets record that name.
-ALIASES: dict[str, str] = {"distill.reproduce.teacher:RawOpenCVTeacher": "opencv-raw"}
+# Names by the module a class lived in, as committed Table 2 presets and their label sets record them.
+ALIASES: dict[str, str] = {
+    "distill.reproduce.teacher:RawOpenCVTeacher": "opencv-raw",
+    "distill.student_teacher:StudentTeacher": "student",
+}
 
 
 def teacher_class(name: str) -> type:

@@ -54,6 +54,11 @@ class StudentTeacher:
         self.device = "cpu"
         self.to(device)
 
+    @classmethod
+    def describe(cls) -> TeacherInfo:
+        """What ``distill teachers list`` shows: the teacher with the demo's shipped student as its weights."""
+        return cls("tiny-synth320-long").info()
+
     def info(self) -> TeacherInfo:
         n = sum(p.numel() for p in self.model.parameters())
         return TeacherInfo(self.name, self.version, self.components, ("valid",), n, True, True,
