@@ -38,21 +38,6 @@ class TrainPreset(Choice):
     SMOKE = "smoke"
 
 
-class ReproducePreset(Choice):
-    SMOKE = "smoke"
-    CPU = "cpu"
-    CPU_CROP256 = "cpu-crop256"
-    CPU_FIXED_EMA = "cpu-fixed-ema"
-    CPU_FRAME = "cpu-frame"
-    CPU_TRANSLATIONS = "cpu-translations"
-    CPU_TRANSLATIONS_300 = "cpu-translations-300"
-    CPU_TRANSLATIONS_STUDENT = "cpu-translations-student"
-    CPU_TRANSLATIONS_STUDENT_1500 = "cpu-translations-student-1500"
-    CPU_TRANSLATIONS_STUDENT_1500_OWN = "cpu-translations-student-1500-own"
-    CPU_240 = "cpu-240"
-    PAPER = "paper"
-
-
 class SynthPreset(Choice):
     KITTI = "kitti"
     DEMO = "demo"

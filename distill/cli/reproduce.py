@@ -6,7 +6,8 @@ from pathlib import Path
 
 import typer
 
-from distill.cli._choices import DEVICE_HELP, Device, ReproducePreset, resolve_device
+from distill.cli._choices import DEVICE_HELP, Device, resolve_device
+from distill.recipes import preset_names, shipped
 
 
 def _check_arguments(out: Path, root: Path | None, teacher: str | None, weights: Path | None, init: Path | None,
@@ -40,6 +41,11 @@ def _set_threads(threads: int) -> None:
         torch.set_num_threads(threads)
 
 
+PRESET_HELP = (f"A shipped recipe ({' | '.join(preset_names())}: smoke checks that it runs in about a minute, cpu "
+               "is the paper's ablation scaled to a 2-core machine, paper is real KITTI on a GPU) or a recipe file "
+               "(.toml, e.g. experiments/tables/<name>.toml).")
+
+
 def register(app: typer.Typer) -> None:
     group = typer.Typer(help="Reproduce the paper's experiments.", no_args_is_help=True)
     app.add_typer(group, name="reproduce")
@@ -47,20 +53,7 @@ def register(app: typer.Typer) -> None:
     @group.command("table2")
     def table2(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
-        preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke (about a minute: a "
-                                               "check that it runs), cpu (about 1 h with two processes: 200 "
-                                               "synthetic sequences, tiny student, whole frames), cpu-fixed-ema (the "
-                                               "same with a fixed-decay weight average), cpu-frame (the "
-                                               "same from a monocular student), cpu-translations (the "
-                                               "same from a student taught only to match, 900 steps per cell), "
-                                               "cpu-translations-300 (its 300-step table), cpu-translations-student "
-                                               "(the same with a network teacher), cpu-translations-student-1500 "
-                                               "(that teacher, 1500 steps at lr 8e-4 halved early, 6 seeds), "
-                                               "cpu-translations-student-1500-own (the same with Px→Gt's GT stage "
-                                               "on its own lr schedule), "
-                                               "cpu-crop256 (the same on 256x64 crops), cpu-240 (a short schedule), "
-                                               "paper (real KITTI, full student, 50k steps per cell: days of GPU "
-                                               "time)."),
+        preset: str = typer.Option("smoke", "--preset", help=PRESET_HELP),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
         teacher: str = typer.Option(None, "--teacher", help="Proxy teacher (registry name or module:Class)."),
         teacher_weights: Path = typer.Option(None, "--teacher-weights", help="Weights file for a netdef teacher "
@@ -91,7 +84,7 @@ def register(app: typer.Typer) -> None:
         _check_arguments(out, root, teacher, teacher_weights, init, str(device))
         _set_threads(threads)
         console = Console(stderr=True)
-        req = Table2Request(preset=preset.value, out=out, root=root, teacher=teacher,
+        req = Table2Request(preset=preset, out=out, root=root, teacher=teacher,
                             teacher_weights=teacher_weights, seeds=seeds, init=init, device=resolve_device(device))
         res = reproduce_table2(req, log=lambda s: console.print(s, highlight=False, markup=False))
         if as_json:
@@ -104,9 +97,8 @@ def register(app: typer.Typer) -> None:
     @group.command("pretrain")
     def pretrain_cmd(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable): tree/, pretrain/ and the weights."),
-        student: str = typer.Option("tiny-synth320-match", "--student", help="Which shipped student to rebuild "
-                                    "(distill/student/pretrained/): tiny-synth320-match, tiny-synth320-long, "
-                                    "tiny-synth320-frame, tiny-synth320, tiny-translations."),
+        student: str = typer.Option("tiny-synth320-match", "--student", help="Which shipped student to rebuild: "
+                                    f"{', '.join(shipped('students'))}."),
         device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the student trains. {DEVICE_HELP}"),
     ) -> None:
         """Rebuild a pre-trained student the repository ships, with the exact recipe behind it.
@@ -116,15 +108,13 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
 
         import distill.checks as _checks
-        from distill.labels.errors import ConfigError
         from distill.reproduce.prepare import pretrain_student
-        from distill.reproduce.presets import STUDENTS
+        from distill.reproduce.presets import student_recipe
 
-        if student not in STUDENTS:
-            raise ConfigError(f"--student: unknown student {student!r}; choose one of {', '.join(STUDENTS)}")
+        recipe = student_recipe(student)
         _checks.out_dir(out, "--out")
         console = Console(stderr=True)
-        rec = pretrain_student(STUDENTS[student], out, resolve_device(device),
+        rec = pretrain_student(recipe, out, resolve_device(device),
                                log=lambda s: console.print(s, highlight=False, markup=False))
         typer.echo(f"{out / rec['file']}  sha256 {rec['sha256']}  held-out " + ", ".join(
             f"{k} {v:.2f} %" for k, v in rec["heldout"].items() if k.endswith("-all")))
@@ -133,8 +123,7 @@ def register(app: typer.Typer) -> None:
     def gt_scarcity(
         out: Path = typer.Option(..., "--out", help="Output folder, shared with `reproduce table2` of the same "
                                  "preset (its tree, labels and initial student are reused; resumable)."),
-        preset: ReproducePreset = typer.Option(ReproducePreset.SMOKE, "--preset", help="smoke | cpu | paper, as "
-                                               "for table2."),
+        preset: str = typer.Option("smoke", "--preset", help=PRESET_HELP),
         gt_sequences: str = typer.Option(None, "--gt-sequences", help="Comma-separated numbers of GT sequences "
                                          "(default: the preset's; cpu: 8,32,160)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
@@ -164,7 +153,7 @@ def register(app: typer.Typer) -> None:
         _check_arguments(out, root, None, None, init, str(device))
         _set_threads(threads)
         console = Console(stderr=True)
-        req = Table2Request(preset=preset.value, out=out, root=root, seeds=seeds, init=init,
+        req = Table2Request(preset=preset, out=out, root=root, seeds=seeds, init=init,
                             device=resolve_device(device))
         res = reproduce_gt_scarcity(req, counts, log=lambda s: console.print(s, highlight=False, markup=False))
         typer.echo("| row | GT sequences | F1-All | D1-All | seeds |")

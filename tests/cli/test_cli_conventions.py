@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from distill.cli import _choices as ch
-from tests.conftest import KITTI_A
+from tests.conftest import KITTI_A, run_cli
 
 DET = "tests.teachers._teacher:DetTeacher"
 
@@ -31,7 +31,6 @@ def test_train_help_keeps_brackets_and_lists_choices(cli):
     (("predict", "--checkpoint", "c", "--root", "r", "--out", "o", "--precision", "fp8"), "--precision", "fp8"),
     (("predict", "--checkpoint", "c", "--root", "r", "--out", "o", "--device", "tpu"), "--device", "tpu"),
     (("generate", "--root", "r", "--out", "o", "--split", "multiveiw"), "--split", "multiveiw"),
-    (("reproduce", "table2", "--out", "o", "--preset", "huge"), "--preset", "huge"),
     (("teachers", "import", "opencv", "ckpt", "--out", "o"), "NAME", "opencv"),
 ])
 def test_bad_choice_is_one_line_exit_2(cli, args, option, value):
@@ -70,7 +69,6 @@ def test_every_option_and_argument_has_help():
 def test_enums_match_the_library():
     from distill.kitti.model import SPLITS
     from distill.machine import PRECISIONS as TRAIN_PRECISIONS
-    from distill.reproduce.presets import PRESETS as REPRO
     from distill.student.predict import PRECISIONS
     from distill.student.variants import VARIANTS
     from distill.synth import PRESETS as SYNTH
@@ -82,10 +80,29 @@ def test_enums_match_the_library():
 
     assert values(ch.Schedule) == set(SCHEDULES) and values(ch.TrainPreset) == set(PRESETS)
     assert values(ch.Variant) == set(VARIANTS) and values(ch.Split) == set(SPLITS)
-    assert values(ch.Precision) == set(PRECISIONS) and values(ch.ReproducePreset) == set(REPRO)
+    assert values(ch.Precision) == set(PRECISIONS)
     assert values(ch.SynthPreset) == set(SYNTH) and values(ch.NetdefTeacher) == set(NETS)
     assert values(ch.TrainPrecision) == set(TRAIN_PRECISIONS)
     assert f"{ch.Schedule.PX_THEN_GT}" == str(ch.Schedule.PX_THEN_GT) == "px-then-gt"
+
+
+def test_an_unknown_recipe_is_one_line_exit_2(cli):
+    r = cli("reproduce", "table2", "--out", "o", "--preset", "huge")
+    assert r.code == 2 and "Traceback" not in r.stderr
+    assert _error_lines(r.stderr) == ["error: --preset: unknown recipe 'huge'; choose one of smoke, cpu, paper or "
+                                      "give a recipe file (.toml)"]
+
+
+def test_the_table_command_offers_the_shipped_recipes_and_at_most_four():
+    """--preset's names come from the recipe files the package ships (no list kept by hand), and there are few."""
+    from distill.recipes import preset_names, shipped
+
+    names = preset_names()
+    assert names[:3] == ["smoke", "cpu", "paper"] and len(names) <= 4
+    assert set(names) == set(shipped("table2"))
+    for cmd in ("table2", "gt-scarcity"):
+        res = run_cli("reproduce", cmd, "--help")
+        assert all(n in " ".join(res.stdout.split()) for n in names), cmd
 
 
 def test_device_auto(monkeypatch):

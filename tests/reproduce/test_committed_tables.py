@@ -10,11 +10,13 @@ from pathlib import Path
 
 import pytest
 
+from distill.recipes import preset_names
 from distill.reproduce.cells import ROWS
-from distill.reproduce.presets import PRESETS
+from distill.reproduce.presets import get_preset
 from distill.student.pretrained import pretrained_path
 
-RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
+REPO = Path(__file__).resolve().parents[2]
+RESULTS = REPO / "docs" / "results"
 # folder -> the preset that reproduces it (table2_cpu_no_ema: cpu-crop256 with ema 0, no preset of its own)
 TABLES = {
     "table2_cpu": "cpu",
@@ -29,6 +31,11 @@ TABLES = {
     "table2_cpu_240": "cpu-240",
 }
 ROW = {r.key: r for r in ROWS}
+
+
+def preset(name: str):
+    """A shipped recipe by name, else the study's recipe file experiments/tables/<name>.toml."""
+    return get_preset(name if name in preset_names() else str(REPO / "experiments" / "tables" / f"{name}.toml"))
 
 
 def _cells(folder: str) -> list[dict]:
@@ -46,38 +53,38 @@ def test_every_committed_table_has_a_preset():
 
 @pytest.mark.parametrize("folder", sorted(TABLES))
 def test_cells_match_their_preset(folder):
-    preset = PRESETS[TABLES[folder]]
+    recipe = preset(TABLES[folder])
     cells = _cells(folder)
     assert cells
-    init_sha = pretrained_path(preset.shipped_init)[1]["sha256"] if preset.shipped_init else None
+    init_sha = pretrained_path(recipe.shipped_init)[1]["sha256"] if recipe.shipped_init else None
     for cell in cells:
         key, row = cell["key"], ROW[cell["row"]]
-        assert key["train"] == json.loads(json.dumps(preset.train.schedule_config(row.schedule, row.valid_with))), \
+        assert key["train"] == json.loads(json.dumps(recipe.train.schedule_config(row.schedule, row.valid_with))), \
             (folder, cell["row"], cell["seed"])
         two_stage = "gt_steps" in key["train"]
-        assert key.get("stage_val_points") == (preset.train.val_points if two_stage and preset.train.val_per_stage
+        assert key.get("stage_val_points") == (recipe.train.val_points if two_stage and recipe.train.val_per_stage
                                                else None), (folder, cell["row"])
         if init_sha:
             assert key["init_sha256"] == init_sha, (folder, cell["row"])
     if not (RESULTS / folder / "results.json").exists():
         return
     results = json.loads((RESULTS / folder / "results.json").read_text())
-    assert len({c["seed"] for c in results["cells"]}) == preset.seeds
+    assert len({c["seed"] for c in results["cells"]}) == recipe.seeds
     # the proxies came from the preset's teacher, with its options (num_disparities, the weights' name)
-    assert results["teacher"] == preset.teacher
-    assert results["provenance"]["proxies"]["teacher_kwargs"] == preset.teacher_kwargs
+    assert results["teacher"] == recipe.teacher
+    assert results["provenance"]["proxies"]["teacher_kwargs"] == recipe.teacher_kwargs
 
 
 def test_the_1500_step_network_teacher_preset_trains_what_rate_check_chose():
     """cpu-translations-student-1500 is the setting benchmarks/rate_check.py chose on the validation split; a preset
     changed without a new check would no longer be the chosen one."""
     rates = json.loads((RESULTS / "cpu_lr_check" / "student_rates.json").read_text())
-    preset, base = PRESETS["cpu-translations-student-1500"], PRESETS["cpu-translations-student"]
+    chosen, base = preset("cpu-translations-student-1500"), preset("cpu-translations-student")
     choice = rates["choice"]
-    knobs = preset.train
+    knobs = chosen.train
     assert (knobs.steps, knobs.lr0, list(knobs.halvings)) == (choice["steps"], choice["lr0"], choice["halvings"])
     assert replace(knobs, steps=base.train.steps, lr0=base.train.lr0, halvings=None) == base.train
-    assert (preset.teacher, preset.teacher_kwargs, preset.shipped_init) == (base.teacher, base.teacher_kwargs,
+    assert (chosen.teacher, chosen.teacher_kwargs, chosen.shipped_init) == (base.teacher, base.teacher_kwargs,
                                                                            base.shipped_init)
 
 
@@ -96,7 +103,7 @@ def test_scarcity_points_are_the_summary_of_their_cells(folder):
 def test_the_own_schedule_preset_changes_px_then_gt_alone():
     """cpu-translations-student-1500-own is the 1500 preset with the GT-stage rate chosen on the validation split
     (cpu_lr_check/stage2_own.json): every other row keeps its key, so its Gt cells are the 1500 preset's."""
-    own, base = PRESETS["cpu-translations-student-1500-own"], PRESETS["cpu-translations-student-1500"]
+    own, base = preset("cpu-translations-student-1500-own"), preset("cpu-translations-student-1500")
     assert own.train.stage2_lr == "own" and replace(own.train, stage2_lr=base.train.stage2_lr) == base.train
     assert replace(own, name=base.name, train=base.train, scarcity_counts=base.scarcity_counts, cost=base.cost) == base
     for row in ROWS:

@@ -228,8 +228,9 @@ def test_validations_per_stage_enter_the_key_of_two_stage_cells_only(tmp_path):
     from dataclasses import replace
 
     from distill.reproduce.cells import CellContext, cell_key
-    from distill.reproduce.presets import CPU
+    from distill.reproduce.presets import get_preset
 
+    CPU = get_preset("cpu")
     init = tmp_path / "init.pt"
     init.write_bytes(b"weights")
     over_cell = replace(CPU.train, val_per_stage=False)

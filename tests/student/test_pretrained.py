@@ -9,20 +9,25 @@ from __future__ import annotations
 
 import json
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import pytest
 import torch
 
 from distill.student.pretrained import names
 
+REPO = Path(__file__).resolve().parents[2]
 NAME = "tiny-synth320"  # the shipped student the tampering test copies
 
 
 def test_every_shipped_student_has_its_recipe():
-    from distill.reproduce.presets import PRESETS, STUDENTS
+    from distill.recipes import shipped
+    from distill.reproduce.presets import get_preset, student_names
 
-    assert NAME in names() and set(names()) == set(STUDENTS)
-    assert {p.shipped_init for p in PRESETS.values()} - {None} <= set(names())
+    assert NAME in names() and set(names()) == set(student_names())
+    recipes = [*shipped("table2").values(), *(REPO / "experiments" / "tables").glob("*.toml")]
+    assert len(recipes) >= 11
+    assert {get_preset(str(p)).shipped_init for p in recipes} - {None} <= set(names())
 
 
 @pytest.mark.parametrize("name", names())
@@ -35,9 +40,9 @@ def test_shipped_file_matches_its_record(name):
     blob = torch.load(path, weights_only=True)
     assert blob["variant"] == "tiny" and blob["optimizer"] is None and blob["trainer_state"] is None
     assert {v.dtype for v in blob["model"].values() if v.is_floating_point()} == {torch.float16}
-    from distill.reproduce.presets import STUDENTS
+    from distill.reproduce.presets import student_recipe
 
-    cfg = STUDENTS[name].pretrain  # the recipe that rebuilds it is the one that made it
+    cfg = student_recipe(name).pretrain  # the recipe that rebuilds it is the one that made it
     assert (record["pretrain"]["steps"], record["pretrain"]["batch"], record["pretrain"]["crop"]) == (
         cfg.steps, cfg.batch, list(cfg.crop))
     assert record["pretrain"]["lr0"] == cfg.lr0 and record["pretrain"].get("ema", 0.0) == cfg.ema
@@ -45,7 +50,7 @@ def test_shipped_file_matches_its_record(name):
     from distill.student import DwarfConfig, variant_config
 
     # the network it holds is the one its recipe builds (a variant redefined since is pinned by Pretrain.model)
-    assert DwarfConfig.from_dict(blob["config"]) == variant_config(STUDENTS[name].variant, **cfg.model)
+    assert DwarfConfig.from_dict(blob["config"]) == variant_config(student_recipe(name).variant, **cfg.model)
     curve = record["curve"]
     # the curve ends at the weights' step (of the translations, for a student trained on them alone)
     assert curve[-1]["global_step"] == (record["pretrain"]["steps"] or record["pretrain"]["match_steps"])
@@ -74,12 +79,12 @@ def test_a_tampered_file_is_refused(tmp_path, monkeypatch):
 @pytest.mark.parametrize("name", names())
 def test_heldout_error_of_the_shipped_student(name, tmp_path, one_thread):
     from distill.kitti import list_samples
-    from distill.reproduce.presets import STUDENTS
+    from distill.reproduce.presets import student_recipe
     from distill.student.pretrained import load_pretrained
     from distill.synth.writer import write_sequence
     from distill.training.validate import ValSample, evaluate_model
 
-    recipe = STUDENTS[name]
+    recipe = student_recipe(name)
     seq = recipe.heldout[-1]
     with ThreadPoolExecutor(2) as pool:
         write_sequence(tmp_path, recipe.pretrain.synth, seq, pool)

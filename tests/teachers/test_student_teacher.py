@@ -18,10 +18,10 @@ NAME = "tiny-synth320-long"
 
 @pytest.fixture(scope="module")
 def heldout_tree(tmp_path_factory):
-    from distill.reproduce.presets import STUDENTS
+    from distill.reproduce.presets import student_recipe
     from distill.synth.writer import write_sequence
 
-    recipe = STUDENTS[NAME]
+    recipe = student_recipe(NAME)
     root = tmp_path_factory.mktemp("tree")
     with ThreadPoolExecutor(2) as pool:
         write_sequence(root, recipe.pretrain.synth, recipe.heldout[-1], pool)
