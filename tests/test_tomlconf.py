@@ -64,8 +64,10 @@ def test_a_none_where_the_default_is_not_none_cannot_be_written():
         tomlconf.dumps(D(None))
 
 
-@pytest.mark.parametrize("path", [*shipped("table2").values(), *sorted((REPO / "experiments" / "tables").glob("*.toml"))],
-                         ids=lambda p: p.stem)
+TABLE_RECIPES = [*shipped("table2").values(), *sorted((REPO / "experiments" / "tables").glob("*.toml"))]
+
+
+@pytest.mark.parametrize("path", TABLE_RECIPES, ids=lambda p: p.stem)
 def test_every_table_recipe_loads_and_prints_back_to_its_own_text(path):
     recipe = get_preset(str(path))
     assert recipe.name == path.stem and path.suffix == ".toml"
