@@ -9,6 +9,7 @@ gets the same refusals.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import types
@@ -174,6 +175,8 @@ def config_fields(path: Path | str, section: str, values: dict, cls: type,
             raise ConfigError(f"{where} must be {_type_words(hints[key])}, got {value!r}")
         low, high = ranges.get(key, (None, None))
         for v in value if isinstance(value, list | tuple) else (value,):
+            if isinstance(v, float) and not math.isfinite(v):  # nan compares false with every bound
+                raise ConfigError(f"{where} must be a finite number, got {value!r}")
             strict = isinstance(low, float) and low == 0.0
             below = low is not None and (v <= low if strict else v < low)
             if isinstance(v, int | float) and (below or (high is not None and v > high)):

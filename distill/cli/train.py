@@ -43,6 +43,10 @@ def register(app: typer.Typer) -> None:
                                     "ema_warmup over the preset; [loop] seed, workers, ckpt_every, val_every, "
                                     "stage_val_points, log_every, stop_at, precision. "
                                     "Options given on the command line win."),
+        sets: list[str] = typer.Option([], "--set", help="SECTION.KEY=VALUE over the config, e.g. train.lr0=1e-4 or "
+                                       "run.schedule=gt (repeatable; the keys of --config)."),
+        print_config: bool = typer.Option(False, "--print-config", help="Print the resolved config as TOML (what "
+                                          "RUN/config.toml will hold; --config takes it back) and exit."),
         init: Path = typer.Option(None, "--init", help="Start from these weights (distill.student.checkpoint)."),
         resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly where it stopped."),
         dry_run: bool = typer.Option(False, "--dry-run", help="Print stages, samples, steps, learning rates; exit."),
@@ -70,7 +74,7 @@ def register(app: typer.Typer) -> None:
         import json
 
         from distill.kitti import parse_sequences
-        from distill.training.config_file import read_config
+        from distill.training.config_file import config_text, read_config
         from distill.training.plan import TrainRequest, describe, make_plan
 
         given = {"schedule": schedule and schedule.value, "root": root, "labels": labels, "gt_labels": gt_labels,
@@ -78,7 +82,7 @@ def register(app: typer.Typer) -> None:
                  "init": init, "seed": seed,
                  "train_sequences": parse_sequences(train_sequences) if train_sequences else None,
                  "val_sequences": parse_sequences(val_sequences) if val_sequences else None}
-        fields = {**(read_config(config) if config is not None else {}),
+        fields = {**(read_config(config, tuple(sets)) if config is not None or sets else {}),
                   **{k: v for k, v in given.items() if v is not None}}
         if "schedule" not in fields:
             raise ConfigError("--schedule is required (or [run] schedule in the --config file)")
@@ -88,6 +92,9 @@ def register(app: typer.Typer) -> None:
                            workers=workers)
         plan = make_plan(req)
         check_image_tree(plan)
+        if print_config:
+            typer.echo(config_text(plan), nl=False)
+            return
         info = describe(plan)
         if dry_run:
             if as_json:

@@ -1,4 +1,5 @@
-"""A run's configuration as TOML: what `distill train --config` reads and what every run writes to RUN/config.toml.
+"""A run's configuration as TOML: what `distill train --config` / `--set` read, `--print-config` prints and every run
+writes to RUN/config.toml.
 
     [run]    schedule, preset, variant, seed, root, labels, gt_labels, ft3d, init,
              train_sequences, val_sequences, gt_sequences            (TrainRequest fields; command-line options win)
@@ -63,13 +64,36 @@ _SECTIONS = {"run": (RunSection, RUN_RANGES, {f.name for f in fields(RunSection)
              "loop": (LoopConfig, LOOP_RANGES, {f.name for f in fields(LoopConfig)})}
 
 
-def read_config(path: Path) -> dict:
-    """TrainRequest keyword arguments from a TOML file: the [run] keys, ``train`` (a ScheduleConfig) and ``loop``
-    (the [loop] keys). ConfigError naming the file and the key for anything unknown, mistyped or out of range."""
+def apply_set(data: dict, item: str) -> dict:
+    """``data`` with one ``--set SECTION.KEY=VALUE`` applied: VALUE is read as a TOML value (``1e-3``, ``[320, 128]``,
+    ``true``, ``"x"``) and taken as a plain string when it is none (``gt``, ``own``)."""
+    key, eq, raw = item.partition("=")
+    section, dot, name = key.strip().partition(".")
+    if not eq or not dot or not name or "." in name:
+        raise ConfigError(f"--set {item}: expected SECTION.KEY=VALUE (e.g. train.lr0=1e-4)")
+    if section not in _SECTIONS:
+        raise ConfigError(f"--set {item}: unknown section {section!r}; known: {', '.join(_SECTIONS)}")
     try:
-        data = tomllib.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-        raise ConfigError(f"{path}: cannot read TOML config ({e})") from e
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return {**data, section: {**data.get(section, {}), name: value}}
+
+
+def read_config(path: Path | None, sets: tuple[str, ...] = ()) -> dict:
+    """TrainRequest keyword arguments from a TOML file (or none) with ``--set`` overrides: the [run] keys, ``train``
+    (a ScheduleConfig) and ``loop`` (the [loop] keys). ConfigError naming the file (or --set) and the key for
+    anything unknown, mistyped or out of range."""
+    data: dict = {}
+    if path is not None:
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+            raise ConfigError(f"{path}: cannot read TOML config ({e})") from e
+    for item in sets:
+        data = apply_set(data, item)
+    if sets:
+        path = f"{path} with --set" if path is not None else "--set"
     unknown = sorted(set(data) - set(_SECTIONS))
     for name, (_, _, keys) in _SECTIONS.items():
         section = data.get(name, {})
@@ -128,9 +152,14 @@ def _plain(value):
     return list(value) if isinstance(value, tuple) else value
 
 
+def config_text(plan) -> str:
+    """The resolved configuration as TOML (``distill train --print-config``; RUN/config.toml holds the same)."""
+    return tomli_w.dumps(resolved_config(plan))
+
+
 def write_config(plan) -> Path:
     """RUN/config.toml of ``plan`` (atomically)."""
     out = Path(plan.request.out)
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / CONFIG, tomli_w.dumps(resolved_config(plan)))
+    write_text_atomic(out / CONFIG, config_text(plan))
     return out / CONFIG

@@ -49,6 +49,7 @@ def _train(tree):
 def test_train_cli_end_to_end(tree):
     """One test, so that pytest -n 2 builds the tree once (a module fixture is built per xdist worker)."""
     _dry_run(tree)
+    _print_config_round_trips(tree)
     _overlap_refused(tree)
     _masks_missing_refused(tree)
     finished = _train(tree)
@@ -56,6 +57,32 @@ def test_train_cli_end_to_end(tree):
     _resume_is_a_no_op(tree, finished)
     _config_reproduces_the_run(tree, finished)
     _init_from_an_export(tree, finished)
+
+
+def _print_config_round_trips(tree):
+    """--print-config prints the resolved config; --config of that file prints it again byte for byte; --set
+    overrides one key; nothing is written."""
+    out = tree["base"] / "printed_run"
+    r = run_cli(*_args(tree, out, "--print-config"))
+    assert r.code == 0, r.stderr
+    text = r.stdout
+    assert '[run]\nschedule = "px-then-gt"\npreset = "smoke"\nvariant = "tiny"\nseed = 1\n' in text
+    assert "[loop]" in text and "log_every = 1" in text and not out.exists()
+    printed = tree["base"] / "printed.toml"
+    printed.write_text(text)
+    again = run_cli("train", "--config", printed, "--out", out, "--workers", "0", "--print-config")
+    assert again.code == 0 and again.stdout == text, again.stderr
+    changed = run_cli("train", "--config", printed, "--out", out, "--workers", "0", "--print-config",
+                      "--set", "train.lr0=2e-4", "--set", "train.crop=[128, 64]", "--set", "run.seed=3")
+    assert changed.code == 0, changed.stderr
+    assert "lr0 = 0.0002" in changed.stdout and "seed = 3" in changed.stdout and "crop = [\n    128,\n    64,\n]" \
+        in changed.stdout
+    for bad, says in (("train.lr0=nan", "--set: [train] lr0"), ("lr0=1", "--set lr0=1: expected SECTION.KEY=VALUE"),
+                      ("model.width=3", "--set model.width=3: unknown section 'model'"),
+                      ("train.steps=-1", "[train] steps")):
+        r = run_cli("train", "--config", printed, "--out", out, "--print-config", "--set", bad)
+        assert r.code == 2 and "Traceback" not in r.stderr and says in r.stderr, (bad, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
 def _exports_and_validation(finished):
