@@ -128,6 +128,32 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
     return value
 
 
+def parse_value(raw: str) -> Any:
+    """A command-line value as TOML reads it (``1e-3``, ``[320, 128]``, ``true``, ``"x"``), else the plain string."""
+    try:
+        return tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw.strip()
+
+
+def apply_set(data: dict, item: str, option: str = "--set") -> dict:
+    """``data`` with one ``KEY.SUB=VALUE`` applied (a copy; tables on the way are created)."""
+    key, eq, raw = item.partition("=")
+    path = key.strip().split(".")
+    if not eq or not all(path):
+        raise ConfigError(f"{option} {item}: expected KEY=VALUE or SECTION.KEY=VALUE (e.g. train.steps=600)")
+    out = dict(data)
+    node = out
+    for part in path[:-1]:
+        child = node.get(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"{option} {item}: {part} is a value, not a table")
+        node[part] = dict(child)
+        node = node[part]
+    node[path[-1]] = parse_value(raw)
+    return out
+
+
 def loads(cls: type, text: str, source: str) -> Any:
     """``cls`` from TOML text; a syntax error names ``source`` and the line."""
     try:

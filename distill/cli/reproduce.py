@@ -46,6 +46,18 @@ PRESET_HELP = (f"A shipped recipe ({' | '.join(preset_names())}: smoke checks th
                "(.toml, e.g. experiments/tables/<name>.toml).")
 
 
+def _recipe(preset: str, sets: list[str], print_config: bool):
+    """The resolved recipe; None after printing it (--print-config)."""
+    from distill import tomlconf
+    from distill.reproduce.presets import resolve_preset
+
+    recipe = resolve_preset(preset, tuple(sets))
+    if print_config:
+        typer.echo(tomlconf.dumps(recipe), nl=False)
+        return None
+    return recipe
+
+
 def register(app: typer.Typer) -> None:
     group = typer.Typer(help="Reproduce the paper's experiments.", no_args_is_help=True)
     app.add_typer(group, name="reproduce")
@@ -54,6 +66,10 @@ def register(app: typer.Typer) -> None:
     def table2(
         out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
         preset: str = typer.Option("smoke", "--preset", help=PRESET_HELP),
+        sets: list[str] = typer.Option([], "--set", help="KEY=VALUE over the recipe, e.g. seeds=6 or train.steps=600 "
+                                       "(repeatable; the keys --print-config shows)."),
+        print_config: bool = typer.Option(False, "--print-config", help="Print the resolved recipe as TOML and exit "
+                                          "(--preset takes the file back)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
         teacher: str = typer.Option(None, "--teacher", help="Proxy teacher (registry name or module:Class)."),
         teacher_weights: Path = typer.Option(None, "--teacher-weights", help="Weights file for a netdef teacher "
@@ -77,6 +93,9 @@ def register(app: typer.Typer) -> None:
 
         from distill.reproduce import Table2Request, reproduce_table2
 
+        recipe = _recipe(preset, sets, print_config)
+        if recipe is None:
+            return
         if seeds is not None and seeds < 1:
             from distill.labels.errors import ConfigError
 
@@ -84,7 +103,7 @@ def register(app: typer.Typer) -> None:
         _check_arguments(out, root, teacher, teacher_weights, init, str(device))
         _set_threads(threads)
         console = Console(stderr=True)
-        req = Table2Request(preset=preset, out=out, root=root, teacher=teacher,
+        req = Table2Request(preset=recipe, out=out, root=root, teacher=teacher,
                             teacher_weights=teacher_weights, seeds=seeds, init=init, device=resolve_device(device))
         res = reproduce_table2(req, log=lambda s: console.print(s, highlight=False, markup=False))
         if as_json:
@@ -124,6 +143,10 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(..., "--out", help="Output folder, shared with `reproduce table2` of the same "
                                  "preset (its tree, labels and initial student are reused; resumable)."),
         preset: str = typer.Option("smoke", "--preset", help=PRESET_HELP),
+        sets: list[str] = typer.Option([], "--set", help="KEY=VALUE over the recipe, e.g. seeds=6 or train.steps=600 "
+                                       "(repeatable; the keys --print-config shows)."),
+        print_config: bool = typer.Option(False, "--print-config", help="Print the resolved recipe as TOML and exit "
+                                          "(--preset takes the file back)."),
         gt_sequences: str = typer.Option(None, "--gt-sequences", help="Comma-separated numbers of GT sequences "
                                          "(default: the preset's; cpu: 8,32,160)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
@@ -144,6 +167,9 @@ def register(app: typer.Typer) -> None:
         from distill.reproduce import Table2Request
         from distill.reproduce.scarcity import reproduce_gt_scarcity
 
+        recipe = _recipe(preset, sets, print_config)
+        if recipe is None:
+            return
         try:
             counts = tuple(int(x) for x in gt_sequences.split(",")) if gt_sequences else None
         except ValueError as e:
@@ -153,7 +179,7 @@ def register(app: typer.Typer) -> None:
         _check_arguments(out, root, None, None, init, str(device))
         _set_threads(threads)
         console = Console(stderr=True)
-        req = Table2Request(preset=preset, out=out, root=root, seeds=seeds, init=init,
+        req = Table2Request(preset=recipe, out=out, root=root, seeds=seeds, init=init,
                             device=resolve_device(device))
         res = reproduce_gt_scarcity(req, counts, log=lambda s: console.print(s, highlight=False, markup=False))
         typer.echo("| row | GT sequences | F1-All | D1-All | seeds |")

@@ -152,3 +152,14 @@ def student_recipe(name: str) -> StudentRecipe:
     if name not in recipes:
         raise ConfigError(f"--student: unknown student {name!r}; choose one of {', '.join(recipes)}")
     return tomlconf.loads(StudentRecipe, recipes[name].read_text(encoding="utf-8"), str(recipes[name]))
+
+
+def resolve_preset(preset: str | ReproPreset, sets: tuple[str, ...] = ()) -> ReproPreset:
+    """A recipe (by name, path or value) with ``--set KEY=VALUE`` overrides (``seeds=6``, ``train.steps=600``)."""
+    recipe = preset if isinstance(preset, ReproPreset) else get_preset(preset)
+    if not sets:
+        return recipe
+    data = tomlconf.to_dict(recipe)
+    for item in sets:
+        data = tomlconf.apply_set(data, item)
+    return tomlconf.from_dict(ReproPreset, data, "--set")

@@ -20,14 +20,14 @@ from distill.labels.errors import ConfigError
 from distill.reproduce.cells import COLUMNS, ROWS, CellContext, cell_precisions, run_cell
 from distill.reproduce.chart import render_curves, write_chart, write_png
 from distill.reproduce.lock import run_when_free
-from distill.reproduce.presets import get_preset
+from distill.reproduce.presets import ReproPreset, resolve_preset
 from distill.reproduce.table import PAPER_TABLE2, aggregate, compare, markdown, ranking
 from distill.teachers.opencv_raw import MASK_PREFIX
 
 
 @dataclass(frozen=True)
 class Table2Request:
-    preset: str
+    preset: str | ReproPreset  # a shipped recipe's name, a recipe file, or the recipe itself
     out: Path
     root: Path | None = None
     teacher: str | None = None  # default: the preset's
@@ -181,15 +181,27 @@ def shipped_student(name: str) -> tuple[Path, dict]:
                   "heldout": record["heldout"]}
 
 
+TABLE2_RECIPE = "table2_recipe.toml"  # the resolved recipe of the table in OUT, beside its results.json
+
+
+def write_recipe(path: Path, preset: ReproPreset) -> None:
+    """The resolved recipe as TOML (atomically): ``--preset`` of this file runs the same cells."""
+    from distill import tomlconf
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, tomlconf.dumps(preset))
+
+
 def reproduce_table2(req: Table2Request, log=None) -> dict:
     """Run (or resume) the whole table; returns the results dict also written to OUT/results.json."""
     from distill.reproduce.quality import shared_proxy_quality
 
     log = log or (lambda s: print(s, file=sys.stderr))
-    preset = get_preset(req.preset)
+    preset = resolve_preset(req.preset)
     out = Path(req.out)
     t_start = time.perf_counter()
     prep = prepare(req, preset, log)
+    write_recipe(out / TABLE2_RECIPE, preset)
     ctx, prov, teacher, note = prep.ctx, prep.provenance, prep.teacher, prep.split_note
     root, labels, train_seqs, heldout = ctx.root, ctx.labels, ctx.train_sequences, ctx.heldout
     masks = _has_masks(labels)

@@ -27,7 +27,7 @@ from distill.labels.errors import ConfigError
 from distill.reproduce.cells import ROWS, cell_precisions, run_cell
 from distill.reproduce.chart import COLOURS, put_title, ticks, write_png
 from distill.reproduce.lock import run_when_free
-from distill.reproduce.presets import get_preset
+from distill.reproduce.presets import resolve_preset
 
 SCARCITY_ROWS = tuple(r for r in ROWS if r.key in ("gt", "px-then-gt"))
 METRICS = ("F1-All", "D1-All")
@@ -106,15 +106,19 @@ def render(points: list[dict], title: str, size: tuple[int, int] = (1000, 420)) 
     return img
 
 
+SCARCITY_RECIPE = "scarcity_recipe.toml"  # the sweep's resolved recipe in OUT, beside its scarcity.json
+
+
 def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None) -> dict:
     """Run (or resume) the sweep for ``req`` (a run.Table2Request); returns what OUT/scarcity.json holds."""
-    from distill.reproduce.run import _machine, prepare
+    from distill.reproduce.run import _machine, prepare, write_recipe
 
     log = log or (lambda s: print(s, file=sys.stderr))
-    preset = get_preset(req.preset)
+    preset = resolve_preset(req.preset)
     out = Path(req.out)
     t_start = time.perf_counter()
     prep = prepare(req, preset, log)
+    write_recipe(out / SCARCITY_RECIPE, preset)
     ctx = prep.ctx
     counts = tuple(counts or preset.scarcity_counts)
     subsets = gt_subsets(ctx.train_sequences, counts)

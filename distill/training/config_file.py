@@ -26,6 +26,7 @@ except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
 
 import tomli_w
 
+from distill import tomlconf
 from distill.labels.atomic import write_text_atomic
 from distill.labels.errors import ConfigError
 from distill.machine import PRECISIONS
@@ -73,11 +74,7 @@ def apply_set(data: dict, item: str) -> dict:
         raise ConfigError(f"--set {item}: expected SECTION.KEY=VALUE (e.g. train.lr0=1e-4)")
     if section not in _SECTIONS:
         raise ConfigError(f"--set {item}: unknown section {section!r}; known: {', '.join(_SECTIONS)}")
-    try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw.strip()
-    return {**data, section: {**data.get(section, {}), name: value}}
+    return tomlconf.apply_set(data, item)
 
 
 def read_config(path: Path | None, sets: tuple[str, ...] = ()) -> dict:

@@ -21,6 +21,9 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
     r = cli("reproduce", "table2", "--preset", "smoke", "--out", str(out))
     assert r.code == 0, r.stderr[-2000:]
     res = json.loads((out / "results.json").read_text())
+    from distill.reproduce.presets import get_preset
+
+    assert get_preset(str(out / "table2_recipe.toml")) == get_preset("smoke")  # the resolved recipe beside it
     assert [row["label"] for row in res["rows"]] == [row.label for row in ROWS]
     assert res["heldout"] == [3] and res["train_sequences"] == [0, 1, 2]
     assert res["paper"]["Px→Gt"]["SF-All"] == 19.00
@@ -242,3 +245,23 @@ def test_validations_per_stage_enter_the_key_of_two_stage_cells_only(tmp_path):
     assert cell_key(per_stage, row, 0) == {**cell_key(ctx, row, 0), "stage_val_points": CPU.train.val_points}
     gt = next(r for r in ROWS if r.key == "gt")  # one stage: the same validations, the same cell
     assert cell_key(per_stage, gt, 0) == cell_key(ctx, gt, 0)
+
+
+@pytest.mark.parametrize("command", ["table2", "gt-scarcity"])
+def test_print_config_round_trips_and_set_overrides(cli, tmp_path, command):
+    """--print-config prints the resolved recipe; --preset of that file prints the same bytes; --set changes one key;
+    nothing is written."""
+    out = tmp_path / "out"
+    first = cli("reproduce", command, "--out", out, "--preset", "cpu", "--set", "seeds=6", "--set",
+                "train.steps=600", "--set", "synth.sequences=20", "--print-config")
+    assert first.code == 0, first.stderr
+    assert "seeds = 6" in first.stdout and "steps = 600" in first.stdout and "sequences = 20" in first.stdout
+    printed = tmp_path / "mine.toml"
+    printed.write_text(first.stdout)
+    again = cli("reproduce", command, "--out", out, "--preset", printed, "--print-config")
+    assert again.code == 0 and again.stdout == first.stdout and not out.exists()
+    for bad, says in (("train.stepz=1", "--set: unknown key train.stepz"), ("seeds", "--set seeds: expected KEY"),
+                      ("train.lr0=nan", "--set: train.lr0 must be a finite number"),
+                      ("synth.sequences=0", "--set: synth: --sequences must be in 1..999999")):
+        r = cli("reproduce", command, "--out", out, "--preset", "cpu", "--set", bad, "--print-config")
+        assert r.code == 2 and len(r.stderr.strip().splitlines()) == 1 and says in r.stderr, (bad, r.stderr)
