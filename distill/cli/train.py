@@ -33,10 +33,12 @@ def register(app: typer.Typer) -> None:
         gt_labels: Path = typer.Option(None, "--gt-labels", help="GT LABELS folder (`distill generate --teacher gt`)."),
         ft3d: Path = typer.Option(None, "--ft3d", help="FlyingThings3D subset root (schedule ft3d)."),
         variant: Variant = typer.Option(None, "--variant", help="DWARF variant (`distill student info`; "
-                                        "default full)."),
+                                        "default: the recipe's, full under --preset)."),
         preset: TrainPreset = typer.Option(None, "--preset", help="Steps, batch, crop and learning rates: ablation "
-                                           "(the default; Table 2: 50k steps), paper (the submission: 50k + 5k), "
-                                           "smoke (a few steps, a check that it runs)."),
+                                           "(Table 2: 50k steps), paper (the submission: 50k + 5k), smoke (a few "
+                                           "steps, a check that it runs). With neither --preset nor --config: "
+                                           "the shipped recipe quick (tiny student, 240 + 60 steps at 320x128: "
+                                           "minutes on a CPU; --print-config shows it)."),
         config: Path = typer.Option(None, "--config", help="TOML file (a run's RUN/config.toml, or a part of one): "
                                     "[run] any of the options above and below by name; [train] steps, gt_steps, "
                                     "batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema, "
@@ -82,7 +84,11 @@ def register(app: typer.Typer) -> None:
                  "init": init, "seed": seed,
                  "train_sequences": parse_sequences(train_sequences) if train_sequences else None,
                  "val_sequences": parse_sequences(val_sequences) if val_sequences else None}
-        fields = {**(read_config(config, tuple(sets)) if config is not None or sets else {}),
+        if config is None and preset is None:  # no recipe given: the one that finishes on a laptop CPU in minutes
+            from distill.recipes import shipped
+
+            config = shipped("train")["quick"]
+        fields = {**read_config(config, tuple(sets)),
                   **{k: v for k, v in given.items() if v is not None}}
         if "schedule" not in fields:
             raise ConfigError("--schedule is required (or [run] schedule in the --config file)")

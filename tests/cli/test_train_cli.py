@@ -77,6 +77,11 @@ def _print_config_round_trips(tree):
     assert changed.code == 0, changed.stderr
     assert "lr0 = 0.0002" in changed.stdout and "seed = 3" in changed.stdout and "crop = [\n    128,\n    64,\n]" \
         in changed.stdout
+    # no --preset and no --config: the shipped quick recipe (tiny, 240 + 60 steps), not the paper's 50k
+    quick = run_cli("train", "--schedule", "px-then-gt", "--root", tree["root"], "--labels", tree["px"],
+                    "--gt-labels", tree["gt"], "--out", out, "--workers", "0", "--print-config")
+    assert quick.code == 0, quick.stderr
+    assert 'preset = "ablation"\nvariant = "tiny"' in quick.stdout and "steps = 240\ngt_steps = 60" in quick.stdout
     for bad, says in (("train.lr0=nan", "--set: [train] lr0"), ("lr0=1", "--set lr0=1: expected SECTION.KEY=VALUE"),
                       ("model.width=3", "--set model.width=3: unknown section 'model'"),
                       ("train.steps=-1", "[train] steps")):
