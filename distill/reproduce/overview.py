@@ -5,6 +5,8 @@ committed results are read off the files, never typed in.
     python -m distill.reproduce.overview docs/results                       # every table, as the README shows it
     python -m distill.reproduce.overview docs/results table2_cpu_translations table2_cpu_translations_student
                                                                             # their gt-scarcity points
+    python -m distill.reproduce.overview docs/results --headline table2_cpu_translations_student_1500
+                                                                            # one table in full, as the README shows it
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from distill.reproduce.table import compare
+from distill.reproduce.table import compare, markdown
 
 HEADER = ("| table (`docs/results/`) | start | teacher | steps, lr0 | Gt F1 / D1 | Px F1 / D1 (F1 × its proxies) "
           "| Px→Gt F1 / D1 | Px→Gt − Gt F1 (p) | proxies F1 / D1 | best on F1 | cells converged |\n"
@@ -78,14 +80,33 @@ def scarcity(results: Path, folders: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def headline(results: Path, folder: str) -> str:
+    """One table in full (``results/<folder>/results.json``): every row beside the paper's, Px→Gt against Gt with
+    the permutation test's p, and the machine the table recorded."""
+    r = json.loads((Path(results) / folder / "results.json").read_text())
+    table = [ln for ln in markdown(r["rows"], r["label_quality"], "").splitlines() if ln.startswith("|")]
+    vs = compare(r["rows"], "Px→Gt", "Gt")
+    diffs = ", ".join(f"{col.split('-')[0]} {d['delta']:+.2f} (p {d['p']:.2g})" for col, d in vs.items())
+    m = r["machine"]
+    threads = m.get("torch_threads")
+    machine = (f"Machine (`machine` in results.json): {m['cpu_model']}, {m['cpu_count']} cores "
+               f"({', '.join(m.get('cpu_features') or ['no listed features'])}), {m['mem_gib']} GiB, "
+               f"torch {m['torch']}, {threads} torch thread(s) per process, CUDA: {m.get('cuda') or 'none'}.")
+    return "\n".join([*table, "", f"Px→Gt − Gt in points (exact permutation p over the seeds): {diffs}.", "",
+                      machine]) + "\n"
+
+
 def main(argv: list[str]) -> int:
-    """``[RESULTS [FOLDER...]]`` → the overview, or the folders' gt-scarcity points; a missing or malformed results
-    file is one line on stderr and exit 1."""
+    """``[RESULTS [FOLDER...]]`` → the overview, or the folders' gt-scarcity points; ``RESULTS --headline FOLDER``
+    → that table in full. A missing or malformed results file is one line on stderr and exit 1."""
     where = Path(argv[0] if argv else "docs/results")
     try:
         if not where.is_dir():
             raise FileNotFoundError(2, "not a folder of results", str(where))
-        sys.stdout.write(scarcity(where, argv[1:]) if len(argv) > 1 else overview(where))
+        if argv[1:2] == ["--headline"] and len(argv) == 3:
+            sys.stdout.write(headline(where, argv[2]))
+        else:
+            sys.stdout.write(scarcity(where, argv[1:]) if len(argv) > 1 else overview(where))
     except OSError as e:
         print(f"error: {e.filename}: {e.strerror}", file=sys.stderr)
         return 1

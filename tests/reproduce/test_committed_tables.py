@@ -1,6 +1,6 @@
 """Every committed Table 2 (docs/results/table2_*/results.json) was trained with the settings its preset gives today.
 
-A preset changed without re-running its table would leave README numbers that `distill reproduce table2` no
+A preset changed without re-running its table would leave README and docs/results.md numbers that `distill reproduce table2` no
 longer reproduces: the cells' keys would differ and every cell would be trained again.
 """
 
@@ -83,7 +83,7 @@ def test_the_1500_step_network_teacher_preset_trains_what_rate_check_chose():
 
 @pytest.mark.parametrize("folder", sorted(p.parent.name for p in RESULTS.glob("*/scarcity.json")))
 def test_scarcity_points_are_the_summary_of_their_cells(folder):
-    """Every gt-scarcity point (the README's overview and the plot read them) is what
+    """Every gt-scarcity point (docs/results.md's overview and the plot read them) is what
     distill.reproduce.scarcity.summarise makes of the committed cells, and the verdict is theirs."""
     from distill.reproduce.scarcity import summarise
 
@@ -117,18 +117,44 @@ def test_the_own_schedule_preset_changes_px_then_gt_alone():
 
 
 @pytest.mark.parametrize("name", ["overview", "scarcity"])
-def test_the_readme_overviews_are_read_off_the_committed_results(name):
-    """The README's overview tables are what distill.reproduce.overview writes from docs/results, not typed in."""
+def test_the_results_overviews_are_read_off_the_committed_results(name):
+    """docs/results.md's overview tables are what distill.reproduce.overview writes from docs/results, not typed in."""
     import re
 
     from distill.reproduce.overview import overview, scarcity
 
-    readme = (RESULTS.parents[1] / "README.md").read_text()
+    page = (RESULTS.parent / "results.md").read_text()
     m = re.search(rf"<!-- {name}: python -m distill.reproduce.overview docs/results ?(.*?) -->\n(.*?)<!-- /{name} -->",
-                  readme, re.S)
-    assert m, f"README has no {name} block"
+                  page, re.S)
+    assert m, f"docs/results.md has no {name} block"
     folders = m.group(1).split()
     assert m.group(2) == (scarcity(RESULTS, folders) if folders else overview(RESULTS))
+
+
+def test_the_readme_headline_table_is_read_off_its_results():
+    """The README's one results table (rows, Px→Gt against Gt, the machine) is what
+    `python -m distill.reproduce.overview docs/results --headline FOLDER` writes from that folder's results.json."""
+    import re
+
+    from distill.reproduce.overview import headline
+
+    readme = (RESULTS.parents[1] / "README.md").read_text()
+    blocks = re.findall(r"<!-- headline: python -m distill.reproduce.overview docs/results --headline (\S+) -->\n"
+                        r"(.*?)<!-- /headline -->", readme, re.S)
+    assert len(blocks) == 1, "README has no headline block, or more than one"
+    ((folder, text),) = blocks
+    assert folder in TABLES and text == headline(RESULTS, folder)
+    machine = json.loads((RESULTS / folder / "results.json").read_text())["machine"]
+    assert machine["cpu_model"] in text and machine["torch"] in text
+
+
+def test_the_headline_command_prints_the_block(capsys):
+    from distill.reproduce.overview import headline, main
+
+    assert main([str(RESULTS), "--headline", "table2_cpu"]) == 0
+    assert capsys.readouterr().out == headline(RESULTS, "table2_cpu")
+    assert main([str(RESULTS), "--headline", "table2_nope"]) == 1
+    assert capsys.readouterr().err == f"error: {RESULTS / 'table2_nope' / 'results.json'}: No such file or directory\n"
 
 
 def test_the_overview_command_says_what_is_missing_in_one_line(tmp_path, capsys):
