@@ -1,6 +1,7 @@
 """distill: teachers → proxy labels (HDF5 shards + Parquet manifests) → DWARF student → KITTI metrics.
 
-The public API (README "Python API"), imported on first use so that ``import distill`` and the CLI start fast:
+The public API (README "Python API", docs/design.md "The public API"), imported on first use so that
+``import distill`` and the CLI start fast:
 
 - :class:`LabelDataset` (a LABELS folder as a torch Dataset, with or without the trainer's :class:`Augment`);
 - :func:`build_student`, :func:`load_checkpoint` / :func:`save_checkpoint`, :func:`predict_pair` (one pair →

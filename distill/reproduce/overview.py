@@ -2,7 +2,7 @@
 length and its headline scores; and the gt-scarcity points of chosen tables side by side. Overviews of the
 committed results are read off the files, never typed in.
 
-    python -m distill.reproduce.overview docs/results                       # every table, as the README shows it
+    python -m distill.reproduce.overview docs/results                       # every table, as docs/results.md shows it
     python -m distill.reproduce.overview docs/results table2_cpu_translations table2_cpu_translations_student
                                                                             # their gt-scarcity points
     python -m distill.reproduce.overview docs/results --headline table2_cpu_translations_student_1500

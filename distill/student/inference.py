@@ -49,7 +49,7 @@ def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: Image
         l1, r1, l2, r2: left/right at t and left/right at t+1, each a file path or an H×W×3 uint8 RGB array;
             all four of one size, any size (``DWARF.predict`` pads to multiples of 64 and crops back).
         precision: "fp32", or "bf16" / "fp16" autocast (bf16 ran the forward 1.8–3.5× faster than fp32 on the
-            AMX CPU of the README's Results, within 1e-2 relative error).
+            AMX CPU of docs/results.md, within 1e-2 relative error).
     Returns:
         d1 H×W and d2 H×W float32 disparities in positive px (d2 at t+1 on the L1 grid), flow H×W×2 float32
         in px (L1 → L2, u right, v down): the arrays ``distill.student.predict.write_prediction`` writes as KITTI PNGs.

@@ -1,4 +1,4 @@
-"""Write a synthetic KITTI tree (the layout of docs/discovery.md and the README's Data layout):
+"""Write a synthetic KITTI tree (the layout of docs/discovery.md and docs/design.md's Data layout):
 
     OUT/data_scene_flow/training/{image_2,image_3}/<seq>_{10,11}.png
     OUT/data_scene_flow/training/{disp_occ_0,disp_noc_0,disp_occ_1,disp_noc_1,flow_occ,flow_noc,obj_map}/<seq>_10.png

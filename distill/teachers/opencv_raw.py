@@ -1,7 +1,8 @@
 """``opencv-raw``: the OpenCV teacher with its consistency checks kept beside the labels, not applied to them.
 
-The README's Table 2 proxies. Its label sets record the teacher as ``distill.reproduce.teacher:RawOpenCVTeacher``
-(the name the Table 2 presets pass), which the registry resolves to this class (distill.teachers.registry.ALIASES).
+The Table 2 proxies of docs/results.md. Its label sets record the teacher as
+``distill.reproduce.teacher:RawOpenCVTeacher`` (the name the Table 2 presets pass), which the registry resolves
+to this class (distill.teachers.registry.ALIASES).
 
 The paper's proxies (netdef stacks) are dense; the default ``opencv`` teacher zeroes every pixel that
 fails its left-right / forward-backward checks, so a "filtered vs unfiltered" comparison is impossible

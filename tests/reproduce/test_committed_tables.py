@@ -1,7 +1,7 @@
 """Every committed Table 2 (docs/results/table2_*/results.json) was trained with the settings its preset gives today.
 
-A preset changed without re-running its table would leave README and docs/results.md numbers that `distill reproduce table2` no
-longer reproduces: the cells' keys would differ and every cell would be trained again.
+A preset changed without re-running its table would leave README and docs/results.md numbers that
+`distill reproduce table2` no longer reproduces: the cells' keys would differ and every cell would be trained again.
 """
 
 import json
