@@ -89,9 +89,10 @@ def headline(results: Path, folder: str) -> str:
     diffs = ", ".join(f"{col.split('-')[0]} {d['delta']:+.2f} (p {d['p']:.2g})" for col, d in vs.items())
     m = r["machine"]
     threads = m.get("torch_threads")
+    per_process = f"{threads} torch thread{'' if threads == 1 else 's'} per process"
     machine = (f"Machine (`machine` in results.json): {m['cpu_model']}, {m['cpu_count']} cores "
                f"({', '.join(m.get('cpu_features') or ['no listed features'])}), {m['mem_gib']} GiB, "
-               f"torch {m['torch']}, {threads} torch thread{'' if threads == 1 else 's'} per process, CUDA: {m.get('cuda') or 'none'}.")
+               f"torch {m['torch']}, {per_process}, CUDA: {m.get('cuda') or 'none'}.")
     return "\n".join([*table, "", f"Px→Gt − Gt in points (exact permutation p over the seeds): {diffs}.", "",
                       machine]) + "\n"
 
