@@ -53,6 +53,14 @@ def test_named_docs_pages_exist(page):
         assert (REPO / "docs" / name).exists(), f"{page.name} names docs/{name}, which does not exist"
 
 
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(REPO)))
+def test_named_repository_paths_exist(page):
+    """Every distill/, benchmarks/, scripts/, configs/, tests/ or docs/results/ path a page names (globs aside)."""
+    pattern = r"(?<![\w/.])((?:distill|benchmarks|scripts|configs|tests|docs/results)/[\w./-]*[\w/])"
+    for path in re.findall(pattern, page.read_text(encoding="utf-8")):
+        assert (REPO / path).exists(), f"{page.name} names {path}, which does not exist"
+
+
 def test_the_readme_is_short_and_links_every_docs_page():
     readme = (REPO / "README.md").read_text(encoding="utf-8")
     assert len(readme.splitlines()) <= 200
