@@ -101,7 +101,7 @@ def test_guide_covers_the_whole_path():
 
 
 def test_imported_weights_have_the_names_the_ensemble_reads():
-    """``--weights WEIGHTS`` works only if the imports wrote the fixed file names of a weights DIR."""
+    """``--teacher-weights WEIGHTS`` works only if the imports wrote the fixed file names of a weights DIR."""
     from distill.teachers.netdef.names import NETS
 
     for ctx in (parse(a) for a in COMMANDS):

@@ -84,8 +84,9 @@ def main() -> None:
     except Exception as e:
         # click's usage errors (no such command, bad option) carry their own exit code (2). typer >= 0.20
         # vendors click as typer._click, so match by behaviour, not by the `click` package's classes.
-        if callable(getattr(e, "show", None)) and isinstance(getattr(e, "exit_code", None), int):
-            e.show()
+        if callable(getattr(e, "format_message", None)) and isinstance(getattr(e, "exit_code", None), int):
+            # one style for every refusal: "error: <what>", the option named, as the library's own errors
+            err(e.format_message())
             sys.exit(e.exit_code)
         if type(e).__name__ == "Abort":
             err("aborted")

@@ -1,5 +1,5 @@
-"""``distill eval --gt ROOT/training --pred DIR [--obj-map DIR] [--json|--csv] [--write-stats DIR]``: devkit-exact
-scores."""
+"""``distill eval --root KITTI | --gt GT_FOLDER --pred DIR [--obj-map DIR] [--json|--csv] [--write-stats DIR]``:
+devkit-exact scores."""
 
 from __future__ import annotations
 
@@ -62,10 +62,33 @@ def _csv(result) -> str:
     return buf.getvalue()
 
 
+def _gt_folder(root: Path | None, gt: Path | None) -> Path:
+    """The GT folder: --gt itself, or the training split of the KITTI tree --root."""
+    import distill.checks as _checks
+    from distill.errors import ConfigError, DataError
+
+    if (root is None) == (gt is None):
+        raise ConfigError("give --root KITTI (its training split is the GT) or --gt GT_FOLDER, one of them")
+    if gt is not None:
+        return _checks.in_dir(gt, "--gt")
+    from distill.kitti.layout import locate
+
+    try:
+        _, sources, _ = locate(_checks.in_dir(root, "--root"))
+    except DataError as e:
+        raise DataError(e.path, f"{e.problem} (--root)") from None
+    found = next((s.dir for s in sources if s.split == "training"), None)
+    if found is None:
+        raise DataError(root, "holds no training split with GT (--root)")
+    return found
+
+
 def register(app: typer.Typer) -> None:
     @app.command("eval")
     def eval_(
-        gt: Path = typer.Option(..., "--gt", help="KITTI GT folder: data_scene_flow/training (disp_noc_0/ ...)."),
+        root: Path = typer.Option(None, "--root", help="KITTI root (or a `distill synth` tree): its training split "
+                                  "is the GT. Give --root or --gt."),
+        gt: Path = typer.Option(None, "--gt", help="A GT folder itself: data_scene_flow/training (disp_noc_0/ ...)."),
         pred: Path = typer.Option(..., "--pred", help="Predictions in the KITTI submission layout: "
                                   "disp_0/, disp_1/, flow/ with <seq>_10.png (any subset of folders and ids)."),
         obj_map: Path = typer.Option(None, "--obj-map", help="obj_map folder for the bg/fg split "
@@ -73,7 +96,7 @@ def register(app: typer.Typer) -> None:
         sequences: str = typer.Option(None, "--sequences", help="Only these ids, e.g. 0-159 or 2,3 "
                                       "(default: every id in the prediction folders)."),
         write_stats: Path = typer.Option(None, "--write-stats", help="Also write the devkit's stats_*.txt here."),
-        workers: int = typer.Option(None, "--workers", min=1, help="Threads reading PNGs (default min(4, cores))."),
+        threads: int = typer.Option(None, "--threads", min=1, help="Threads reading PNGs (default min(4, cores))."),
         as_json: bool = typer.Option(False, "--json", help="Print every number and raw counter as JSON."),
         as_csv: bool = typer.Option(False, "--csv", help="Print the rates as CSV: a header row, then one row "
                                     "per metric (outlier fractions, density, EPE in px)."),
@@ -95,7 +118,7 @@ def register(app: typer.Typer) -> None:
             raise ConfigError("--json and --csv: choose one")
         import distill.checks as _checks
 
-        _checks.in_dir(gt, "--gt")
+        gt = _gt_folder(root, gt)
         _checks.in_dir(pred, "--pred")
         if obj_map is not None:
             _checks.in_dir(obj_map, "--obj-map")
@@ -111,7 +134,7 @@ def register(app: typer.Typer) -> None:
                 last[0] = done
                 print(f"evaluated {done}/{total} images", file=sys.stderr)
 
-        result = evaluate_dirs(gt, pred, obj_map, sequences=seqs, workers=workers, progress=progress)
+        result = evaluate_dirs(gt, pred, obj_map, sequences=seqs, workers=threads, progress=progress)
         if write_stats is not None:
             for p in write_stats_files(result, write_stats):
                 print(f"wrote {p}", file=sys.stderr)

@@ -51,7 +51,7 @@ def register(app: typer.Typer) -> None:
                                       "cuda, tasks go to workers that offer the GPU=1 resource."),
         batch_size: int = typer.Option(1, "--batch-size", help="Samples per teacher call."),
         shard_size: int = typer.Option(20, "--shard-size", help="Samples per shard (= per dask task)."),
-        weights: Path = typer.Option(None, "--weights", help="Teacher weights file (netdef teachers: from "
+        weights: Path = typer.Option(None, "--teacher-weights", help="Teacher weights file (netdef teachers: from "
                                      "`distill teachers import`)."),
         teacher_option: list[str] = typer.Option([], "--teacher-option", help="KEY=VALUE passed to the teacher "
                                                  "(repeatable)."),
@@ -80,7 +80,7 @@ def register(app: typer.Typer) -> None:
         kwargs = _kv(teacher_option)
         if weights is not None:
             if not weights.exists():
-                raise DataError(weights, "does not exist (--weights)")
+                raise DataError(weights, "does not exist (--teacher-weights)")
             kwargs["weights"] = str(weights)
         device = resolve_device(device, use_cuda=_teacher_runs_a_network(teacher))
         cfg = GenerateConfig(root=root, split=split.value, teacher=teacher, out=out,

@@ -147,7 +147,7 @@ def register(app: typer.Typer) -> None:
                                        "(repeatable; the keys --print-config shows)."),
         print_config: bool = typer.Option(False, "--print-config", help="Print the resolved recipe as TOML and exit "
                                           "(--preset takes the file back)."),
-        gt_sequences: str = typer.Option(None, "--gt-sequences", help="Comma-separated numbers of GT sequences "
+        gt_counts: str = typer.Option(None, "--gt-counts", help="Comma-separated numbers of GT sequences "
                                          "(default: the preset's; cpu: 8,32,160)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
         seeds: int = typer.Option(None, "--seeds", help="Seeds per point (default: the preset's; cpu: 2)."),
@@ -156,11 +156,14 @@ def register(app: typer.Typer) -> None:
         threads: int = typer.Option(0, "--threads", help="Torch threads of this process (0: every core). Two "
                                     "processes on one --out share its cells (each cell is locked while it runs): "
                                     "on a 2-core machine give each --threads 1."),
+        as_json: bool = typer.Option(False, "--json", help="Print scarcity.json instead of the table."),
     ) -> None:
         """How much GT before proxies stop helping: Gt against Px→Gt for several numbers of GT sequences.
 
         Writes OUT/scarcity.json and OUT/scarcity.png (held-out F1-all and D1-all against the number of GT sequences).
         """
+        import json
+
         from rich.console import Console
 
         from distill.labels.errors import ConfigError
@@ -171,9 +174,9 @@ def register(app: typer.Typer) -> None:
         if recipe is None:
             return
         try:
-            counts = tuple(int(x) for x in gt_sequences.split(",")) if gt_sequences else None
+            counts = tuple(int(x) for x in gt_counts.split(",")) if gt_counts else None
         except ValueError as e:
-            raise ConfigError(f"--gt-sequences must be comma-separated integers, got {gt_sequences!r}") from e
+            raise ConfigError(f"--gt-counts must be comma-separated integers, got {gt_counts!r}") from e
         if seeds is not None and seeds < 1:
             raise ConfigError(f"--seeds must be >= 1, got {seeds}")
         _check_arguments(out, root, None, None, init, str(device))
@@ -182,6 +185,9 @@ def register(app: typer.Typer) -> None:
         req = Table2Request(preset=recipe, out=out, root=root, seeds=seeds, init=init,
                             device=resolve_device(device))
         res = reproduce_gt_scarcity(req, counts, log=lambda s: console.print(s, highlight=False, markup=False))
+        if as_json:
+            typer.echo(json.dumps(res, indent=1, ensure_ascii=False))
+            return
         typer.echo("| row | GT sequences | F1-All | D1-All | seeds |")
         typer.echo("|---|---:|---:|---:|---|")
         for p in res["points"]:

@@ -72,7 +72,7 @@ def import_cmd(
 ) -> None:
     """Convert a released netdef checkpoint into a weights file the netdef teachers load.
 
-    Reads the TF1 checkpoint (.index + .data-*) without TensorFlow and writes safetensors (for --weights).
+    Reads the TF1 checkpoint (.index + .data-*) without TensorFlow and writes safetensors (for --teacher-weights).
     """
     from distill.checks import out_file
     from distill.teachers.netdef.importer import import_checkpoint

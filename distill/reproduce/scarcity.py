@@ -37,7 +37,7 @@ def gt_subsets(train: tuple[int, ...], counts: tuple[int, ...], seed: int = 0) -
     """Nested GT subsets: the first N of one seeded permutation of ``train``, sorted, for each N of ``counts``."""
     bad = [n for n in counts if not 1 <= n <= len(train)]
     if bad:
-        raise ConfigError(f"--gt-sequences {bad}: each count must be in 1..{len(train)} (the training sequences)")
+        raise ConfigError(f"--gt-counts {bad}: each count must be in 1..{len(train)} (the training sequences)")
     order = np.random.default_rng([seed, 0x6C7]).permutation(np.asarray(train))
     return {n: tuple(sorted(int(s) for s in order[:n])) for n in counts}
 

@@ -56,7 +56,7 @@ def teacher_options(cls: type) -> list[str]:
             and p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)]
 
 
-def check_options(name: str, options: dict, weights_arg: str = "--weights") -> None:
+def check_options(name: str, options: dict, weights_arg: str = "--teacher-weights") -> None:
     """ConfigError for an option (or weights) the source ``name`` does not take: it would be ignored silently."""
     takes = teacher_options(teacher_class(name))
     if options and not takes:

@@ -1,6 +1,6 @@
 """A trained DWARF as a teacher: a student checkpoint, or a shipped pre-trained student, labels D1, F1 and D2.
 
-    distill generate --teacher distill.teachers.student:StudentTeacher --weights RUN/stage1_gt.pt ...
+    distill generate --teacher distill.teachers.student:StudentTeacher --teacher-weights RUN/stage1_gt.pt ...
     distill generate --teacher distill.teachers.student:StudentTeacher --teacher-option weights=tiny-synth320-long
 
 The paper's teachers learned on FlyingThings3D and label KITTI; a student pre-trained on a synthetic tree of its

@@ -38,7 +38,7 @@ def test_bad_choice_is_one_line_exit_2(cli, args, option, value):
     assert r.code == 2, (r.code, r.stderr)
     assert "Traceback" not in r.stdout + r.stderr
     lines = _error_lines(r.stderr)
-    assert len(lines) == 1 and lines[0].startswith("Error:"), r.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr  # the library's refusals' style too
     assert option.lower() in lines[0].lower() and repr(value) in lines[0] and "is not one of" in lines[0]
 
 

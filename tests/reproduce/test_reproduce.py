@@ -90,7 +90,7 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
 def _gt_scarcity_on_the_same_out(cli, out, table2):
     """The sweep reuses table2's tree, labels and initial student, and its cells where N is every training
     sequence; each cell's GT stage holds exactly N pairs."""
-    r = cli("reproduce", "gt-scarcity", "--preset", "smoke", "--out", str(out), "--gt-sequences", "1,2,3")
+    r = cli("reproduce", "gt-scarcity", "--preset", "smoke", "--out", str(out), "--gt-counts", "1,2,3")
     assert r.code == 0, r.stderr[-2000:]
     sc = json.loads((out / "scarcity.json").read_text())
     assert sc["provenance"]["init"]["trained_now"] is False  # table2's initial student, reused
@@ -110,6 +110,12 @@ def _gt_scarcity_on_the_same_out(cli, out, table2):
             assert stages[0]["samples"] == 33 and stages[0]["of_which_gt"] == 0  # proxies of all 3 sequences
     assert [(p["label"], p["gt_count"]) for p in sc["points"]] == [
         ("Gt", 1), ("Gt", 2), ("Gt", 3), ("Px→Gt", 1), ("Px→Gt", 2), ("Px→Gt", 3)]
+    # finished: a rerun trains nothing, and --json prints what scarcity.json holds
+    again = cli("reproduce", "gt-scarcity", "--preset", "smoke", "--out", str(out), "--gt-counts", "1,2,3", "--json")
+    assert again.code == 0, again.stderr[-2000:]
+    printed = json.loads(again.stdout)
+    assert printed["points"] == sc["points"]
+    assert [(c["key"], c["scores"]) for c in printed["cells"]] == [(c["key"], c["scores"]) for c in sc["cells"]]
     table_cells = {(c["row"], c["seed"]): c for c in table2["cells"]}
     for cell in sc["cells"]:
         assert cell["skipped"] == (cell["gt_count"] == 3)

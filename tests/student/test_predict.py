@@ -150,5 +150,7 @@ def test_predict_real_kitti_then_eval(kitti_a, ckpt, tmp_path, cli):
     for f in files:
         assert png_size(f) == png_size(kitti_a / "training" / "image_2" / f.name)
     r = cli("eval", "--gt", kitti_a / "training", "--pred", out, "--json")
+    by_root = cli("eval", "--root", kitti_a, "--pred", out, "--json")  # --root finds the same GT folder
+    assert by_root.code == 0 and by_root.stdout == r.stdout, by_root.stderr
     assert r.code == 0, r.stderr
     assert json.loads(r.stdout)  # an untrained net: the numbers are not checked, only that eval accepts the files

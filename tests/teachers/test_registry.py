@@ -56,7 +56,7 @@ def test_split_and_option_limits_are_the_sources_own():
     check_labels("gt", "training")
     with pytest.raises(ConfigError, match="--teacher gt labels only the training split .*--split multiview"):
         check_labels("gt", "multiview")
-    with pytest.raises(ConfigError, match="--teacher gt takes no --weights or --teacher-option"):
+    with pytest.raises(ConfigError, match="--teacher gt takes no --teacher-weights or --teacher-option"):
         check_options("gt", {"a": "1"})
     with pytest.raises(ConfigError, match="--teacher-option foo: teacher opencv takes no option 'foo'"):
         get_teacher("opencv", foo="1")

@@ -174,7 +174,7 @@ class SceneFlowTeacher:
     def __init__(self, weights: str | Path | None = None, device: str = "cpu", allow_random: bool = False,
                  seed: int = 0) -> None:
         if weights is not None and not Path(weights).is_dir():
-            raise ConfigError(f"netdef-sceneflow --weights must be a DIR holding "
+            raise ConfigError(f"netdef-sceneflow --teacher-weights must be a DIR holding "
                               f"{', '.join(v[2] for v in names.NETS.values())}; got {weights}")
         kw = {"weights": weights, "device": device, "allow_random": allow_random}
         self.disp = DispNetCSSTeacher(**kw, seed=seed)
