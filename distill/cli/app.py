@@ -26,6 +26,7 @@ app = typer.Typer(
     # Plain click help for every command and group (they inherit this): rich markup would swallow bracketed
     # text such as the TOML sections "[train]" and "[loop]".
     rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},  # every command inherits both
 )
 
 

@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
         preset: SynthPreset = typer.Option(SynthPreset.KITTI, "--preset", help="Defaults to start from: kitti "
                                            "(4 × 1242×375), demo (4 × 320×128), test (3 × 320×96). Options "
                                            "below override them."),
-        sequences: int = typer.Option(None, "--sequences", help="Number of sequences (000000 … N−1)."),
+        sequences: int = typer.Option(None, "--num-sequences", help="Number of sequences (000000 … N−1)."),
         width: int = typer.Option(None, "--width", help="Image width in px (the rig scales with it)."),
         height: int = typer.Option(None, "--height", help="Image height in px."),
         seed: int = typer.Option(0, "--seed", help="Random seed: the same seed gives the same tree."),

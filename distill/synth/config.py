@@ -34,7 +34,7 @@ class SynthConfig:
 
     def __post_init__(self) -> None:
         if self.sequences < 1 or self.sequences > 1_000_000:
-            raise ConfigError(f"--sequences must be in 1..999999, got {self.sequences}")
+            raise ConfigError(f"sequences (--num-sequences) must be in 1..999999, got {self.sequences}")
         if self.width < 64 or self.height < 32 or self.width > 8192 or self.height > 4096:
             raise ConfigError(f"image size {self.width}x{self.height} is outside 64x32 .. 8192x4096")
         if self.frames < 12 or self.frames > 99:

@@ -188,7 +188,8 @@ def test_config_and_cli(cli, tmp_path):
     with pytest.raises(ConfigError):
         SynthConfig(frames=5)
     out = tmp_path / "t"
-    args = ("synth", out, "--preset", "test", "--sequences", "1", "--width", "96", "--height", "48", "--frames", "12")
+    args = ("synth", out, "--preset", "test", "--num-sequences", "1", "--width", "96", "--height", "48",
+            "--frames", "12")
     r = cli(*args)
     assert r.code == 0, r.stderr
     assert r.stdout.strip() == str(out)
