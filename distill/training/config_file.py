@@ -65,7 +65,7 @@ _SECTIONS = {"run": (RunSection, RUN_RANGES, {f.name for f in fields(RunSection)
              "loop": (LoopConfig, LOOP_RANGES, {f.name for f in fields(LoopConfig)})}
 
 
-def apply_set(data: dict, item: str) -> dict:
+def set_config_key(data: dict, item: str) -> dict:
     """``data`` with one ``--set SECTION.KEY=VALUE`` applied: VALUE is read as a TOML value (``1e-3``, ``[320, 128]``,
     ``true``, ``"x"``) and taken as a plain string when it is none (``gt``, ``own``)."""
     key, eq, raw = item.partition("=")
@@ -88,7 +88,7 @@ def read_config(path: Path | None, sets: tuple[str, ...] = ()) -> dict:
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
             raise ConfigError(f"{path}: cannot read TOML config ({e})") from e
     for item in sets:
-        data = apply_set(data, item)
+        data = set_config_key(data, item)
     if sets:
         path = f"{path} with --set" if path is not None else "--set"
     unknown = sorted(set(data) - set(_SECTIONS))
