@@ -102,7 +102,9 @@ def save_safetensors(path: str | Path, model: torch.nn.Module, *, provenance: di
             "provenance": dict(provenance)}
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
-        save_file(_weights(model), str(tmp), metadata={"format": FORMAT, "config": path.with_suffix(".json").name})
+        # one metadata key: safetensors writes its metadata map in a per-map random order, so two keys would give
+        # two identical runs different bytes; the config is the .json beside the file, by name
+        save_file(_weights(model), str(tmp), metadata={"format": FORMAT})
     write_text_atomic(path.with_suffix(".json"), json.dumps(meta, indent=1))
     return path
 

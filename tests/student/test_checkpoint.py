@@ -105,6 +105,20 @@ def test_safetensors_export_round_trip(tmp_path, trained):
         load_checkpoint(p)
 
 
+def test_safetensors_export_is_byte_identical_across_saves(tmp_path, trained):
+    """Identical weights give identical files (safetensors orders a metadata map at random: one key only)."""
+    import hashlib
+
+    from distill.student.checkpoint import save_safetensors
+
+    m, _ = trained
+    digests = {hashlib.sha256(save_safetensors(tmp_path / f"w{i}.safetensors", m, provenance={"a": 1, "b": 2})
+                              .read_bytes()).hexdigest() for i in range(8)}
+    assert len(digests) == 1
+    jsons = {(tmp_path / f"w{i}.json").read_text() for i in range(8)}
+    assert len(jsons) == 1
+
+
 def test_resume_state_is_a_checkpoint_and_old_states_are_named(tmp_path, trained):
     from distill.training.loop import read_state, save_state
 
