@@ -19,10 +19,10 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-import distill.student.corr as corr_mod  # noqa: E402
 from benchmarks.corr_impls import IMPLS  # noqa: E402
 from distill.machine import machine  # noqa: E402
 from distill.student import build_student  # noqa: E402
+from distill.student.corr import forced_impl  # noqa: E402
 
 
 def main() -> None:
@@ -58,21 +58,9 @@ def main() -> None:
 
 def _one(model, imgs, impl: str, all_layers: bool = False) -> None:
     """Forward with the model's 1D layers (all_layers: every correlation) forced to ``impl``, others on their
-    defaults. corr1d / corr2d / corr3d call ``correlation`` by name from their module, so patching it reroutes
-    them (a layer is 1D when its vertical radius is 0)."""
-    orig = corr_mod.correlation
-    forced = IMPLS[impl]
-
-    def correlation(a, b, rx, ry, impl=None):
-        if impl is None and (all_layers or ry == 0):
-            return forced(a, b, rx, ry)
-        return orig(a, b, rx, ry, impl)
-
-    corr_mod.correlation = correlation
-    try:
+    defaults (distill.student.corr.forced_impl: a layer is 1D when its vertical radius is 0)."""
+    with forced_impl(IMPLS[impl], all_layers):
         model(*imgs)
-    finally:
-        corr_mod.correlation = orig
 
 
 if __name__ == "__main__":

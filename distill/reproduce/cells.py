@@ -10,12 +10,17 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from distill.labels.atomic import atomic_path, write_text_atomic
 from distill.labels.errors import ConfigError
 from distill.labels.shard import sha256_file
+
+if TYPE_CHECKING:
+    from distill.training.plan import Plan
 
 
 @dataclass(frozen=True)
@@ -101,21 +106,25 @@ def final_weights(run_dir: Path, stage: int, name: str, dest: Path) -> Path:
 
 
 def run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[int, ...] | None = None,
-             cell: Path | None = None) -> dict | None:
+             cell: Path | None = None, edit_plan: Callable[[Plan], Plan] | None = None) -> dict | None:
     """Train, predict and evaluate one cell; returns its record (``skipped`` True when it was done), or None when
     another process is running it (distill.reproduce.lock).
 
     ``gt_sequences``: GT rows only from these training sequences (distill.training.plan.TrainRequest.gt_sequences);
-    ``cell``: the cell's folder (default ``OUT/cells/<row>/seed<k>``).
+    ``cell``: the cell's folder (default ``OUT/cells/<row>/seed<k>``); ``edit_plan``: an experiment's change of the
+    cell's training plan, applied to make_plan's plan before it runs (e.g. distill.training.plan.with_items,
+    with_label_transform, without_halvings). It enters neither the cell's key nor its run's config.toml, so a
+    cell run with it needs a ``cell`` folder of its own that names the change (experiments/lr_check's ``--probe``).
     """
     from distill.reproduce.lock import cell_lock
 
     cell = cell or ctx.out / "cells" / row.key / f"seed{seed}"
     with cell_lock(cell) as mine:
-        return _run_cell(ctx, row, seed, log, gt_sequences, cell) if mine else None
+        return _run_cell(ctx, row, seed, log, gt_sequences, cell, edit_plan) if mine else None
 
 
-def _run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[int, ...] | None, cell: Path) -> dict:
+def _run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[int, ...] | None, cell: Path,
+              edit_plan: Callable[[Plan], Plan] | None = None) -> dict:
     from distill.metrics import evaluate_dirs
     from distill.student.predict import predict_split
     from distill.training.curves import CURVE, convergence, read_curve
@@ -144,6 +153,8 @@ def _run_cell(ctx: CellContext, row: Row, seed: int, log, gt_sequences: tuple[in
                        train_sequences=ctx.train_sequences, val_sequences=ctx.heldout, workers=ctx.loader_workers,
                        gt_sequences=gt_sequences)
     plan = make_plan(req)
+    if edit_plan is not None:
+        plan = edit_plan(plan)
     log(f"cell {row.label} seed {seed}: " + "; ".join(f"{s['name']} {s['samples']} samples x {s['steps']} steps"
                                                        for s in describe(plan)["stages"]))
     t0 = time.perf_counter()

@@ -21,8 +21,9 @@ cpu-translations-student  cpu-translations with the shipped student tiny-synth32
        trained on a separate dense-GT tree, as the paper's teachers on FlyingThings3D) instead of OpenCV: the
        table it gave is docs/results/table2_cpu_translations_student/.
 cpu-translations-student-1500  cpu-translations-student trained longer at a higher rate that halves early: 1500 steps
-       per cell, lr 8e-4 halved after 30, 45 and 60 % of the steps, the setting that benchmarks/rate_check.py chose
-       on training sequences 140-159 (docs/results/cpu_lr_check/student_rates.json), 6 seeds: the table it gave is
+       per cell, lr 8e-4 halved after 30, 45 and 60 % of the steps, the setting that
+       experiments/lr_check/rate_check.py chose on training sequences 140-159
+       (docs/results/cpu_lr_check/student_rates.json), 6 seeds: the table it gave is
        docs/results/table2_cpu_translations_student_1500/.
 cpu-translations-student-1500-own  the same with Px→Gt's GT stage on its own schedule (stage2_lr "own"), the
        choice made on training sequences 140-159 (docs/results/cpu_lr_check/stage2_own.json): its gt-scarcity sweep
@@ -148,7 +149,7 @@ CPU_TRANSLATIONS_STUDENT = replace(
          "for 17 min), then 42 min for the 8 gt-scarcity cells of --gt-sequences 8,32,160, with the cpu run's "
          "tree")
 
-# cpu-translations-student at the setting benchmarks/rate_check.py chose on training sequences 140-159
+# cpu-translations-student at the setting experiments/lr_check/rate_check.py chose on training sequences 140-159
 # (docs/results/cpu_lr_check/student_rates.json): the shortest length and there the largest rate at which
 # every row's cell meets the convergence rule; the rate's last halving lies before every stage's last fifth
 # 6 seeds: with 3 its Gt and Px→Gt rows lay within the seed spread on F1, and an exact permutation test over
@@ -207,15 +208,16 @@ PRESETS: dict[str, ReproPreset] = {
     "cpu-translations-student": CPU_TRANSLATIONS_STUDENT,
     "cpu-translations-student-1500": CPU_TRANSLATIONS_STUDENT_1500,
     # cpu-translations-student-1500 with Px→Gt's GT stage on its own schedule (stage2_lr "own": lr0 again, halved
-    # after the same fractions of the GT stage's steps), the choice benchmarks/lr_check.py made on training sequences
-    # 140-159 (docs/results/cpu_lr_check/stage2_own.json); only the Px→Gt cells' keys differ from the 1500 preset's
+    # after the same fractions of the GT stage's steps), the choice experiments/lr_check/lr_check.py made on training
+    # sequences 140-159 (docs/results/cpu_lr_check/stage2_own.json); only the Px→Gt cells' keys differ from the
+    # 1500 preset's
     "cpu-translations-student-1500-own": replace(
         CPU_TRANSLATIONS_STUDENT_1500, name="cpu-translations-student-1500-own",
         train=replace(CPU_TRANSLATIONS_STUDENT_1500.train, stage2_lr="own"), scarcity_counts=(16, 32, 160),
         cost="its gt-scarcity sweep (N = 16, 32, 160, 2 seeds), two processes, in an --out holding the 1500 run's "
-             "labels and the 6 Px→Gt cells of its table (benchmarks/lr_check.py --val 0 writes them with the keys "
-             "reproduce gives them; about 62 min with two processes) but no Gt cell: 61 min for the 4 cells of N = "
-             "32 and the 2 Gt cells of N = 160, then 41 min for the 4 of N = 16 (1135-1249 s a cell); with the "
+             "labels and the 6 Px→Gt cells of its table (experiments/lr_check/lr_check.py --val 0 writes them with the "
+             "keys reproduce gives them; about 62 min with two processes) but no Gt cell: 61 min for the 4 cells of "
+             "N = 32 and the 2 Gt cells of N = 160, then 41 min for the 4 of N = 16 (1135-1249 s a cell); with the "
              "1500 table and its sweep in the --out, 6 cells (about 61 min)"),
     # the 300-step table of docs/results/table2_cpu_translations_300/ (validations over the cell)
     "cpu-translations-300": replace(

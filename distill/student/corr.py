@@ -23,6 +23,9 @@ The eager default (:func:`default_impl`) is the fastest forward+backward measure
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
 import torch
 import torch.nn.functional as F
 
@@ -37,6 +40,7 @@ BAND_TILE_2D = 8  # 2D tiles of 8×8 pixels against (8+2ry)×(8+2rx) windows
 # 4×4 tiles (1.8x) ran the 9-channel level-2 volume 22.2 vs 25.2 ms fwd+bwd (channels_last, interleaved, dev VM);
 # at 16 channels the two were even, at 32 8×8 won
 BAND_TILE_2D_FEW_CHANNELS, FEW_CHANNELS = 4, 16
+_FORCED: tuple[Callable[..., torch.Tensor], bool] | None = None  # (fn, all layers) while forced_impl is entered
 
 
 def default_impl(ry: int, channels_last: bool = False) -> str:
@@ -47,19 +51,37 @@ def default_impl(ry: int, channels_last: bool = False) -> str:
     return DEFAULT_IMPL_1D if ry == 0 and not channels_last else DEFAULT_IMPL
 
 
+@contextmanager
+def forced_impl(fn: Callable[[torch.Tensor, torch.Tensor, int, int], torch.Tensor],
+                all_layers: bool = False) -> Iterator[None]:
+    """For the duration, every :func:`correlation` asked for no implementation (``impl`` None: the model's
+    default) returns ``fn(a, b, rx, ry)`` instead: the 1D layers' (ry == 0) only, or every layer's with
+    ``all_layers``. How a benchmark times an implementation inside the model, one of IMPLS or another with the same
+    contract (benchmarks/corr_impls/bench_corr_in_model.py); ``fn`` may call :func:`correlation` with an ``impl``.
+    Process-wide (not per thread); the previous setting comes back on exit."""
+    global _FORCED
+    before, _FORCED = _FORCED, (fn, all_layers)
+    try:
+        yield
+    finally:
+        _FORCED = before
+
+
 def correlation(a: torch.Tensor, b: torch.Tensor, rx: int, ry: int, impl: str | None = None) -> torch.Tensor:
     """Local correlation ``out[:, (dy+ry)*(2rx+1) + dx+rx] = mean_c a(y, x) * b(y+dy, x+dx)`` (zero padded).
 
     Args:
         a, b: B×C×H×W feature maps (same shape).
         rx, ry: horizontal / vertical search radius (ry=0 gives DWARF's symmetric 1D search).
-        impl: one of IMPLS; None = :func:`default_impl`.
+        impl: one of IMPLS; None = :func:`default_impl` (or the function :func:`forced_impl` sets).
     Returns:
         B×(2rx+1)(2ry+1)×H×W.
     """
     if a.shape != b.shape:
         raise ValueError(f"correlation inputs differ in shape: {tuple(a.shape)} vs {tuple(b.shape)}")
     if impl is None:
+        if _FORCED is not None and (_FORCED[1] or ry == 0):
+            return _FORCED[0](a, b, rx, ry)
         channels_last = a.shape[1] > 1 and a.is_contiguous(memory_format=torch.channels_last)
         impl = default_impl(ry, channels_last)
     if impl == "naive":

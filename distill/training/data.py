@@ -10,7 +10,7 @@ and ranks of a DistributedDataParallel run see disjoint slices of the same globa
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -45,14 +45,22 @@ class StoreSource:
     the images stored with ``generate --store-images`` (KeyError where a shard has none); "auto" reads the
     shard's images where stored and the PNGs elsewhere (shard images are ~2× faster to load: no PNG decoding;
     docs/training.md).
+
+    transform: ``transform(item, labels) -> Labels``, applied to every row's labels after they are read (and
+    masked by ``valid_with``), before augmentation; None: the labels as stored. An experiment's hook
+    (``Plan.label_transform``, e.g. experiments/lr_check's probes): it enters no run key or config, so the caller's
+    run folder must say what it changed. DataLoader workers receive it with the source: under a start method
+    other than fork it must pickle (a module-level function or a functools.partial of one).
     """
 
     def __init__(self, stores: Mapping[str, object], items: Sequence[StoreItem], root: Path | None = None,
-                 images: str = "kitti", valid_with: str | None = None) -> None:
+                 images: str = "kitti", valid_with: str | None = None,
+                 transform: Callable[[StoreItem, Labels], Labels] | None = None) -> None:
         if images not in ("kitti", "shard", "auto"):
             raise ValueError(f"images must be 'kitti', 'shard' or 'auto', got {images!r}")
         self.stores, self.items, self.root, self.images = dict(stores), list(items), root, images
         self.valid_with = valid_with  # prefix of boolean extras ANDed into "proxy" rows' validity
+        self.transform = transform
 
     def __len__(self) -> int:
         return len(self.items)
@@ -61,6 +69,10 @@ class StoreSource:
         return self.items[i].sample_id
 
     def load(self, i: int) -> tuple[dict[str, np.ndarray], Labels]:
+        imgs, labels = self._load(i)
+        return (imgs, labels) if self.transform is None else (imgs, self.transform(self.items[i], labels))
+
+    def _load(self, i: int) -> tuple[dict[str, np.ndarray], Labels]:
         item = self.items[i]
         store = self.stores[item.store]
         masked = bool(self.valid_with) and item.store == "proxy"

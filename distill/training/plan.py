@@ -13,12 +13,13 @@ a training selection that overlaps the validation sequences is refused (ConfigEr
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from distill.kitti.sequences import format_sequences as _ranges  # "0-159,170"
 from distill.labels.errors import ConfigError
+from distill.labels.schema import Labels
 from distill.labels.store import LabelStore
 from distill.machine import train_precision
 from distill.training.data import StoreItem, masked_components
@@ -66,6 +67,9 @@ class Plan:
     loop: LoopConfig = field(default_factory=LoopConfig)
     stores: Mapping[str, LabelStore] = field(default_factory=dict)  # "proxy" / "gt": the stores the items are of
     precision_note: str = ""  # why loop.precision is what it is ("auto: this CPU has no AMX, ...")
+    # an experiment's change of the labels every stage reads (StoreSource's transform; see with_label_transform):
+    # not part of the request, so it enters no run key or RUN/config.toml
+    label_transform: Callable[[StoreItem, Labels], Labels] | None = None
 
 
 def split_sequences(tree_sequences: list[int], preset: str) -> tuple[tuple[int, ...], tuple[int, ...], str]:
@@ -209,6 +213,48 @@ def make_plan(req: TrainRequest) -> Plan:
     if req.images == "shard":
         _check_stored_images(stores, items, req)
     return Plan(req, stages, items, train, val, note, loop, stores, why)
+
+
+# Hooks of experiments (experiments/lr_check's probes): each returns a changed copy of a plan made by make_plan, to
+# run as it is (distill.reproduce.cells.run_cell's edit_plan). None changes plan.request, so the run's key and
+# RUN/config.toml stay those of the request: the caller's run folder must say what was changed.
+
+def with_label_transform(plan: Plan, transform: Callable[[StoreItem, Labels], Labels]) -> Plan:
+    """``plan`` whose stages read ``transform(item, labels)`` in place of each row's labels (after the transform the
+    plan had already, so successive calls apply in their order). ``transform`` must pickle where DataLoader workers
+    do not fork (distill.training.data.StoreSource)."""
+    first = plan.label_transform
+    if first is None:
+        return replace(plan, label_transform=transform)
+    return replace(plan, label_transform=_Chained(first, transform))
+
+
+@dataclass(frozen=True)
+class _Chained:
+    """``second(item, first(item, labels))``: picklable when both are."""
+
+    first: Callable[[StoreItem, Labels], Labels]
+    second: Callable[[StoreItem, Labels], Labels]
+
+    def __call__(self, item: StoreItem, labels: Labels) -> Labels:
+        return self.second(item, self.first(item, labels))
+
+
+def with_items(plan: Plan, keep: Callable[[StoreItem], bool]) -> Plan:
+    """``plan`` whose stages train only on the rows ``keep`` accepts; ConfigError if a stage is left with none."""
+    items = tuple(tuple(i for i in stage if keep(i)) for stage in plan.items)
+    for st, before, after in zip(plan.stages, plan.items, items, strict=True):
+        if before and not after:
+            raise ConfigError(f"stage {st.name}: no rows left to train on")
+    return replace(plan, items=items)
+
+
+def without_halvings(plan: Plan) -> Plan:
+    """``plan`` with every stage's learning rate as ``[train] halvings = []`` would make it (lr0 for every step of
+    each stage; a factor ``stage2_lr`` scales lr0), the rest of the plan unchanged."""
+    req = plan.request
+    flat = build_schedule(req.schedule, req.preset, replace(req.train, halvings=()))
+    return replace(plan, stages=tuple(replace(st, lr=f.lr) for st, f in zip(plan.stages, flat, strict=True)))
 
 
 def describe(plan: Plan) -> dict:

@@ -56,7 +56,8 @@ def _datasets(plan: Plan):
         return lambda si, stage: TrainDataset(src, stage.augment, req.seed, si)
 
     def make(si, stage):
-        src = StoreSource(plan.stores, plan.items[si], req.root, req.images, valid_with=stage.selection.valid_with)
+        src = StoreSource(plan.stores, plan.items[si], req.root, req.images, valid_with=stage.selection.valid_with,
+                          transform=plan.label_transform)
         return TrainDataset(src, stage.augment, req.seed, si)
 
     return make

@@ -69,8 +69,8 @@ def test_cells_match_their_preset(folder):
 
 
 def test_the_1500_step_network_teacher_preset_trains_what_rate_check_chose():
-    """cpu-translations-student-1500 is the setting benchmarks/rate_check.py chose on the validation split; a preset
-    changed without a new check would no longer be the chosen one."""
+    """cpu-translations-student-1500 is the setting experiments/lr_check/rate_check.py chose on the validation split; a
+    preset changed without a new check would no longer be the chosen one."""
     rates = json.loads((RESULTS / "cpu_lr_check" / "student_rates.json").read_text())
     preset, base = PRESETS["cpu-translations-student-1500"], PRESETS["cpu-translations-student"]
     choice = rates["choice"]
@@ -147,9 +147,9 @@ def test_the_overview_command_says_what_is_missing_in_one_line(tmp_path, capsys)
 
 
 def test_the_gt_stage_check_is_read_off_the_table_it_names():
-    """stage2_own.json (benchmarks/heldout_check.py) sets the 1500 table's Px→Gt cells with the GT stage on its own
-    schedule beside that table: its comparisons are the committed table's values, recomputed, and every cell repeated
-    its seed's proxy stage exactly, so each pair differs only in the GT stage."""
+    """stage2_own.json (experiments/heldout_check/heldout_check.py) sets the 1500 table's Px→Gt cells with the GT stage
+    on its own schedule beside that table: its comparisons are the committed table's values, recomputed, and every cell
+    repeated its seed's proxy stage exactly, so each pair differs only in the GT stage."""
     from distill.reproduce.table import compare, paired_p
 
     folder = RESULTS / "table2_cpu_translations_student_1500"

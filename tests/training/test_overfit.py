@@ -1,4 +1,4 @@
-"""The whole training path memorises one sample (benchmarks/overfit.py's ``one`` case, its bar asserted).
+"""The whole training path memorises one sample (experiments/overfit/overfit.py's ``one`` case, its bar asserted).
 
 generate --teacher gt → shards + manifest → distill train (plan, DataLoader worker, loss, Adam, LR schedule) →
 exported weights → predict on the un-augmented sample. A bug anywhere on that path (a label misaligned with its
@@ -13,7 +13,7 @@ import pytest
 
 @pytest.mark.slow
 def test_training_path_memorises_one_sample(tmp_path, one_thread):
-    from benchmarks.overfit import CASES, run_case
+    from experiments.overfit.overfit import CASES, run_case
 
     r = run_case(CASES["one"], tmp_path)
     before, after = r["before"], r["after"]

@@ -6,9 +6,9 @@ Two ways of scoring each configuration:
 - ``masked``: scored only where the teacher marks the component valid (GT validity ∧ teacher validity;
   SF: all three), with ``kept`` = the fraction of GT pixels that survive the mask.
 
-    .venv/bin/python benchmarks/score_teacher.py --root tests/data/kitti_samples/A
-    .venv/bin/python benchmarks/score_teacher.py --synth 3 --variants default,no-checks
-    .venv/bin/python benchmarks/score_teacher.py --teacher netdef-sceneflow --variants default
+    .venv/bin/python experiments/score_teacher/score_teacher.py --root tests/data/kitti_samples/A
+    .venv/bin/python experiments/score_teacher/score_teacher.py --synth 3 --variants default,no-checks
+    .venv/bin/python experiments/score_teacher/score_teacher.py --teacher netdef-sceneflow --variants default
 
 ``--variants`` picks OpenCV configurations by name (VARIANTS below; ``default`` = OpenCVConfig()); for
 another teacher only ``default`` applies. Rows are pooled over images (pixel-weighted, as the devkit).
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from distill.labels.kitti_png import read_disp_png, read_flow_png, read_image, read_obj_map  # noqa: E402
 from distill.machine import machine  # noqa: E402

@@ -1,7 +1,7 @@
-"""Why the proxy rows level off: collect the ``benchmarks/lr_check.py --probe`` cells of one preset and score its
-proxies on the same validation pairs, into one JSON (docs/reproduce.md, "Why the proxy rows level off").
+"""Why the proxy rows level off: collect the ``experiments/lr_check/lr_check.py --probe`` cells of one preset and score
+its proxies on the same validation pairs, into one JSON (docs/reproduce.md, "Why the proxy rows level off").
 
-    python benchmarks/proxy_probes.py --out runs/table2_cpu_st --preset cpu-translations-student \\
+    python experiments/proxy_probes/proxy_probes.py --out runs/table2_cpu_st --preset cpu-translations-student \\
         --root runs/table2_cpu/kitti [--val 140-159] > docs/results/cpu_lr_check/proxy_probes.json
 
 Every cell under OUT/lr_check/<row>/<preset>_lr…/ with a cell.json is one run: its row, probe (none for the
@@ -22,7 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout, not an installed copy
 
 METRICS = {"F1-All": "flow_occ", "F1-Noc": "flow_noc", "D1-All": "disp_occ_0", "D2-All": "disp_occ_1",
            "SF-All": "scene_flow_occ"}
@@ -86,11 +86,11 @@ def main() -> None:
     ap.add_argument("--train-pairs", default="0-29", help="training sequences scoring the plain cells")
     args = ap.parse_args()
 
-    from benchmarks.lr_check import checked_cells
     from distill.kitti.sequences import parse_sequences
     from distill.labels.kitti_png import read_flow_png
     from distill.labels.store import LabelStore
     from distill.machine import machine
+    from experiments.lr_check.lr_check import checked_cells
 
     val, train = parse_sequences(args.val), parse_sequences(args.train_pairs)
     labels = args.out / "labels" / "proxies"
@@ -108,7 +108,7 @@ def main() -> None:
             run["student_on_training_pairs"] = student_scores(folder / "final.pt", args.root, train)
         runs.append(run)
     print(json.dumps({"what": "cells of preset " + args.preset + " validated on training sequences " + args.val
-                      + " held out of them (benchmarks/lr_check.py), plain and with each --probe",
+                      + " held out of them (experiments/lr_check/lr_check.py), plain and with each --probe",
                       "command": " ".join(sys.argv), "machine": machine(),
                       "proxies_on_validation": proxy_scores(labels, args.root, val),
                       "proxies_flow_errors_on_validation": flow_errors(

@@ -6,13 +6,13 @@ serve as the held-out set: the learning curve (RUN/val.jsonl) and the convergenc
 distill.training.curves are read on them. Run after the table's labels exist in OUT (`reproduce table2` prepares
 them first):
 
-    python benchmarks/lr_check.py --out runs/table2_cpu --row px --lr 1e-4 --threads 1
+    python experiments/lr_check/lr_check.py --out runs/table2_cpu --row px --lr 1e-4 --threads 1
 
 Writes OUT/lr_check/<row>/lr<lr>/cell.json (the cell record, curve and verdict included).
 
 ``--val 0`` measures a setting once it has been chosen that way: the cell is then Table 2's own (every training
 sequence, scored on the table's held-out set) with the knobs changed, in OUT/lr_check_heldout/, and
-benchmarks/heldout_check.py sets such cells beside a committed table's rows.
+experiments/heldout_check/heldout_check.py sets such cells beside a committed table's rows.
 
 ``--probe`` changes one thing of the cell to test why proxy rows level off (docs/reproduce.md):
   region    proxies only where the synthetic tree's LiDAR-like GT can exist (rows ≥ lidar_top·H and depth
@@ -29,13 +29,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout, not an installed copy
 from distill.labels.schema import Labels  # noqa: E402
 
 
@@ -94,8 +96,8 @@ def main() -> None:
     prep = prepare(Table2Request(preset=args.preset, out=args.out, root=args.root), preset, print)
     if {"region", "clean", "dense-gt"} & set(probes) and preset.synth is None:
         ap.error(f"--probe {args.probe}: preset {args.preset} has no synthetic tree (its GT region is unknown)")
-    for probe in probes:  # each wraps what the one before left, so dense-gt,region masks the dense GT
-        apply_probe(probe, preset.synth, args.root or prep.ctx.root)
+    # each changes what the one before left, so dense-gt,region masks the dense GT
+    edits = [probe_edit(probe, preset.synth, args.root or prep.ctx.root) for probe in probes]
     train = prep.ctx.train_sequences
     if args.val >= len(train):
         ap.error(f"--val: 0 to {len(train) - 1} training sequences, got {args.val}")
@@ -122,7 +124,8 @@ def main() -> None:
             + (f"_init-{args.init.stem}" if args.init else "") + (f"_probe-{'+'.join(probes)}" if probes else "")
             + (f"_seed{args.seed}" if args.seed else ""))
     cell = args.out / ("lr_check" if args.val else "lr_check_heldout") / row.key / name
-    rec = run_cell(ctx, row, args.seed, print, cell=cell)
+    rec = run_cell(ctx, row, args.seed, print, cell=cell,
+                   edit_plan=(lambda plan: functools.reduce(lambda p, edit: edit(p), edits, plan)) if edits else None)
     print(json.dumps({"row": row.key, "probe": args.probe, "init": str(ctx.init), "lr0": args.lr,
                       "steps": ctx.knobs.steps, "gt_fraction": ctx.knobs.gt_fraction,
                       "ema": ctx.knobs.ema, "ema_warmup": ctx.knobs.ema_warmup, "stage2_lr": ctx.knobs.stage2_lr,
@@ -150,8 +153,8 @@ def checked_cells(out: Path, preset: str, root: Path, base: str = "lr_check") ->
                     else knobs.halvings)
         lr = rec["key"]["train"]["lr0"]
         stage2 = rec["key"]["train"].get("stage2_lr")  # two-stage cells only
-        command = (f"python benchmarks/lr_check.py --preset {preset} --root {root} --out {out} --row {rec['row']} "
-                   f"--lr {lr:g}" + (f" --steps {steps}" if steps != knobs.steps else "")
+        command = (f"python experiments/lr_check/lr_check.py --preset {preset} --root {root} --out {out} "
+                   f"--row {rec['row']} --lr {lr:g}" + (f" --steps {steps}" if steps != knobs.steps else "")
                    + (f" --gt-fraction {gt:g}" if gt != knobs.gt_fraction else "")
                    + (f" --halvings {','.join(f'{f:g}' for f in halvings)}" if halvings != knobs.halvings else "")
                    + (f" --stage2-lr {stage2}" if stage2 not in (None, knobs.stage2_lr) else "")
@@ -201,47 +204,52 @@ def pair_items(items, t_of: dict, pair: int = 10) -> tuple:
     return tuple(i for i in items if i.store != "proxy" or t_of[i.sample_id] == pair)
 
 
-def apply_probe(probe: str, synth, root) -> None:
-    """Patch the training path of this process, and so of its loader workers, which fork from it, for ``probe``."""
-    import multiprocessing
+@dataclass(frozen=True)
+class ProbeLabels:
+    """The label change of probe ``region``, ``clean`` or ``dense-gt`` on the proxy rows (GT rows as they are):
+    a StoreSource transform (distill.training.plan.with_label_transform), picklable for any loader start method.
+    ``side``: the multiview pairs' dense GT files by sample id (the synthetic tree's side folder)."""
 
-    from distill.kitti import list_samples
-    from distill.training import plan as plan_mod
-    from distill.training import stages
-    from distill.training.data import StoreSource, gt_labels
-    from distill.training.lr import halvings
+    probe: str
+    synth: object = None  # the preset's SynthConfig (region)
+    side: dict | None = None  # sample id -> {GT folder: path} (clean, dense-gt)
 
-    if multiprocessing.get_context().get_start_method() != "fork":  # the DataLoader's context: the default one
-        raise SystemExit("--probe patches this process: it needs loader workers that fork (Linux, Python < 3.14)")
+    def __call__(self, item, labels: Labels) -> Labels:
+        from distill.training.data import gt_labels
+
+        if item.store != "proxy":
+            return labels
+        if self.probe == "region":
+            return in_region(labels, self.synth)
+        gt = gt_labels(self.side[item.sample_id])
+        return gt if self.probe == "dense-gt" else within(labels, gt)
+
+
+def pair10(plan):
+    """The plan with the proxy rows of the pairs 10→11 only (every GT row kept)."""
+    from distill.training.plan import with_items
+
+    table = plan.stores["proxy"].table()
+    t_of = dict(zip(table.column("sample_id").to_pylist(), table.column("t").to_pylist(), strict=True))
+    return with_items(plan, lambda item: bool(pair_items((item,), t_of)))
+
+
+def probe_edit(probe: str, synth, root):
+    """The change of a cell's training plan that ``probe`` makes (run_cell's ``edit_plan``; applied in the order
+    of --probe, so a label probe after dense-gt changes the dense GT)."""
+    from distill.training.plan import with_label_transform, without_halvings
+
     if probe == "const-lr":
-        stages._kitti_lr = lambda total, lr0, preset, fractions=None: halvings(lr0, ())
-        return
+        return without_halvings
     if probe == "pair10":
-        make_plan = plan_mod.make_plan
+        return pair10
+    side = None
+    if probe != "region":  # the multiview pairs' dense GT lies in the tree's side folder (distill.synth.writer)
+        from distill.kitti import list_samples
 
-        def pair10_plan(req):
-            plan = make_plan(req)
-            table = plan.stores["proxy"].table()
-            t_of = dict(zip(table.column("sample_id").to_pylist(), table.column("t").to_pylist(), strict=True))
-            return dataclasses.replace(plan, items=tuple(pair_items(stage, t_of) for stage in plan.items))
-
-        plan_mod.make_plan = pair10_plan
-        return
-    # the multiview pairs' dense GT lies in the tree's side folder (distill.synth.writer)
-    side = {x.sample_id: x.gt for x in list_samples(root, "multiview", usable_only=False)} if probe != "region" else {}
-    change = {
-        "region": lambda sid, lab: in_region(lab, synth),
-        "dense-gt": lambda sid, lab: gt_labels(side[sid]),
-        "clean": lambda sid, lab: within(lab, gt_labels(side[sid])),
-    }[probe]
-    load = StoreSource.load
-
-    def probe_load(self, i):
-        imgs, labels = load(self, i)
-        item = self.items[i]
-        return (imgs, change(item.sample_id, labels)) if item.store == "proxy" else (imgs, labels)
-
-    StoreSource.load = probe_load
+        side = {x.sample_id: dict(x.gt) for x in list_samples(root, "multiview", usable_only=False)}
+    change = ProbeLabels(probe, synth, side)
+    return lambda plan: with_label_transform(plan, change)
 
 
 if __name__ == "__main__":

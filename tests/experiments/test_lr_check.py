@@ -1,4 +1,5 @@
-"""benchmarks/lr_check.py's probes: their masks are the synthetic GT's own, their label changes what they say."""
+"""experiments/lr_check/lr_check.py's probes: their masks are the synthetic GT's own, their label changes what they
+say; the library hooks they run through (distill.training.plan) change the cell's plan as the probes say."""
 
 from __future__ import annotations
 
@@ -8,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.lr_check import in_region, lidar_region, pair_items, within
 from distill.kitti import list_samples
 from distill.labels.kitti_png import read_disp_png, read_flow_png
 from distill.synth import SynthConfig, generate_tree
 from distill.training.data import StoreItem, gt_labels
+from experiments.lr_check.lr_check import in_region, lidar_region, pair_items, within
 
 # a LiDAR of 30 m reach, so that the depth cut removes pixels below the top rows too
 CFG = SynthConfig(sequences=1, width=192, height=64, seed=11, frames=12, lidar_range=30.0)
@@ -75,8 +76,8 @@ def _cell(out, row, folder, lr, seed=0, converged=True, base="lr_check", key=Non
 
 
 def test_checked_cells_read_their_settings_back_from_the_folder_and_the_rule_picks_the_rate(tmp_path):
-    from benchmarks.lr_check import checked_cells
-    from benchmarks.rate_check import choose
+    from experiments.lr_check.lr_check import checked_cells
+    from experiments.lr_check.rate_check import choose
 
     p = "cpu-translations-student"  # 900 steps, GT share 0.2
     _cell(tmp_path, "gt", f"{p}_lr0.0003_steps1200_ema0.99w_stage2continue_stageval", 3e-4, converged=False)
@@ -107,7 +108,7 @@ def test_checked_cells_read_their_settings_back_from_the_folder_and_the_rule_pic
 
 
 def test_halvings_go_in_the_folder_and_come_back_out_of_it(tmp_path):
-    from benchmarks.lr_check import checked_cells
+    from experiments.lr_check.lr_check import checked_cells
 
     p = "cpu-translations-student"
     _cell(tmp_path, "px-then-gt", f"{p}_lr0.0003_steps1500_gt0.4_halv0.35-0.55_ema0.99w_stage2continue_stageval",
@@ -123,8 +124,8 @@ def test_halvings_go_in_the_folder_and_come_back_out_of_it(tmp_path):
 def test_cells_of_an_earlier_output_count_unless_out_holds_the_same_folder(tmp_path):
     import json
 
-    from benchmarks.lr_check import checked_cells
-    from benchmarks.rate_check import with_earlier
+    from experiments.lr_check.lr_check import checked_cells
+    from experiments.lr_check.rate_check import with_earlier
 
     p = "cpu-translations-student"
     _cell(tmp_path, "gt", f"{p}_lr0.0003_steps1500_halv0.4-0.6_ema0.99w_stage2continue_stageval", 3e-4)
@@ -144,7 +145,7 @@ def test_cells_of_an_earlier_output_count_unless_out_holds_the_same_folder(tmp_p
 
 
 def test_the_gt_stage_rate_comes_back_from_the_key_and_held_out_cells_are_their_own(tmp_path):
-    from benchmarks.lr_check import checked_cells
+    from experiments.lr_check.lr_check import checked_cells
 
     p = "cpu-translations-student-1500"  # stage2_lr continue
     folder = f"{p}_lr0.0008_steps1500_ema0.99w_stage2own_stageval_seed2"
@@ -188,7 +189,7 @@ def test_heldout_check_compares_each_setting_with_the_table_and_refuses_another_
     import json
     import sys
 
-    from benchmarks import heldout_check
+    from experiments.heldout_check import heldout_check
 
     p = "cpu-translations-student-1500"
     same = {"variant": "tiny", "init_sha256": "a" * 64, "labels": "k", "train_sequences": [0, 1], "heldout": [2]}
@@ -229,7 +230,7 @@ def test_heldout_check_compares_each_setting_with_the_table_and_refuses_another_
 def test_a_negative_val_is_refused_before_anything_is_prepared(tmp_path, monkeypatch, capsys):
     import sys
 
-    from benchmarks import lr_check
+    from experiments.lr_check import lr_check
 
     monkeypatch.setattr(sys, "argv", ["lr_check.py", "--out", str(tmp_path / "out"), "--lr", "1e-4", "--val", "-1"])
     with pytest.raises(SystemExit) as e:
@@ -240,8 +241,45 @@ def test_a_negative_val_is_refused_before_anything_is_prepared(tmp_path, monkeyp
 
 
 def test_rate_check_lists_cells_without_their_keys():
-    from benchmarks.rate_check import listed
+    from experiments.lr_check.rate_check import listed
 
     cells = [{"row": "gt", "seed": 0, "key": {"train_sequences": list(range(160))}, "final_scores": {"F1-All": 4.0}}]
     assert listed(cells) == [{"row": "gt", "seed": 0, "final_scores": {"F1-All": 4.0}}]
     assert "key" in cells[0]  # the cell itself is left as it was
+
+
+def test_probes_change_the_cells_plan_through_the_library_hooks(tree, tmp_path):
+    """Each --probe is a change of the plan (run_cell's edit_plan), applied in order, by the hooks of
+    distill.training.plan: nothing of the library is patched."""
+    import functools
+    import pickle
+
+    import pyarrow as pa
+
+    from distill.training.plan import Plan, TrainRequest, without_halvings
+    from distill.training.stages import ScheduleConfig, build_schedule
+    from experiments.lr_check.lr_check import probe_edit
+
+    sid = next(s.sample_id for s in list_samples(tree, "multiview", usable_only=False) if s.sample_id.endswith("_10"))
+    other = sid[:-2] + "09"
+    items = (StoreItem("proxy", other), StoreItem("proxy", sid), StoreItem("gt", "kitti15/training/000000_10"))
+
+    class Proxies:
+        def table(self):
+            return pa.table({"sample_id": [other, sid], "t": [9, 10]})
+
+    req = TrainRequest(schedule="px", out=tmp_path, preset="smoke", train=ScheduleConfig(steps=10, lr0=1e-3))
+    plan = Plan(req, build_schedule("px", "smoke", req.train), (items,), (0,), (1,), "", stores={"proxy": Proxies()})
+    assert probe_edit("const-lr", CFG, tree) is without_halvings
+    assert probe_edit("pair10", CFG, tree)(plan).items == ((items[1], items[2]),)
+    edits = [probe_edit(p, CFG, tree) for p in ("dense-gt", "region")]
+    edited = functools.reduce(lambda p, edit: edit(p), edits, plan)
+    change = pickle.loads(pickle.dumps(edited.label_transform))  # what a loader worker that does not fork receives
+    dense = gt_labels(next(s for s in list_samples(tree, "multiview", usable_only=False) if s.sample_id == sid).gt)
+    zero = dataclasses.replace(dense, d1=np.zeros_like(dense.d1))
+    got, want = change(items[1], zero), in_region(dense, CFG)  # the dense GT, then cut to the GT's region
+    for c in ("d1", "d2", "flow"):
+        np.testing.assert_array_equal(got.valid[c], want.valid[c])
+        np.testing.assert_array_equal(got.get(c), want.get(c))
+    assert change(items[2], zero) is zero  # GT rows as they are
+    assert edited.request == plan.request and edited.items == plan.items

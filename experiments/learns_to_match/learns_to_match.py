@@ -1,6 +1,7 @@
 """Can the tiny DWARF learn to match? Pure translations, where nothing but matching can give the answer.
 
-    .venv/bin/python benchmarks/learns_to_match.py [--steps 400] [--texture noise|tree --tree DIR] [--threads 1]
+    .venv/bin/python experiments/learns_to_match/learns_to_match.py [--steps 400] [--texture noise|tree --tree DIR]
+        [--threads 1]
 
 Every sample is one texture seen four times: R1 is L1 moved by a disparity d ~ U[0, 8] px, L2 by a flow
 (u, v) ~ U[−6, 6] × U[−4, 4] px, R2 by both, each constant over the 128×64 image. L1 alone says nothing about
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 SIZE = (128, 64)  # (W, H)
 MARGIN = 16  # px of texture beyond each side, for the moves

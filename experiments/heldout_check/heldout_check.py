@@ -1,10 +1,11 @@
 """Set Table 2's cells with a changed knob beside a committed table, over their seeds, on its held-out set.
 
-    python benchmarks/heldout_check.py --out runs/table2_cpu_st1500 --preset cpu-translations-student-1500 \\
-        --root runs/table2_cpu/kitti --table docs/results/table2_cpu_translations_student_1500/results.json \\
+    python experiments/heldout_check/heldout_check.py --out runs/table2_cpu_st1500 \\
+        --preset cpu-translations-student-1500 --root runs/table2_cpu/kitti \\
+        --table docs/results/table2_cpu_translations_student_1500/results.json \\
         > docs/results/table2_cpu_translations_student_1500/stage2_own.json
 
-The cells are those of ``benchmarks/lr_check.py --val 0`` in OUT/lr_check_heldout/: each is one of the table's
+The cells are those of ``experiments/lr_check/lr_check.py --val 0`` in OUT/lr_check_heldout/: each is one of the table's
 cells (same tree, labels, start, training and held-out sequences, seed) with the knobs its folder names changed,
 chosen first on a validation split of the training sequences. They are grouped by row and setting; each group's
 mean over its seeds is compared with every row of the table (distill.reproduce.table.compare: the difference of
@@ -25,7 +26,7 @@ import statistics
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout, not an installed copy
 
 METRICS = ("D1-all", "D2-all", "Fl-all", "SF-all")  # the validations' columns compared by reproduced()
 SAME = ("variant", "init_sha256", "labels", "train_sequences", "heldout")  # what makes a cell the table's experiment
@@ -130,16 +131,16 @@ def main() -> None:
     if table.get("preset") != args.preset:
         sys.exit(f"heldout_check: --table {args.table} is preset {table.get('preset')!r}, not {args.preset!r}")
 
-    from benchmarks.lr_check import checked_cells
     from distill.machine import machine
+    from experiments.lr_check.lr_check import checked_cells
 
     cells = checked_cells(args.out, args.preset, args.root, base="lr_check_heldout")
     if not cells:
         sys.exit(f"heldout_check: --out {args.out}: no finished lr_check --val 0 cells of preset {args.preset}")
     check_same_experiment(cells, table_cells)
     print(json.dumps({"what": f"cells of Table 2 (preset {args.preset}) with changed knobs, trained on its training "
-                      "sequences and scored on its held-out set (benchmarks/lr_check.py --val 0), against the rows "
-                      "of the committed table", "command": " ".join(sys.argv), "machine": machine(),
+                      "sequences and scored on its held-out set (experiments/lr_check/lr_check.py --val 0), against "
+                      "the rows of the committed table", "command": " ".join(sys.argv), "machine": machine(),
                       "table": str(args.table), "groups": groups(cells, table),
                       "reproduced": reproduced(cells, table_cells)}, indent=1, ensure_ascii=False))
 

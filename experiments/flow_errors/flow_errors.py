@@ -1,6 +1,7 @@
 """Where a student's optical flow fails, against the OpenCV teacher's on the same pairs.
 
-    .venv/bin/python benchmarks/flow_errors.py --root KITTI --sequences 160-199 [--checkpoint CKPT ...] [--json OUT]
+    .venv/bin/python experiments/flow_errors/flow_errors.py --root KITTI --sequences 160-199 [--checkpoint CKPT ...]
+        [--json OUT]
 
 For every pair 10→11 of ``--sequences`` with flow GT (``flow_occ``), the pixels are binned by the length of
 their GT flow; per bin and source (each ``--checkpoint``, default the shipped ``tiny-synth320``, and the
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 BINS = (0.0, 2.0, 5.0, 10.0, 20.0, 40.0, float("inf"))  # |GT flow| in px
 

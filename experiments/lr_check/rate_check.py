@@ -1,9 +1,9 @@
 """Choose a preset's learning rate and length by the convergence rule, on training sequences held out of the cells.
 
-    python benchmarks/rate_check.py --out runs/table2_cpu_st --preset cpu-translations-student \\
+    python experiments/lr_check/rate_check.py --out runs/table2_cpu_st --preset cpu-translations-student \\
         --root runs/table2_cpu/kitti [--rows gt,px,px-then-gt] > docs/results/cpu_lr_check/student_rates.json
 
-Collects the plain cells of ``benchmarks/lr_check.py`` in OUT (no probe, the preset's start and GT share), one
+Collects the plain cells of ``experiments/lr_check/lr_check.py`` in OUT (no probe, the preset's start and GT share), one
 per row, rate, length (``--steps``) and lr halvings (``--halvings``) at seed 0, and names what the preset should
 train: **the shortest length at which some setting's cells of every row meet the convergence rule, and at that
 length the largest rate** (at a tie, the official halvings)
@@ -12,8 +12,8 @@ decides, not the lower error: a cell that still falls has not shown where it end
 table within its budget. The cells validate on the last 20 training sequences (140-159), never on Table 2's
 held-out 160-199, so the rate is chosen before the table is looked at. Cells with another GT share
 or GT-stage rate (``other_cells``) and of other seeds (``replicates``) are listed apart; the choice does not read them.
-``proxies_on_validation`` scores the proxies of the same pairs (benchmarks/proxy_probes.py), and each summary
-row's ``over_proxies`` is its error over theirs.
+``proxies_on_validation`` scores the proxies of the same pairs (experiments/proxy_probes/proxy_probes.py), and each
+summary row's ``over_proxies`` is its error over theirs.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout, not an installed copy
 
 COLUMNS = ("F1-All", "D1-All", "D2-All", "SF-All")
 
@@ -71,11 +71,11 @@ def main() -> None:
                          "folder there): checks run where OUT is gone are not lost")
     args = ap.parse_args()
 
-    from benchmarks.lr_check import checked_cells
-    from benchmarks.proxy_probes import proxy_scores
     from distill.kitti.sequences import parse_sequences
     from distill.machine import machine
     from distill.reproduce.presets import get_preset
+    from experiments.lr_check.lr_check import checked_cells
+    from experiments.proxy_probes.proxy_probes import proxy_scores
 
     knobs, rows = get_preset(args.preset).train, args.rows.split(",")
     plain, other, replicates = [], [], []
@@ -99,9 +99,9 @@ def main() -> None:
                 "stages": [{k: s[k] for k in ("converged", "D1-all", "Fl-all")}
                            for s in c["convergence"].get("stages", [])]} for c in plain + replicates + other]
     print(json.dumps({"what": f"plain cells of preset {args.preset} validated on training sequences held out of "
-                      "them (benchmarks/lr_check.py), per row, rate and length; the choice is the shortest length "
-                      "at which some rate meets the convergence rule in every row of `rows`, and there the largest "
-                      "such rate", "command": " ".join(sys.argv), "machine": machine(), "rows": rows,
+                      "them (experiments/lr_check/lr_check.py), per row, rate and length; the choice is the shortest "
+                      "length at which some rate meets the convergence rule in every row of `rows`, and there the "
+                      "largest such rate", "command": " ".join(sys.argv), "machine": machine(), "rows": rows,
                       "preset": {"steps": knobs.steps, "lr0": knobs.lr0, "halvings": knobs.halvings},
                       "choice": dict(zip(("steps", "lr0", "halvings"), choice, strict=True)) if choice else None,
                       "proxies_on_validation": proxies, "summary": summary,

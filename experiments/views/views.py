@@ -1,6 +1,6 @@
 """Does a checkpoint look at R1, L2 and R2? distill.student.views' two probes on a tree's pairs, as JSON.
 
-    .venv/bin/python benchmarks/views.py --root TREE [--split multiview] [--sequences 44-47] CKPT [CKPT ...]
+    .venv/bin/python experiments/views/views.py --root TREE [--split multiview] [--sequences 44-47] CKPT [CKPT ...]
 
 For each checkpoint: static_flow (mean |flow| on the unmoved pair L1, R1, L1, R1 over the ordinary mean |flow|)
 and same_view_d1 (mean |D1| with R1 replaced by L1 over the ordinary mean |D1|). 0: the views are matched; 1:
@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 
 def main() -> None:

@@ -1,10 +1,10 @@
-"""benchmarks/flow_errors.py: the per-magnitude flow statistics on hand-made fields."""
+"""experiments/flow_errors/flow_errors.py: the per-magnitude flow statistics on hand-made fields."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from benchmarks.flow_errors import band_stats, bin_stats, crop_coverage, summarise, summarise_bands
+from experiments.flow_errors.flow_errors import band_stats, bin_stats, crop_coverage, summarise, summarise_bands
 
 
 def test_bins_count_outliers_length_and_across_errors():

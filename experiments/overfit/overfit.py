@@ -1,6 +1,6 @@
 """The training path's bug detector: the tiny student memorises a few samples through the real pipeline.
 
-    .venv/bin/python benchmarks/overfit.py [--out DIR] [--steps 200] [--threads 2]
+    .venv/bin/python experiments/overfit/overfit.py [--out DIR] [--steps 200] [--threads 2]
 
 Path under test, exactly as a user runs it: a synthetic KITTI tree → ``distill generate --teacher gt`` (HDF5
 shards + Parquet manifest) → ``distill train --schedule gt`` (its plan, the trainer's DataLoader with a worker
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 IMAGE = (128, 64)  # (W, H) of the tree: the crop itself when augmentation is off
 AUG_IMAGE = (192, 64)  # wider than the 128×64 crop, so the random crop moves
