@@ -1,6 +1,7 @@
 """Training the DWARF student: a plan over manifests, a loop with exact resume, schedules as data.
 
-    plan.py    TrainRequest (in-memory configs) -> Plan: stages, per-stage selections, the opened LabelStores, the split
+    plan.py    TrainRequest (in-memory configs) -> Plan: stages, per-stage selections, the opened LabelStores, split;
+               an experiment's changes of a plan (with_label_transform, with_items, without_halvings)
     run.py     execute a Plan: model, datasets, DDP set-up, validation, TensorBoard, per-stage exports, RUN/config.toml
     loop.py    the training loop over stages (LoopConfig, Hooks, train) and its resume state (RUN/state.pt)
     stages.py  training schedules as data: Stage, Selection, ScheduleConfig, build_schedule, the presets

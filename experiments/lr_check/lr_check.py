@@ -23,6 +23,9 @@ experiments/heldout_check/heldout_check.py sets such cells beside a committed ta
             folder) to 3 px, so the student never sees its teacher's outliers (an oracle: it reads GT);
   dense-gt  the dense GT of every multiview pair in place of the proxies (an oracle: how far exact labels on
             the proxies' pairs and pixels would take the student).
+Each probe is a change of the cell's training plan through the library's hooks (distill.training.plan's
+with_label_transform, with_items and without_halvings, handed to distill.reproduce.cells.run_cell as edit_plan):
+none enters the cell's key or its run's config.toml, so the cell's folder names the probes (``_probe-...``).
 """
 
 from __future__ import annotations
