@@ -25,7 +25,8 @@ def test_edit_plan_changes_the_plan_that_runs_and_not_the_key(tmp_path, monkeypa
 
     init = tmp_path / "init.pt"
     init.write_bytes(b"weights")
-    ctx = CellContext(tmp_path, tmp_path, tmp_path, tmp_path, init, "tiny", "ablation", get_preset("cpu").train, (0, 1), (2,),
+    knobs = get_preset("cpu").train
+    ctx = CellContext(tmp_path, tmp_path, tmp_path, tmp_path, init, "tiny", "ablation", knobs, (0, 1), (2,),
                       "cpu", 0, "labels")
     row = next(r for r in ROWS if r.key == "gt")
     made = []
