@@ -83,64 +83,66 @@ def _gt_folder(root: Path | None, gt: Path | None) -> Path:
     return found
 
 
+def eval_(
+    root: Path = typer.Option(None, "--root", help="KITTI root (or a `distill synth` tree): its training split "
+                              "is the GT. Give --root or --gt."),
+    gt: Path = typer.Option(None, "--gt", help="A GT folder itself: data_scene_flow/training (disp_noc_0/ ...)."),
+    pred: Path = typer.Option(..., "--pred", help="Predictions in the KITTI submission layout: "
+                              "disp_0/, disp_1/, flow/ with <seq>_10.png (any subset of folders and ids)."),
+    obj_map: Path = typer.Option(None, "--obj-map", help="obj_map folder for the bg/fg split "
+                                 "(default: GT/obj_map when it exists, else every pixel is background)."),
+    sequences: str = typer.Option(None, "--sequences", help="Only these ids, e.g. 0-159 or 2,3 "
+                                  "(default: every id in the prediction folders)."),
+    write_stats: Path = typer.Option(None, "--write-stats", help="Also write the devkit's stats_*.txt here."),
+    threads: int = typer.Option(None, "--threads", min=1, help="Threads reading PNGs (default min(4, cores))."),
+    as_json: bool = typer.Option(False, "--json", help="Print every number and raw counter as JSON."),
+    as_csv: bool = typer.Option(False, "--csv", help="Print the rates as CSV: a header row, then one row "
+                                "per metric (outlier fractions, density, EPE in px)."),
+) -> None:
+    """Score predictions with the KITTI 2015 devkit's metrics (D1, D2, Fl, SF; bg/fg/all; noc/all).
+
+    Agrees with the official evaluate_scene_flow to the printed digit. Exit 1 on a missing file,
+    a PNG of the wrong size, depth or channels (the message names the file).
+    """
+    import json
+    import sys
+
+    from distill.errors import ConfigError
+    from distill.kitti import parse_sequences
+    from distill.metrics import evaluate_dirs
+    from distill.metrics import write_stats as write_stats_files
+
+    if as_json and as_csv:
+        raise ConfigError("--json and --csv: choose one")
+    import distill.checks as _checks
+
+    gt = _gt_folder(root, gt)
+    _checks.in_dir(pred, "--pred")
+    if obj_map is not None:
+        _checks.in_dir(obj_map, "--obj-map")
+    if write_stats is not None:  # checked before scoring: a refusal after minutes of work helps nobody
+        _checks.out_dir(write_stats, "--write-stats")
+    if obj_map is None and (gt / "obj_map").is_dir():
+        obj_map = gt / "obj_map"
+    seqs = parse_sequences(sequences) if sequences else None
+    last = [0]
+
+    def progress(done: int, total: int) -> None:
+        if done == total or done - last[0] >= 50:
+            last[0] = done
+            print(f"evaluated {done}/{total} images", file=sys.stderr)
+
+    result = evaluate_dirs(gt, pred, obj_map, sequences=seqs, workers=threads, progress=progress)
+    if write_stats is not None:
+        for p in write_stats_files(result, write_stats):
+            print(f"wrote {p}", file=sys.stderr)
+    if as_json:
+        typer.echo(json.dumps(result.to_dict(), indent=2))
+    elif as_csv:
+        typer.echo(_csv(result), nl=False)
+    else:
+        _table(result)
+
+
 def register(app: typer.Typer) -> None:
-    @app.command("eval")
-    def eval_(
-        root: Path = typer.Option(None, "--root", help="KITTI root (or a `distill synth` tree): its training split "
-                                  "is the GT. Give --root or --gt."),
-        gt: Path = typer.Option(None, "--gt", help="A GT folder itself: data_scene_flow/training (disp_noc_0/ ...)."),
-        pred: Path = typer.Option(..., "--pred", help="Predictions in the KITTI submission layout: "
-                                  "disp_0/, disp_1/, flow/ with <seq>_10.png (any subset of folders and ids)."),
-        obj_map: Path = typer.Option(None, "--obj-map", help="obj_map folder for the bg/fg split "
-                                     "(default: GT/obj_map when it exists, else every pixel is background)."),
-        sequences: str = typer.Option(None, "--sequences", help="Only these ids, e.g. 0-159 or 2,3 "
-                                      "(default: every id in the prediction folders)."),
-        write_stats: Path = typer.Option(None, "--write-stats", help="Also write the devkit's stats_*.txt here."),
-        threads: int = typer.Option(None, "--threads", min=1, help="Threads reading PNGs (default min(4, cores))."),
-        as_json: bool = typer.Option(False, "--json", help="Print every number and raw counter as JSON."),
-        as_csv: bool = typer.Option(False, "--csv", help="Print the rates as CSV: a header row, then one row "
-                                    "per metric (outlier fractions, density, EPE in px)."),
-    ) -> None:
-        """Score predictions with the KITTI 2015 devkit's metrics (D1, D2, Fl, SF; bg/fg/all; noc/all).
-
-        Agrees with the official evaluate_scene_flow to the printed digit. Exit 1 on a missing file,
-        a PNG of the wrong size, depth or channels (the message names the file).
-        """
-        import json
-        import sys
-
-        from distill.errors import ConfigError
-        from distill.kitti import parse_sequences
-        from distill.metrics import evaluate_dirs
-        from distill.metrics import write_stats as write_stats_files
-
-        if as_json and as_csv:
-            raise ConfigError("--json and --csv: choose one")
-        import distill.checks as _checks
-
-        gt = _gt_folder(root, gt)
-        _checks.in_dir(pred, "--pred")
-        if obj_map is not None:
-            _checks.in_dir(obj_map, "--obj-map")
-        if write_stats is not None:  # checked before scoring: a refusal after minutes of work helps nobody
-            _checks.out_dir(write_stats, "--write-stats")
-        if obj_map is None and (gt / "obj_map").is_dir():
-            obj_map = gt / "obj_map"
-        seqs = parse_sequences(sequences) if sequences else None
-        last = [0]
-
-        def progress(done: int, total: int) -> None:
-            if done == total or done - last[0] >= 50:
-                last[0] = done
-                print(f"evaluated {done}/{total} images", file=sys.stderr)
-
-        result = evaluate_dirs(gt, pred, obj_map, sequences=seqs, workers=threads, progress=progress)
-        if write_stats is not None:
-            for p in write_stats_files(result, write_stats):
-                print(f"wrote {p}", file=sys.stderr)
-        if as_json:
-            typer.echo(json.dumps(result.to_dict(), indent=2))
-        elif as_csv:
-            typer.echo(_csv(result), nl=False)
-        else:
-            _table(result)
+    app.command("eval")(eval_)

@@ -40,28 +40,30 @@ def _table(d) -> None:
         out.print("no problems", highlight=False)
 
 
+def splits(
+    root: Path = typer.Option(..., "--root", help="KITTI root: holds data_scene_flow/, "
+                              "data_scene_flow_multiview/, or an unpacked training/ (and testing/)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON (summary, every sample, problems)."),
+) -> None:
+    """List the KITTI splits under ROOT: samples, GT folders, image sizes and every problem.
+
+    Reads PNG headers only. Exits 3 when any sample is unusable (or a split is empty), 1 when ROOT
+    holds no split.
+    """
+    import json
+
+    from distill.errors import EXIT_FAILED_SAMPLES
+    from distill.kitti import discover
+
+    d = discover(root)
+    if as_json:
+        typer.echo(json.dumps(d.to_dict(), indent=2))
+    else:
+        _table(d)
+    # An empty split is as unusable as a broken sample: nothing downstream can run on it.
+    if d.unusable or any(not samples for samples in d.splits.values()):
+        raise typer.Exit(EXIT_FAILED_SAMPLES)
+
+
 def register(app: typer.Typer) -> None:
-    @app.command("splits")
-    def splits(
-        root: Path = typer.Option(..., "--root", help="KITTI root: holds data_scene_flow/, "
-                                  "data_scene_flow_multiview/, or an unpacked training/ (and testing/)."),
-        as_json: bool = typer.Option(False, "--json", help="Print JSON (summary, every sample, problems)."),
-    ) -> None:
-        """List the KITTI splits under ROOT: samples, GT folders, image sizes and every problem.
-
-        Reads PNG headers only. Exits 3 when any sample is unusable (or a split is empty), 1 when ROOT
-        holds no split.
-        """
-        import json
-
-        from distill.errors import EXIT_FAILED_SAMPLES
-        from distill.kitti import discover
-
-        d = discover(root)
-        if as_json:
-            typer.echo(json.dumps(d.to_dict(), indent=2))
-        else:
-            _table(d)
-        # An empty split is as unusable as a broken sample: nothing downstream can run on it.
-        if d.unusable or any(not samples for samples in d.splits.values()):
-            raise typer.Exit(EXIT_FAILED_SAMPLES)
+    app.command("splits")(splits)
