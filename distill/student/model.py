@@ -21,7 +21,7 @@ from distill.student.config import DwarfConfig
 from distill.student.corr import corr1d, corr2d, corr3d
 from distill.student.encoder import Encoder
 from distill.student.estimator import Estimator
-from distill.student.fused import fusable, fused_level
+from distill.student.fused import FusedLevel, fusable
 from distill.student.refine import context_nets, context_residual
 from distill.student.units import from_model_units, split_sf
 from distill.student.warp import warp_backward, warp_horizontal
@@ -51,6 +51,9 @@ class DWARF(nn.Module):
             self.estimators[str(k)] = Estimator(cin, c.est_channels, c.head_channels, c.dense, upsample=k > 2)
         zc = self.estimators["2"].zeta_channels
         self.refiners = context_nets(zc, c.refine_channels, c.refine_dilations) if c.refine else None
+        # the fused backend's levels (fused.py): the estimators' and context nets' own parameters, outside the state
+        self.fused_levels = {str(k): FusedLevel(self.estimators[str(k)], self._context(k)) for k in LEVELS
+                      if fusable(self.estimators[str(k)], self._context(k))}
         self.backend = FUSED
         self.reset_parameters()
 
@@ -61,6 +64,15 @@ class DWARF(nn.Module):
     @backend.setter
     def backend(self, name: str) -> None:
         self._backend = check_backend(name)
+
+    def _context(self, k: int) -> nn.ModuleDict | None:
+        return self.refiners if k == 2 else None
+
+    def _apply(self, fn, recurse=True):
+        # module conversions (.to, .half, .double, ...) replace the parameters' data without bumping their versions
+        for level in getattr(self, "fused_levels", {}).values():
+            level.cache.clear()
+        return super()._apply(fn, recurse)
 
     def reset_parameters(self) -> None:
         """Zero biases; weights Xavier-uniform (the slim default) or He-uniform for LeakyReLU(0.1) (config.init)."""
@@ -94,9 +106,9 @@ class DWARF(nn.Module):
     def estimate(self, k: int, x: torch.Tensor):
         """Level k's estimator on its input x, and at level 2 the context network: (sf_k B×4×h×w, prior for
         level k−1: None at level 2, else (sf↑, ζ↑) B×4×2h×2w)."""
-        est, context = self.estimators[str(k)], self.refiners if k == 2 else None
-        if self.backend == FUSED and fusable(est, context):
-            return fused_level(est, x, context)
+        if self.backend == FUSED and str(k) in self.fused_levels:
+            return self.fused_levels[str(k)](x)
+        est, context = self.estimators[str(k)], self._context(k)
         sf, zetas, prior = est(x)  # step 4, estimator; step 5, upsampling (the prior)
         if context is not None:
             sf = sf + context_residual(context, zetas)  # step 6, context network: a residual from each head's ζ

@@ -1,8 +1,8 @@
 """The student under torch.compile: one graph per precision, no graph breaks.
 
-The fused heads cache their stacked weights keyed by data pointers (distill/student/fused.py); traced by dynamo
-that comparison broke the graph at every estimator and rebuilt it on each call: 148 graphs for tiny where 2 are
-needed, and the compiled bf16 forward ran twice as slow as with the cache bypassed (dev VM, 128×256).
+Without autograd the fused levels cache their stacked weights (distill/student/fused_cache.py); traced by dynamo,
+the cache's comparisons broke the graph at every estimator and rebuilt it on each call: 148 graphs for tiny where
+2 are needed, and the compiled bf16 forward ran twice as slow as with the cache bypassed (dev VM, 128×256).
 backend="eager" runs dynamo only (no code generation), so the check takes seconds and needs no compiler.
 """
 
