@@ -1,8 +1,10 @@
 """The stacked weights of a fused level without autograd (fused.py): kept between calls, restacked when stale.
 
 Stacking one source's weights is a strided copy of its consumers' weight slices; per call it costs about as much as
-a small conv. With autograd on (training) the weights are stacked on every call, inside the graph, so that the
-gradients reach the parameters; under torch.compile the compiled graph stacks them itself.
+a small conv: restacking on every no-grad forward made tiny 4 % slower at 2×3×128×320 and 17 % at 1×3×64×128, full
+4 % at 2×3×128×320 (1 thread, AMD EPYC, interleaved). With autograd on (training) the weights are stacked on every
+call, inside the graph, so that the gradients reach the parameters; under torch.compile the compiled graph stacks
+them itself.
 """
 
 from __future__ import annotations
