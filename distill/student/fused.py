@@ -14,6 +14,8 @@ reference backend's up to float summation order (tests/student/test_dwarf.py).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -96,6 +98,7 @@ class FusedLevel(nn.Module):
         self.cache = StackedCache()
 
     def forward(self, x: torch.Tensor):
+        """x: B×cin×h×w -> (sf B×4×h×w, prior): backbone, heads, predictions, context nets, upsampling."""
         g, est = self.graph, self.est
         sums = BlockSums() if g.blockwise and not torch.is_grad_enabled() else ShareSums(g)
         values = {"x": x}  # source name -> its tensor B×width×h×w
@@ -130,7 +133,8 @@ class FusedLevel(nn.Module):
             weight, bias = self.weights(src.name, src.params(), src.weights, value)
             sums.add(src, F.conv2d(value, weight, bias, padding=1))
 
-    def weights(self, key: str, params: list[nn.Parameter], stack, like: torch.Tensor) -> Stacked:
+    def weights(self, key: str, params: list[nn.Parameter], stack: Callable[[], Stacked],
+                like: torch.Tensor) -> Stacked:
         """``stack()``, the stacked (weight, bias) ``key``: built anew with autograd on (the gradients reach the
         parameters) and while torch.compile traces (the compiled graph stacks them), else from the cache."""
         # under torch.compile the cache's comparisons broke the graph at every estimator: 148 graphs for tiny instead
