@@ -30,7 +30,7 @@ lint: $(STAMP)
 	$(BIN)/lint-imports
 
 demo: $(STAMP)
-	bash scripts/demo.sh $(DEMO)
+	$(BIN)/distill demo $(DEMO)
 
 clean:
 	rm -rf $(DEMO) .pytest_cache

@@ -3,6 +3,8 @@
 The public API (README "Python API"), imported on first use so that ``import distill`` and the CLI start fast:
 
 - :class:`LabelDataset` (a LABELS folder as a torch Dataset, with or without the trainer's :class:`Augment`);
+- :func:`load_student` (a shipped student by name, default ``tiny-synthetic``, or a checkpoint's path → a DWARF
+  ready for :func:`predict_pair`);
 - :func:`build_student`, :func:`load_checkpoint` / :func:`save_checkpoint`, :func:`predict_pair` (one pair →
   d1, d2, flow in px), :func:`predict_split` (a KITTI split → submission PNGs), :func:`write_prediction`;
 - :func:`evaluate_dirs` (the devkit's scores of a prediction folder) and :class:`EvalResult`.
@@ -21,6 +23,7 @@ if TYPE_CHECKING:
     from distill.student.checkpoint import load_checkpoint, save_checkpoint
     from distill.student.inference import predict_pair
     from distill.student.predict import predict_split, write_prediction
+    from distill.student.pretrained import load_student
     from distill.training.augment import Augment
     from distill.training.dataset import LabelDataset
 
@@ -34,6 +37,7 @@ _LAZY = {
     "build_student": "distill.student",
     "evaluate_dirs": "distill.metrics",
     "load_checkpoint": "distill.student.checkpoint",
+    "load_student": "distill.student.pretrained",
     "predict_pair": "distill.student.inference",
     "predict_split": "distill.student.predict",
     "save_checkpoint": "distill.student.checkpoint",
@@ -49,6 +53,7 @@ __all__ = [
     "build_student",
     "evaluate_dirs",
     "load_checkpoint",
+    "load_student",
     "predict_pair",
     "predict_split",
     "save_checkpoint",

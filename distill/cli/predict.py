@@ -14,7 +14,8 @@ def register(app: typer.Typer) -> None:
     @app.command("predict")
     def predict(
         checkpoint: Path = typer.Option(..., "--checkpoint", help="A checkpoint written by `distill train` "
-                                        "(RUN/stage<i>_<name>.pt)."),
+                                        "(RUN/stage<i>_<name>.pt), or a shipped student's name (`distill student "
+                                        "list`)."),
         root: Path = typer.Option(..., "--root", help="KITTI 2015 root (or a `distill synth` tree)."),
         split: Split = typer.Option(Split.TRAINING, "--split", help="Which split's pairs to predict."),
         out: Path = typer.Option(..., "--out", help="Output folder (disp_0/, disp_1/, flow/ are created)."),
@@ -38,8 +39,9 @@ def register(app: typer.Typer) -> None:
         import distill.checks as _checks
         from distill.kitti import check_sequences, parse_sequences
         from distill.student.predict import predict_split
+        from distill.student.pretrained import resolve_checkpoint
 
-        _checks.checkpoint_file(checkpoint, "--checkpoint")
+        checkpoint = resolve_checkpoint(checkpoint, "--checkpoint")
         _checks.out_dir(out, "--out")
         _checks.device(str(device))
         seqs = parse_sequences(sequences) if sequences else None

@@ -10,8 +10,9 @@ from distill.cli._choices import DEVICE_HELP, Device, ReproducePreset, resolve_d
 
 
 def _check_arguments(out: Path, root: Path | None, teacher: str | None, weights: Path | None, init: Path | None,
-                     device: str) -> None:
-    """Refuse what the run could not honour before it synthesises or labels anything (minutes of work)."""
+                     device: str) -> Path | None:
+    """Refuse what the run could not honour before it synthesises or labels anything (minutes of work); returns
+    the file ``--init`` names (a checkpoint's path or a shipped student's name), None without it."""
     import distill.checks as _checks
     from distill.labels.errors import DataError
     from distill.teachers.registry import check_labels, check_options
@@ -21,12 +22,15 @@ def _check_arguments(out: Path, root: Path | None, teacher: str | None, weights:
     if root is not None:
         _checks.in_dir(root, "--root")
     if init is not None:
-        _checks.in_file(init, "--init")
+        from distill.student.pretrained import resolve_checkpoint
+
+        init = resolve_checkpoint(init, "--init")
     if weights is not None and not weights.exists():
         raise DataError(weights, "does not exist (--teacher-weights)")
     if teacher is not None:
         check_labels(teacher)
         check_options(teacher, {"weights": str(weights)} if weights else {}, "--teacher-weights")
+    return init
 
 
 def _set_threads(threads: int) -> None:
@@ -66,7 +70,8 @@ def register(app: typer.Typer) -> None:
         teacher_weights: Path = typer.Option(None, "--teacher-weights", help="Weights file for a netdef teacher "
                                              "(`distill teachers import`)."),
         seeds: int = typer.Option(None, "--seeds", help="Seeds per cell (default: the preset's)."),
-        init: Path = typer.Option(None, "--init", help="Initial weights (default: pre-train; paper: required)."),
+        init: Path = typer.Option(None, "--init", help="Initial weights, a checkpoint or a shipped "
+                                "student's name (default: pre-train; paper: required)."),
         device: Device = typer.Option(Device.AUTO, "--device", help=f"Where teachers and students run. "
                                       f"{DEVICE_HELP}"),
         as_json: bool = typer.Option(False, "--json", help="Print results.json instead of the table."),
@@ -88,7 +93,7 @@ def register(app: typer.Typer) -> None:
             from distill.labels.errors import ConfigError
 
             raise ConfigError(f"--seeds must be >= 1, got {seeds}")
-        _check_arguments(out, root, teacher, teacher_weights, init, str(device))
+        init = _check_arguments(out, root, teacher, teacher_weights, init, str(device))
         _set_threads(threads)
         console = Console(stderr=True)
         req = Table2Request(preset=preset.value, out=out, root=root, teacher=teacher,
@@ -139,7 +144,8 @@ def register(app: typer.Typer) -> None:
                                          "(default: the preset's; cpu: 8,32,160)."),
         root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
         seeds: int = typer.Option(None, "--seeds", help="Seeds per point (default: the preset's; cpu: 2)."),
-        init: Path = typer.Option(None, "--init", help="Initial weights (default: the preset's)."),
+        init: Path = typer.Option(None, "--init", help="Initial weights, a checkpoint or a shipped "
+                                "student's name (default: the preset's)."),
         device: Device = typer.Option(Device.AUTO, "--device", help=f"Where teachers and students run. {DEVICE_HELP}"),
         threads: int = typer.Option(0, "--threads", help="Torch threads of this process (0: every core). Two "
                                     "processes on one --out share its cells (each cell is locked while it runs): "
@@ -161,7 +167,7 @@ def register(app: typer.Typer) -> None:
             raise ConfigError(f"--gt-sequences must be comma-separated integers, got {gt_sequences!r}") from e
         if seeds is not None and seeds < 1:
             raise ConfigError(f"--seeds must be >= 1, got {seeds}")
-        _check_arguments(out, root, None, None, init, str(device))
+        init = _check_arguments(out, root, None, None, init, str(device))
         _set_threads(threads)
         console = Console(stderr=True)
         req = Table2Request(preset=preset.value, out=out, root=root, seeds=seeds, init=init,

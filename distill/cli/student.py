@@ -1,4 +1,4 @@
-"""``distill student info``: parameters and FLOPs of a DWARF variant."""
+"""``distill student info|list``: parameters and FLOPs of a DWARF variant; the shipped pre-trained students."""
 
 from __future__ import annotations
 
@@ -22,7 +22,26 @@ def _parse_size(text: str) -> tuple[int, int]:
 
 
 def register(app: typer.Typer) -> None:
-    group = typer.Typer(help="The DWARF student: architecture facts.", no_args_is_help=True)
+    group = typer.Typer(help="The DWARF student: architecture facts and the shipped pre-trained students.",
+                        no_args_is_help=True)
+
+    @group.command("list")
+    def list_cmd(
+        as_json: bool = typer.Option(False, "--json", help="Print JSON: one object per student (sizes in bytes, "
+                                     "scores in % outliers)."),
+    ) -> None:
+        """List the shipped pre-trained students: name, when to use it, size, sha256, recipe, held-out scores.
+
+        Any of the names (or a record's own, the aliases) works wherever a checkpoint's path does: train --init,
+        predict --checkpoint, distill.load_student. Each file's sha256 is checked against its record here.
+        """
+        from distill.student.pretrained import describe
+
+        students = describe()
+        if as_json:
+            typer.echo(json.dumps(students, indent=1, ensure_ascii=False))
+            return
+        _students_report(students)
 
     @group.command("info")
     def info(
@@ -61,3 +80,22 @@ def register(app: typer.Typer) -> None:
         Console().print(t)
 
     app.add_typer(group, name="student")
+
+
+def _students_report(students: list[dict]) -> None:
+    """The shipped students as a table of scores, then one line each on when to use it and how it was made."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(width=160)
+    t = Table(title="shipped students (held-out synthetic pairs, % outliers as the devkit counts them)")
+    for col in ("name", "aliases", "MB", "D1-all", "D2-all", "Fl-all", "SF-all", "sha256"):
+        t.add_column(col, justify="right" if col not in ("name", "aliases", "sha256") else "left")
+    for d in students:
+        sc = d["scores"]
+        t.add_row(d["name"] + (" (default)" if d["default"] else ""), ", ".join(d["aliases"]),
+                  f"{d['bytes'] / 1e6:.1f}", *(f"{sc[k]:.2f}" for k in ("D1-all", "D2-all", "Fl-all", "SF-all")),
+                  d["sha256"][:16])
+    console.print(t, markup=False, highlight=False)
+    for d in students:
+        console.print(f"{d['name']}: {d['when']}. Recipe: {d['recipe']}", markup=False, highlight=False)

@@ -43,7 +43,8 @@ def register(app: typer.Typer) -> None:
                                     "ema_warmup over the preset; [loop] seed, workers, ckpt_every, val_every, "
                                     "stage_val_points, log_every, stop_at, precision. "
                                     "Options given on the command line win."),
-        init: Path = typer.Option(None, "--init", help="Start from these weights (distill.student.checkpoint)."),
+        init: Path = typer.Option(None, "--init", help="Start from these weights: a checkpoint "
+                                "(distill.student.checkpoint) or a shipped student's name (`distill student list`)."),
         resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly where it stopped."),
         dry_run: bool = typer.Option(False, "--dry-run", help="Print stages, samples, steps, learning rates; exit."),
         device: Device = typer.Option(Device.AUTO, "--device", help=f"Where to train. {DEVICE_HELP}"),
@@ -71,6 +72,7 @@ def register(app: typer.Typer) -> None:
 
         from distill.kitti import parse_sequences
         from distill.training.config_file import read_config
+        from distill.training.image_tree import check_image_tree
         from distill.training.plan import TrainRequest, describe, make_plan
 
         given = {"schedule": schedule and schedule.value, "root": root, "labels": labels, "gt_labels": gt_labels,
@@ -110,33 +112,3 @@ def register(app: typer.Typer) -> None:
         result = run(plan, log=lambda s: console.print(s, highlight=False, markup=False))
         typer.echo(json.dumps({"out": str(out), **result}))
 
-
-def check_image_tree(plan) -> None:
-    """Before anything runs: ``--root`` must hold the images the labels were made from (distill.labels.tree), for every
-    row whose images a stage reads from the tree (not those ``--images auto`` reads from their shard). A moved
-    tree passes; another tree is refused in one line naming it."""
-    req = plan.request
-    if req.images == "shard" or req.schedule == "ft3d":
-        return
-    from distill.labels.tree import check_tree
-
-    wanted: dict[str, set[str]] = {}
-    for stage in plan.items:
-        for item in stage:
-            wanted.setdefault(item.store, set()).add(item.sample_id)
-    for role, ids in sorted(wanted.items()):
-        path = req.labels if role == "proxy" else req.gt_labels
-        store = plan.stores[role]
-        rows = [r for r in store.table(status="ok").to_pylist() if r["sample_id"] in ids]
-        if req.images == "auto":
-            rows = _without_stored_images(store, rows)
-        check_tree(rows, req.root, path)
-
-
-def _without_stored_images(store, rows: list[dict]) -> list[dict]:
-    """The rows whose shard holds no input images (one sample looked at per shard: a shard is written whole)."""
-    stored: dict[str, bool] = {}
-    for r in rows:
-        if r["shard"] not in stored:
-            stored[r["shard"]] = store.has_images(r["sample_id"])
-    return [r for r in rows if not stored[r["shard"]]]

@@ -198,7 +198,8 @@ def pretrain_student(recipe, out: Path, device: str, log) -> dict:
               "bytes": dest.stat().st_size, "command": f"distill reproduce pretrain --student {recipe.name} --out OUT",
               "heldout": {"sequences": list(recipe.heldout), "pairs": len(vals),
                           **{k: round(v, 3) for k, v in rates.items()}},
-              "pretrain": {k: v for k, v in info.items() if k not in ("path", "trained_now")},
+              # without the folders it ran in (paths of this machine); "tree" below is the tree's config
+              "pretrain": {k: v for k, v in info.items() if k not in ("path", "tree", "trained_now")},
               "tree": tree_info["config"],
               "curve": read_curve(out / "pretrain" / CURVE)}
     write_text_atomic(out / f"{recipe.name}.json", json.dumps(record, indent=1))

@@ -111,8 +111,10 @@ def predict_split(
 
     from distill.kitti import list_samples, past_the_end
     from distill.student.checkpoint import load_checkpoint
+    from distill.student.pretrained import resolve_checkpoint
 
     _check_options(device, precision)
+    checkpoint = resolve_checkpoint(checkpoint, "--checkpoint")  # a path, or a shipped student's name
     model, meta = load_checkpoint(checkpoint, variant=variant, map_location=device)
     listed = list_samples(root, split, sequences, usable_only=False)
     past = past_the_end(listed)

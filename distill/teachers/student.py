@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from distill.labels.errors import ConfigError, DataError
+from distill.labels.errors import ConfigError
 from distill.labels.schema import Labels
 from distill.labels.shard import sha256_file
 from distill.teachers.base import TeacherInfo, check_batch, check_device, config_digest
@@ -23,18 +23,13 @@ from distill.teachers.base import TeacherInfo, check_batch, check_device, config
 
 def resolve_weights(weights: str | Path | None) -> tuple[Path, str]:
     """(path, sha256) of a shipped student's name (its sha256 checked against its record) or of a checkpoint
-    file's path; ConfigError / DataError else."""
-    from distill.student.pretrained import names, pretrained_path
+    file's path (distill.student.pretrained.resolve_checkpoint); ConfigError / DataError else."""
+    from distill.student.pretrained import known, resolve_checkpoint
 
     if weights is None or str(weights) == "":
         raise ConfigError("teacher student: needs weights= a student checkpoint (.pt) or a shipped student "
-                          f"({', '.join(names())})")
-    if str(weights) in names():
-        path, record = pretrained_path(str(weights))  # hashes the file and compares: the record's digest is its own
-        return path, record["sha256"]
-    path = Path(weights)
-    if not path.is_file():
-        raise DataError(path, "no such student checkpoint (teacher weights)")
+                          f"({known()})")
+    path = resolve_checkpoint(weights, "teacher student weights=")
     return path, sha256_file(path)
 
 
@@ -57,7 +52,9 @@ class StudentTeacher:
     @classmethod
     def describe(cls) -> TeacherInfo:
         """What ``distill teachers list`` shows: the teacher with the demo's shipped student as its weights."""
-        return cls("tiny-synth320-long").info()
+        from distill.student.pretrained import DEFAULT
+
+        return cls(DEFAULT).info()
 
     def info(self) -> TeacherInfo:
         n = sum(p.numel() for p in self.model.parameters())

@@ -40,7 +40,7 @@ class TrainRequest:
     ft3d: Path | None = None
     variant: str = "full"
     preset: str = "ablation"
-    init: Path | None = None
+    init: Path | None = None  # a checkpoint, or a shipped student's name (distill student list)
     resume: bool = False
     device: str = "cpu"
     seed: int = 0
@@ -158,8 +158,10 @@ def make_plan(req: TrainRequest) -> Plan:
     _checks.at_least(req.workers, 0, "--workers")
     _checks.out_dir(req.out, "--out")
     _checks.device(req.device)
-    if req.init is not None:
-        _checks.checkpoint_file(req.init, "--init")
+    if req.init is not None:  # a shipped student's name or a checkpoint's path: the plan holds the file
+        from distill.student.pretrained import resolve_checkpoint
+
+        req = replace(req, init=resolve_checkpoint(req.init, "--init"))
     if req.images not in ("auto", "kitti", "shard"):
         raise ConfigError(f"--images must be auto, kitti or shard, got {req.images!r}")
     stages = build_schedule(req.schedule, req.preset, req.train)

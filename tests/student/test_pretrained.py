@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 import torch
 
-from distill.student.pretrained import names
+from distill.student.pretrained import records
 
 NAME = "tiny-synth320"  # the shipped student the tampering test copies
 
@@ -21,11 +21,11 @@ NAME = "tiny-synth320"  # the shipped student the tampering test copies
 def test_every_shipped_student_has_its_recipe():
     from distill.reproduce.presets import PRESETS, STUDENTS
 
-    assert NAME in names() and set(names()) == set(STUDENTS)
-    assert {p.shipped_init for p in PRESETS.values()} - {None} <= set(names())
+    assert NAME in records() and set(records()) == set(STUDENTS)
+    assert {p.shipped_init for p in PRESETS.values()} - {None} <= set(records())
 
 
-@pytest.mark.parametrize("name", names())
+@pytest.mark.parametrize("name", records())
 def test_shipped_file_matches_its_record(name):
     from distill.student.pretrained import HERE, pretrained_path
 
@@ -50,6 +50,16 @@ def test_shipped_file_matches_its_record(name):
     # the curve ends at the weights' step (of the translations, for a student trained on them alone)
     assert curve[-1]["global_step"] == (record["pretrain"]["steps"] or record["pretrain"]["match_steps"])
     assert json.loads((HERE / f"{name}.json").read_text()) == record
+    assert not [s for s in _strings(record) if s.startswith("/") or ":\\" in s]  # no path of the machine it ran on
+
+
+def _strings(value) -> list[str]:
+    """Every string in a JSON value, keys included."""
+    if isinstance(value, dict):
+        return [s for k, v in value.items() for s in (k, *_strings(v))]
+    if isinstance(value, list):
+        return [s for v in value for s in _strings(v)]
+    return [value] if isinstance(value, str) else []
 
 
 def test_a_tampered_file_is_refused(tmp_path, monkeypatch):
@@ -71,7 +81,7 @@ def test_a_tampered_file_is_refused(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", names())
+@pytest.mark.parametrize("name", records())
 def test_heldout_error_of_the_shipped_student(name, tmp_path, one_thread):
     from distill.kitti import list_samples
     from distill.reproduce.presets import STUDENTS

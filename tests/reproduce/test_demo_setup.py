@@ -1,4 +1,5 @@
-"""make demo's set-up (scripts/demo.sh, configs/demo.toml): a shipped start, fine-tuned as the cpu preset's cells.
+"""`distill demo`'s set-up (distill.reproduce.demo, the packaged recipe train/demo): a shipped start, fine-tuned as
+the cpu preset's cells.
 
 The demo's Px→Gt run starts from a pre-trained student that never saw an augmented frame; with the paper's KITTI
 augmentation switched on, even its GT steps first raised the held-out flow error (docs/reproduce.md, "make demo").
@@ -6,27 +7,26 @@ augmentation switched on, even its GT steps first raised the held-out flow error
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
-
-REPO = Path(__file__).resolve().parents[2]
+import inspect
 
 
-def test_demo_starts_from_a_shipped_student():
+def test_demo_starts_from_the_default_shipped_student():
+    from distill.reproduce.demo import run_demo
     from distill.reproduce.presets import STUDENTS
-    from distill.student.pretrained import pretrained_path
+    from distill.student.pretrained import DEFAULT, entry, pretrained_path
 
-    found = re.search(r"^INIT=distill/student/pretrained/(\S+)\.pt$", (REPO / "scripts" / "demo.sh").read_text(), re.M)
-    assert found, "scripts/demo.sh sets no INIT=distill/student/pretrained/<name>.pt"
-    _, record = pretrained_path(found.group(1))  # the file exists and its sha256 is the record's
-    assert record["name"] in STUDENTS and record["pretrain"]["validation"]["convergence"]["converged"]
+    assert inspect.signature(run_demo).parameters["student"].default is None  # None: the default student
+    _, record = pretrained_path(DEFAULT)  # the file exists and its sha256 is the record's
+    assert record["name"] == entry(DEFAULT).record in STUDENTS
+    assert record["pretrain"]["validation"]["convergence"]["converged"]
 
 
 def test_demo_fine_tunes_as_the_cpu_cells():
+    from distill.recipes import recipe_path
     from distill.reproduce.presets import PRESETS
     from distill.training.config_file import read_config
 
-    demo = read_config(REPO / "configs" / "demo.toml")["train"]
+    demo = read_config(recipe_path("train", "demo"))["train"]
     cpu = PRESETS["cpu"].train
     assert (demo.color_p, demo.zoom_p) == (cpu.color_p, cpu.zoom_p) == (0.0, 0.0)
     assert demo.crop == demo.pad_to == cpu.crop == cpu.pad_to and demo.batch == cpu.batch
