@@ -2,7 +2,7 @@
 dist-info, nothing else of the repository.
 
 Built from a copy of what the wheel is made of (pyproject.toml, README.md, LICENSE, distill/), so setuptools'
-build/ folder never lands in the working tree, and without build isolation (the test venv has setuptools), so no
+build/ folder never lands in the working tree, and without build isolation (the test extras hold setuptools), so no
 package index is asked.
 """
 
@@ -21,7 +21,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> zipfile.ZipFile:
-    pytest.importorskip("setuptools")
+    pytest.importorskip("setuptools", minversion="77")  # the build-system's (pyproject.toml)
     base = tmp_path_factory.mktemp("wheel")
     src = base / "src"
     src.mkdir()

@@ -5,7 +5,8 @@
 
 Modules: presets (frozen presets smoke / cpu / paper), teacher (the OpenCV teacher with its consistency
 checks kept as extras), prepare (synthetic trees, labels, pre-training), cells (one schedule × seed run),
-table (paper constants, aggregation, markdown), chart (bar-chart PNG), run (the orchestration).
+table (paper constants, aggregation, markdown), chart (bar-chart PNG), run (the orchestration), demo
+(`distill demo`: the main job end to end on the embedded synthetic data).
 """
 
 from distill.reproduce.presets import PRESETS, ReproPreset, get_preset
