@@ -84,10 +84,14 @@ def run_demo(out: Path | str, student: str | Path | None = None, log: Callable[[
     _generate(kitti, "training", "gt", gt, None, workers=0, log=log)
     step("the labels: stats, integrity, and their quality against the synthetic GT")
     _inspect(proxies, log)
-    step(f"fine-tune the pre-trained tiny student ({start}): 100 steps on the proxies, then 25 on GT "
-         "(recipe train/demo; validation on sequence 3)")
-    plan = _train(kitti, proxies, gt, out / "run", init, log)
-    ckpt = sorted((out / "run").glob("stage*_*.pt"))[-1]
+    from distill.recipes import recipe_path
+    from distill.training.config_file import read_config
+
+    recipe = read_config(recipe_path("train", "demo"))
+    step(f"fine-tune the pre-trained tiny student ({start}): {recipe['train'].steps} steps on the proxies, then "
+         f"{recipe['train'].gt_steps} on GT (recipe train/demo; validation on the held-out sequence)")
+    plan = _train(kitti, proxies, gt, out / "run", init, recipe, log)
+    ckpt = out / "run" / f"stage{len(plan.stages) - 1}_{plan.stages[-1].name}.pt"  # the last stage's export
     val_seq = plan.val_sequences[-1]
     step(f"predict the held-out sequence in the KITTI submission layout ({ckpt})")
     _predict(ckpt, kitti, plan.val_sequences, out / "pred", log)
@@ -180,25 +184,25 @@ def _inspect(labels: Path, log) -> None:
     for r in q["results"]:
         log(f"{r['source']} {r['metric']:<15}: all {100 * r['all']:.2f} %, bg {100 * r['bg']:.2f} %, "
             f"fg {100 * r['fg']:.2f} %, density {100 * r['density']:.2f} %")
-    log(f"outlier rates in % of the GT pixels (> 3 px and > 5 %), samples scored: {q['scored']}")
+    scored = ", ".join(f"{n} of {src}" for src, n in sorted(q["scored"].items()))
+    log(f"outlier rates in % of the GT pixels (> 3 px and > 5 %) as the devkit counts them; samples scored: {scored}")
 
 
-def _train(root: Path, proxies: Path, gt: Path, run: Path, init: Path, log):
+def _train(root: Path, proxies: Path, gt: Path, run: Path, init: Path, recipe: dict, log):
     """``distill train --schedule px-then-gt --preset smoke --variant tiny --config <train/demo> --init INIT
-    --workers 1 --device cpu --resume``; returns the plan."""
-    from distill.recipes import recipe_path
-    from distill.training.config_file import read_config
+    --workers 1 --device cpu --resume``, ``recipe`` being the config file read; returns the plan."""
     from distill.training.image_tree import check_image_tree
     from distill.training.plan import TrainRequest, make_plan
     from distill.training.run import run as train_run
 
-    fields = {**read_config(recipe_path("train", "demo")), "schedule": "px-then-gt", "preset": "smoke",
+    fields = {**recipe, "schedule": "px-then-gt", "preset": "smoke",
               "variant": "tiny", "init": init, "root": root, "labels": proxies, "gt_labels": gt}
     plan = make_plan(TrainRequest(**fields, out=run, resume=True, device="cpu", images="auto", workers=1))
     check_image_tree(plan)
     result = train_run(plan, log=log)
-    log(f"finished: stage {result['stage']}, validation " +
-        ", ".join(f"{k} {v:.2f} %" for k, v in result["val"].items() if k.endswith("-all")))
+    if result["val"]:  # empty when a finished run was resumed
+        log("finished: validation " + ", ".join(f"{k} {v:.2f} %" for k, v in result["val"].items()
+                                                if k.endswith("-all")))
     return plan
 
 
