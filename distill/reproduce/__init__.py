@@ -6,7 +6,7 @@
 Modules: presets (the recipe schema; the shipped recipes smoke / cpu / paper are distill/recipes/table2/*.toml),
 teacher (the OpenCV teacher with its consistency checks kept as extras), prepare (synthetic trees, labels,
 pre-training), cells (one schedule × seed run), table (paper constants, aggregation, markdown), chart (bar-chart
-PNG), run (the orchestration).
+PNG), run (the orchestration), demo (`distill demo`: the main job end to end on the embedded synthetic data).
 """
 
 from distill.reproduce.presets import ReproPreset, get_preset
