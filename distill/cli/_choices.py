@@ -58,15 +58,10 @@ class Device(Choice):
 
 
 class Precision(Choice):
-    FP32 = "fp32"
-    BF16 = "bf16"
-    FP16 = "fp16"
-
-
-class TrainPrecision(Choice):
     AUTO = "auto"
     FP32 = "fp32"
     BF16 = "bf16"
+    FP16 = "fp16"
 
 
 class Images(Choice):

@@ -10,72 +10,74 @@ import typer
 from distill.cli._choices import DEVICE_HELP, Device, Precision, Split, Variant, resolve_device
 
 
-def register(app: typer.Typer) -> None:
-    @app.command("predict")
-    def predict(
-        checkpoint: Path = typer.Option(..., "--checkpoint", help="A checkpoint written by `distill train` "
-                                        "(RUN/stage<i>_<name>.pt), or a shipped student's name (`distill student "
-                                        "list`)."),
-        root: Path = typer.Option(..., "--root", help="KITTI 2015 root (or a `distill synth` tree)."),
-        split: Split = typer.Option(Split.TRAINING, "--split", help="Which split's pairs to predict."),
-        out: Path = typer.Option(..., "--out", help="Output folder (disp_0/, disp_1/, flow/ are created)."),
-        sequences: str = typer.Option(None, "--sequences", help="Only these sequences, e.g. 160-199 or 0,4,7-9 "
-                                      "(default: all)."),
-        device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the network runs. {DEVICE_HELP}"),
-        precision: Precision = typer.Option(Precision.FP32, "--precision", help="Arithmetic: fp32, or bf16 / fp16 "
-                                            "autocast."),
-        variant: Variant = typer.Option(None, "--variant", help="Refuse a checkpoint of another variant."),
-        as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
-    ) -> None:
-        """Predict D1, D2 and flow for a split's pairs and write them as KITTI submission PNGs.
+def predict(
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="A checkpoint written by `distill train` "
+                                    "(RUN/stage<i>_<name>.pt), or a shipped student's name (`distill student "
+                                    "list`)."),
+    root: Path = typer.Option(..., "--root", help="KITTI 2015 root (or a `distill synth` tree)."),
+    split: Split = typer.Option(Split.TRAINING, "--split", help="Which split's pairs to predict."),
+    out: Path = typer.Option(..., "--out", help="Output folder (disp_0/, disp_1/, flow/ are created)."),
+    sequences: str = typer.Option(None, "--sequences", help="Only these sequences, e.g. 160-199 or 0,4,7-9 "
+                                  "(default: all)."),
+    device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the network runs. {DEVICE_HELP}"),
+    precision: Precision = typer.Option(Precision.AUTO, "--precision", help="Arithmetic: auto (fp32: bf16 moves "
+                                        "the tiny variant's outputs by 3.4 %), fp32, or bf16 / fp16 autocast."),
+    variant: Variant = typer.Option(None, "--variant", help="Refuse a checkpoint of another variant."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """Predict D1, D2 and flow for a split's pairs and write them as KITTI submission PNGs.
 
-        One <seq>_<tt>.png per pair in disp_0/ (D1), disp_1/ (D2) and flow/, at the input's size, ready for
-        `distill eval` or the KITTI server; a progress bar on stderr. A pair whose images are missing or broken
-        is named on stderr ("failed: ...") and the command exits 3 after writing the others.
-        """
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    One <seq>_<tt>.png per pair in disp_0/ (D1), disp_1/ (D2) and flow/, at the input's size, ready for
+    `distill eval` or the KITTI server; a progress bar on stderr. A pair whose images are missing or broken
+    is named on stderr ("failed: ...") and the command exits 3 after writing the others.
+    """
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-        import distill.checks as _checks
-        from distill.kitti import check_sequences, parse_sequences
-        from distill.student.predict import predict_split
-        from distill.student.pretrained import resolve_checkpoint
+    import distill.checks as _checks
+    from distill.kitti import check_sequences, parse_sequences
+    from distill.student.predict import predict_split
+    from distill.student.pretrained import resolve_checkpoint
 
-        checkpoint = resolve_checkpoint(checkpoint, "--checkpoint")
-        _checks.out_dir(out, "--out")
-        _checks.device(str(device))
-        seqs = parse_sequences(sequences) if sequences else None
-        if seqs is not None:  # before the progress bar: a refusal is one line
-            check_sequences(root, str(split), seqs)
-        console = Console(stderr=True)
-        columns = (
-            TextColumn("predict"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-            TextColumn("{task.description}"),
+    checkpoint = resolve_checkpoint(checkpoint, "--checkpoint")
+    _checks.out_dir(out, "--out")
+    _checks.device(str(device))
+    seqs = parse_sequences(sequences) if sequences else None
+    if seqs is not None:  # before the progress bar: a refusal is one line
+        check_sequences(root, str(split), seqs)
+    console = Console(stderr=True)
+    columns = (
+        TextColumn("predict"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+        TextColumn("{task.description}"),
+    )
+    bar = Progress(*columns, console=console, transient=False)
+    task = bar.add_task("", total=None)
+
+    def on_progress(done: int, total: int, sid: str) -> None:
+        bar.start()  # shown from the first prediction on (a no-op after): a refusal before it stays one line
+        bar.update(task, completed=done, total=total, description=sid)
+
+    try:
+        summary = predict_split(
+            checkpoint, root, split.value, out, sequences=seqs, device=resolve_device(device),
+            precision=precision.value, variant=variant.value if variant else None, on_progress=on_progress,
         )
-        bar = Progress(*columns, console=console, transient=False)
-        task = bar.add_task("", total=None)
+    finally:
+        bar.stop()
+    if as_json:
+        typer.echo(json.dumps(summary.to_dict()))
+    else:
+        s = summary
+        typer.echo(f"wrote {s.written} predictions ({s.variant}, {s.device}, {s.precision}, "
+                   f"{s.seconds_per_sample:.3f} s/sample) to {s.out}" +
+                   (f"; {len(s.failed)} pairs failed" if s.failed else ""))
+    for e in summary.failed:
+        typer.echo(f"failed: {e}", err=True)
+    if summary.failed:
+        from distill.errors import EXIT_FAILED_SAMPLES
 
-        def on_progress(done: int, total: int, sid: str) -> None:
-            bar.start()  # shown from the first prediction on (a no-op after): a refusal before it stays one line
-            bar.update(task, completed=done, total=total, description=sid)
+        raise typer.Exit(EXIT_FAILED_SAMPLES)
 
-        try:
-            summary = predict_split(
-                checkpoint, root, split.value, out, sequences=seqs, device=resolve_device(device),
-                precision=precision.value, variant=variant.value if variant else None, on_progress=on_progress,
-            )
-        finally:
-            bar.stop()
-        if as_json:
-            typer.echo(json.dumps(summary.to_dict()))
-        else:
-            s = summary
-            typer.echo(f"wrote {s.written} predictions ({s.variant}, {s.device}, {s.precision}, "
-                       f"{s.seconds_per_sample:.3f} s/sample) to {s.out}" +
-                       (f"; {len(s.failed)} pairs failed" if s.failed else ""))
-        for e in summary.failed:
-            typer.echo(f"failed: {e}", err=True)
-        if summary.failed:
-            from distill.errors import EXIT_FAILED_SAMPLES
 
-            raise typer.Exit(EXIT_FAILED_SAMPLES)
+def register(app: typer.Typer) -> None:
+    app.command("predict")(predict)

@@ -21,64 +21,65 @@ def _parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def list_cmd(
+    as_json: bool = typer.Option(False, "--json", help="Print JSON: one object per student (sizes in bytes, "
+                                 "scores in % outliers)."),
+) -> None:
+    """List the shipped pre-trained students: name, when to use it, size, sha256, recipe, held-out scores.
+
+    Any of the names (or a record's own, the aliases) works wherever a checkpoint's path does: train --init,
+    predict --checkpoint, distill.load_student. Each file's sha256 is checked against its record here.
+    """
+    from distill.student.pretrained import describe
+
+    students = describe()
+    if as_json:
+        typer.echo(json.dumps(students, indent=1, ensure_ascii=False))
+        return
+    _students_report(students)
+
+
+def info(
+    variant: Variant = typer.Option(Variant.FULL, "--variant", help="The DWARF variant to describe."),
+    size: str = typer.Option("1280x384", "--size", help="Input size WxH in px, width first as in the configs' "
+                             "[W, H]; multiples of 64."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table (size as [W, H])."),
+) -> None:
+    """Print a DWARF variant's parameters (per part) and the FLOPs of one forward pass.
+
+    FLOPs: convolutions and matmuls as torch's FlopCounterMode counts them, plus the correlations' analytic
+    count.
+    """
+    import torch
+
+    from distill.student.info import student_info
+
+    torch.set_num_threads(min(4, torch.get_num_threads()))
+    w, h = _parse_size(size)
+    d = {**student_info(variant.value, (h, w)), "size": [w, h]}
+    if as_json:
+        typer.echo(json.dumps(d, indent=2))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"DWARF {variant} at {d['size'][0]}x{d['size'][1]}, batch 1")
+    t.add_column("item")
+    t.add_column("value", justify="right")
+    t.add_row("parameters", f"{d['params']:,}")
+    for name, n in d["params_by_part"].items():
+        t.add_row(f"  {name}", f"{n:,}")
+    t.add_row("GFLOPs conv/matmul (FlopCounterMode)", f"{d['flops_counted'] / 1e9:.2f}")
+    t.add_row("GFLOPs correlation (analytic)", f"{d['flops_correlation'] / 1e9:.2f}")
+    t.add_row("GFLOPs total", f"{d['flops_total'] / 1e9:.2f}")
+    Console().print(t)
+
+
 def register(app: typer.Typer) -> None:
     group = typer.Typer(help="The DWARF student: architecture facts and the shipped pre-trained students.",
                         no_args_is_help=True)
-
-    @group.command("list")
-    def list_cmd(
-        as_json: bool = typer.Option(False, "--json", help="Print JSON: one object per student (sizes in bytes, "
-                                     "scores in % outliers)."),
-    ) -> None:
-        """List the shipped pre-trained students: name, when to use it, size, sha256, recipe, held-out scores.
-
-        Any of the names (or a record's own, the aliases) works wherever a checkpoint's path does: train --init,
-        predict --checkpoint, distill.load_student. Each file's sha256 is checked against its record here.
-        """
-        from distill.student.pretrained import describe
-
-        students = describe()
-        if as_json:
-            typer.echo(json.dumps(students, indent=1, ensure_ascii=False))
-            return
-        _students_report(students)
-
-    @group.command("info")
-    def info(
-        variant: Variant = typer.Option(Variant.FULL, "--variant", help="The DWARF variant to describe."),
-        size: str = typer.Option("1280x384", "--size", help="Input size WxH in px, width first as in the configs' "
-                                 "[W, H]; multiples of 64."),
-        as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table (size as [W, H])."),
-    ) -> None:
-        """Print a DWARF variant's parameters (per part) and the FLOPs of one forward pass.
-
-        FLOPs: convolutions and matmuls as torch's FlopCounterMode counts them, plus the correlations' analytic
-        count.
-        """
-        import torch
-
-        from distill.student.info import student_info
-
-        torch.set_num_threads(min(4, torch.get_num_threads()))
-        w, h = _parse_size(size)
-        d = {**student_info(variant.value, (h, w)), "size": [w, h]}
-        if as_json:
-            typer.echo(json.dumps(d, indent=2))
-            return
-        from rich.console import Console
-        from rich.table import Table
-
-        t = Table(title=f"DWARF {variant} at {d['size'][0]}x{d['size'][1]}, batch 1")
-        t.add_column("item")
-        t.add_column("value", justify="right")
-        t.add_row("parameters", f"{d['params']:,}")
-        for name, n in d["params_by_part"].items():
-            t.add_row(f"  {name}", f"{n:,}")
-        t.add_row("GFLOPs conv/matmul (FlopCounterMode)", f"{d['flops_counted'] / 1e9:.2f}")
-        t.add_row("GFLOPs correlation (analytic)", f"{d['flops_correlation'] / 1e9:.2f}")
-        t.add_row("GFLOPs total", f"{d['flops_total'] / 1e9:.2f}")
-        Console().print(t)
-
+    group.command("list")(list_cmd)
+    group.command("info")(info)
     app.add_typer(group, name="student")
 
 

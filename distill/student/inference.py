@@ -13,7 +13,7 @@ from distill.labels.errors import ConfigError
 from distill.labels.kitti_png import read_image
 from distill.labels.shard import IMAGE_KEYS
 
-PRECISIONS = ("fp32", "bf16", "fp16")
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")  # inference arithmetic (predict_pair, predict_split, distill predict)
 ImageLike = str | Path | np.ndarray
 
 
@@ -32,13 +32,22 @@ def to_tensor(image: np.ndarray, device: str | torch.device) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float().div_(255).to(device)
 
 
-def _autocast(device: torch.device, precision: str):
+def inference_precision(precision: str) -> str:
+    """The arithmetic ``precision`` names: ``auto`` is fp32, because bf16 moves the tiny variant's outputs by
+    3.4 % relative (the full variant's by 0.8 %); bf16 / fp16 are autocast when asked for."""
     if precision not in PRECISIONS:
-        raise ConfigError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+        raise ConfigError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    return "fp32" if precision == "auto" else precision
+
+
+def autocast(device: torch.device | str, precision: str):
+    """The autocast context of ``precision`` on ``device`` (a null context for fp32 and auto)."""
+    precision = inference_precision(precision)
     if precision == "fp32":
         return contextlib.nullcontext()
     dtype = torch.bfloat16 if precision == "bf16" else torch.float16
-    return torch.autocast(device_type=device.type, dtype=dtype)
+    kind = device.type if isinstance(device, torch.device) else ("cuda" if str(device).startswith("cuda") else "cpu")
+    return torch.autocast(device_type=kind, dtype=dtype)
 
 
 def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: ImageLike, r2: ImageLike, *,
@@ -48,8 +57,8 @@ def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: Image
     Args:
         l1, r1, l2, r2: left/right at t and left/right at t+1, each a file path or an H×W×3 uint8 RGB array;
             all four of one size, any size (``DWARF.predict`` pads to multiples of 64 and crops back).
-        precision: "fp32", or "bf16" / "fp16" autocast (bf16 ran the forward 1.8–3.5× faster than fp32 on the
-            AMX CPU of docs/results.md, within 1e-2 relative error).
+        precision: "auto" (fp32), "fp32", or "bf16" / "fp16" autocast (bf16 ran the forward 1.8–3.5× faster than
+            fp32 on the AMX CPU of docs/results.md, within 1e-2 relative error).
     Returns:
         d1 H×W and d2 H×W float32 disparities in positive px (d2 at t+1 on the L1 grid), flow H×W×2 float32
         in px (L1 → L2, u right, v down): the arrays ``distill.student.predict.write_prediction`` writes as KITTI PNGs.
@@ -61,7 +70,7 @@ def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: Image
     was_training = model.training
     model.eval()
     try:
-        with torch.inference_mode(), _autocast(device, precision):
+        with torch.inference_mode(), autocast(device, precision):
             out = model.predict(*(to_tensor(im, device) for im in images))
     finally:
         model.train(was_training)

@@ -13,7 +13,6 @@ then exits 3). Pairs past the last frame of a short multiview sequence are not p
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -23,7 +22,6 @@ import numpy as np
 
 from distill.labels.errors import ConfigError, DataError
 
-PRECISIONS = ("fp32", "bf16", "fp16")
 OUT_FOLDERS = ("disp_0", "disp_1", "flow")
 
 
@@ -44,20 +42,12 @@ class PredictSummary:
         return {**self.__dict__, "out": str(self.out)}
 
 
-def _autocast(device: str, precision: str):
-    import torch
-
-    if precision == "fp32":
-        return contextlib.nullcontext()
-    dtype = {"bf16": torch.bfloat16, "fp16": torch.float16}[precision]
-    return torch.autocast(device_type="cuda" if device.startswith("cuda") else "cpu", dtype=dtype)
-
-
 def _check_options(device: str, precision: str) -> None:
     import torch
 
-    if precision not in PRECISIONS:
-        raise ConfigError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    from distill.student.inference import inference_precision
+
+    inference_precision(precision)
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError("--device cuda requested but no CUDA device is available")
     if not (device == "cpu" or device.startswith("cuda")):
@@ -97,7 +87,7 @@ def predict_split(
     *,
     sequences: Sequence[int] | None = None,
     device: str = "cpu",
-    precision: str = "fp32",
+    precision: str = "auto",
     variant: str | None = None,
     on_progress: Callable[[int, int, str], None] | None = None,
 ) -> PredictSummary:
@@ -111,6 +101,7 @@ def predict_split(
 
     from distill.kitti import list_samples, past_the_end
     from distill.student.checkpoint import load_checkpoint
+    from distill.student.inference import autocast, inference_precision
     from distill.student.pretrained import resolve_checkpoint
 
     _check_options(device, precision)
@@ -137,7 +128,7 @@ def predict_split(
             continue
         x = [torch.from_numpy(im).permute(2, 0, 1)[None].float().div_(255).to(device) for im in imgs]
         t0 = time.perf_counter()
-        with torch.inference_mode(), _autocast(device, precision):
+        with torch.inference_mode(), autocast(device, precision):
             pred = model.predict(*x)
         if device.startswith("cuda"):
             torch.cuda.synchronize()
@@ -151,4 +142,5 @@ def predict_split(
         if on_progress is not None:
             on_progress(i + 1, len(samples), s.sample_id)
     written = len(samples) - len(failed)
-    return PredictSummary(written, out, meta["variant"], device, precision, model_s / max(written, 1), tuple(failed))
+    return PredictSummary(written, out, meta["variant"], device, inference_precision(precision),
+                          model_s / max(written, 1), tuple(failed))

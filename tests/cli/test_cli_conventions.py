@@ -69,7 +69,7 @@ def test_every_option_and_argument_has_help():
 def test_enums_match_the_library():
     from distill.kitti.model import SPLITS
     from distill.machine import PRECISIONS as TRAIN_PRECISIONS
-    from distill.student.predict import PRECISIONS
+    from distill.student.inference import PRECISIONS
     from distill.student.variants import VARIANTS
     from distill.synth import PRESETS as SYNTH
     from distill.teachers.netdef.names import NETS
@@ -82,7 +82,7 @@ def test_enums_match_the_library():
     assert values(ch.Variant) == set(VARIANTS) and values(ch.Split) == set(SPLITS)
     assert values(ch.Precision) == set(PRECISIONS)
     assert values(ch.SynthPreset) == set(SYNTH) and values(ch.NetdefTeacher) == set(NETS)
-    assert values(ch.TrainPrecision) == set(TRAIN_PRECISIONS)
+    assert set(TRAIN_PRECISIONS) < values(ch.Precision)  # one enum: train takes all but fp16
     assert f"{ch.Schedule.PX_THEN_GT}" == str(ch.Schedule.PX_THEN_GT) == "px-then-gt"
 
 
@@ -163,3 +163,13 @@ def test_manifest_quality_says_why_it_cannot_score(cli, label_sets):
     assert json.loads(r.stdout)["reason"].startswith("the label set holds GT only")
     r = cli("manifest", "quality", label_sets / "det")
     assert r.code == 0 and "disp_occ_0" in r.stdout and "samples scored: 2 of det" in r.stdout
+
+
+def test_one_precision_enum_and_training_refuses_fp16(cli, tmp_path):
+    r = cli("train", "--schedule", "gt", "--out", tmp_path / "run", "--precision", "fp16")
+    assert r.code == 2 and _error_lines(r.stderr) == [
+        "error: --precision fp16: training runs in auto, fp32 or bf16 (fp16 would need loss scaling)"]
+    assert not (tmp_path / "run").exists()
+    from distill.student.inference import inference_precision
+
+    assert inference_precision("auto") == "fp32" and inference_precision("bf16") == "bf16"
