@@ -2,7 +2,7 @@
 
 OUT/ holds: kitti/ (the synthetic KITTI stand-in when --root is omitted), pretrain_tree/ + pretrain/
 (the FlyingThings3D stand-in and the shared initial weights), labels/proxies, labels/gt, cells/<row>/seed<k>/,
-and the results: results.json, table.md, table2.png.
+and the results: results.json, table.md, table2.png, curves.png.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 from distill.labels.atomic import write_text_atomic
 from distill.labels.errors import ConfigError
 from distill.reproduce.cells import COLUMNS, ROWS, CellContext, cell_precisions, run_cell
-from distill.reproduce.chart import render_curves, write_chart, write_png
+from distill.reproduce.chart import curves_title, table_title, write_chart, write_curves
 from distill.reproduce.lock import run_when_free
 from distill.reproduce.presets import ReproPreset, resolve_preset
 from distill.reproduce.table import PAPER_TABLE2, aggregate, compare, markdown, ranking
@@ -96,12 +96,6 @@ def conclusions(rows: list[dict], quality: list[dict] = ()) -> dict:
                     "helps": b["mean"] < a["mean"], "beyond_spread": abs(b["mean"] - a["mean"]) > a["std"] + b["std"]}
         out["filtering"] = f
     return out
-
-
-def curve_series(cells: list[dict]) -> list[dict]:
-    """One line per cell for chart.render_curves, coloured by row."""
-    keys = [r.key for r in ROWS]
-    return [{"label": c["label"], "colour": keys.index(c["row"]), "points": c.get("curve", [])} for c in cells]
 
 
 def convergence_summary(cells: list[dict]) -> dict:
@@ -220,8 +214,7 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
     quality = shared_proxy_quality(out, labels, masks, ctx.labels_key, log)
     t_quality = time.perf_counter() - t0
     rows = aggregate(cells)
-    header = (f"Table 2 reproduction, preset {preset.name}: {preset.variant} student, {seeds} seed(s), "
-              f"{len(heldout)} held-out pairs, teacher {teacher}")
+    header = table_title(preset.name, preset.variant, seeds, len(heldout), teacher)
     results = {
         "preset": preset.name, "variant": preset.variant, "seeds": list(range(seeds)), "root": str(root),
         "train_sequences": list(train_seqs), "heldout": list(heldout), "split_note": note, "teacher": teacher,
@@ -237,6 +230,6 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
     md = markdown(rows, quality, f"**{header}**")
     write_text_atomic(out / "table.md", md)
     write_chart(out / "table2.png", rows, header)
-    write_png(out / "curves.png", render_curves(curve_series(cells), f"{header}: held-out learning curves"))
+    write_curves(out / "curves.png", cells, curves_title(preset.name, seeds, len(heldout)))
     results["markdown"] = md
     return results

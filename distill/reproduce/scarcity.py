@@ -25,7 +25,7 @@ import numpy as np
 from distill.labels.atomic import write_text_atomic
 from distill.labels.errors import ConfigError
 from distill.reproduce.cells import ROWS, cell_precisions, run_cell
-from distill.reproduce.chart import COLOURS, put_title, ticks, write_png
+from distill.reproduce.chart import row_colour
 from distill.reproduce.lock import run_when_free
 from distill.reproduce.presets import resolve_preset
 
@@ -59,51 +59,27 @@ def summarise(cells: list[dict]) -> list[dict]:
     return out
 
 
-def render(points: list[dict], title: str, size: tuple[int, int] = (1000, 420)) -> np.ndarray:
-    """Two panels (F1-All, D1-All): held-out % against the number of GT sequences (log x), one line per row,
-    the mean with a min–max whisker over seeds. H×W×3 uint8 BGR."""
-    import cv2
+def render(points: list[dict], title: str):
+    """Held-out F1-All and D1-All (%) against the number of GT sequences (log x) as a matplotlib Figure: one line
+    per row, the mean over seeds with a min–max band."""
+    from distill.viz.scarcity_chart import scarcity_figure
 
-    w, h = size
-    img = np.full((h, w, 3), 255, np.uint8)
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    put_title(img, title, (20, 24), 0.5)
-    counts = sorted({p["gt_count"] for p in points}) or [1]
-    lx0, lx1 = np.log(counts[0]) - 0.3, np.log(counts[-1]) + 0.3
-    pw = (w - 40) // 2
-    for mi, metric in enumerate(METRICS):
-        left, right, up, down = 20 + mi * pw + 45, 20 + (mi + 1) * pw - 15, 60, h - 70
-        vmax = max([p["stats"][metric]["max"] for p in points] + [1.0]) * 1.1
+    series = [{"label": row.label, "colour": row_colour(row.key), "points": [p for p in points if p["row"] == row.key]}
+              for row in SCARCITY_ROWS]
+    return scarcity_figure([s for s in series if s["points"]], METRICS, title)
 
-        def xy(n, v, left=left, right=right, up=up, down=down, vmax=vmax):
-            return (int(left + (right - left) * (np.log(n) - lx0) / (lx1 - lx0)), int(down - (down - up) * v / vmax))
 
-        cv2.putText(img, f"held-out {metric} (%)", (left, up - 10), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.rectangle(img, (left, up), (right, down), (160, 160, 160), 1)
-        for t in ticks(vmax):
-            y = xy(counts[0], t)[1]
-            cv2.line(img, (left, y), (right, y), (230, 230, 230), 1)
-            cv2.putText(img, f"{t:g}", (left - 35, y + 4), font, 0.35, (90, 90, 90), 1, cv2.LINE_AA)
-        for n in counts:
-            x = xy(n, 0)[0]
-            cv2.putText(img, str(n), (x - 8, down + 16), font, 0.4, (60, 60, 60), 1, cv2.LINE_AA)
-        cv2.putText(img, "GT sequences (log scale)", (left + 60, down + 36), font, 0.4, (60, 60, 60), 1, cv2.LINE_AA)
-        for ri, row in enumerate(SCARCITY_ROWS):
-            mine = sorted((p for p in points if p["row"] == row.key), key=lambda p: p["gt_count"])
-            colour = COLOURS[[r.key for r in ROWS].index(row.key) % len(COLOURS)]
-            pts = [xy(p["gt_count"], p["stats"][metric]["mean"]) for p in mine]
-            if len(pts) > 1:
-                cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 2, cv2.LINE_AA)
-            for p, (x, y) in zip(mine, pts, strict=True):
-                s = p["stats"][metric]
-                cv2.circle(img, (x, y), 4, colour, -1, cv2.LINE_AA)
-                cv2.line(img, (x + 3 * ri, xy(1, s["min"])[1]), (x + 3 * ri, xy(1, s["max"])[1]), colour, 1)
-    for ri, row in enumerate(SCARCITY_ROWS):
-        x = 40 + ri * 200
-        colour = COLOURS[[r.key for r in ROWS].index(row.key) % len(COLOURS)]
-        cv2.rectangle(img, (x, h - 22), (x + 14, h - 10), colour, -1)
-        cv2.putText(img, row.label.replace("→", "->"), (x + 20, h - 11), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    return img
+def scarcity_title(preset: str, variant: str, seeds: int, heldout: int) -> str:
+    """The words heading the plot."""
+    return (f"GT scarcity, preset {preset}: {variant} student, {seeds} seed(s), {heldout} held-out pairs, "
+            "equal steps")
+
+
+def write_scarcity(path: Path, points: list[dict], title: str) -> Path:
+    """:func:`render` as a PNG at ``path`` (atomically)."""
+    from distill.viz.figure import save_png
+
+    return save_png(render(points, title), path)
 
 
 SCARCITY_RECIPE = "scarcity_recipe.toml"  # the sweep's resolved recipe in OUT, beside its scarcity.json
@@ -135,8 +111,7 @@ def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None) 
                 counted.append(n)
     cells = [{**cell, "gt_count": n} for cell, n in zip(run_when_free(tasks, log), counted, strict=True)]
     points = summarise(cells)
-    title = (f"GT scarcity, preset {preset.name}: {preset.variant} student, {seeds} seed(s), "
-             f"{len(ctx.heldout)} held-out pairs, equal steps")
+    title = scarcity_title(preset.name, preset.variant, seeds, len(ctx.heldout))
     results = {"preset": preset.name, "variant": preset.variant, "counts": list(counts), "seeds": list(range(seeds)),
                "gt_subsets": {str(n): list(s) for n, s in subsets.items()}, "heldout": list(ctx.heldout),
                "teacher": prep.teacher, "points": points, "cells": cells, "provenance": prep.provenance,
@@ -145,5 +120,5 @@ def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None) 
                "cells_skipped": sum(1 for c in cells if c["skipped"]), "machine": _machine(),
                "precisions": cell_precisions(cells)}
     write_text_atomic(out / "scarcity.json", json.dumps(results, indent=1, ensure_ascii=False))
-    write_png(out / "scarcity.png", render(points, title))
+    write_scarcity(out / "scarcity.png", points, title)
     return results

@@ -119,3 +119,14 @@ def _converged(records: Sequence[dict], total_steps: int, tail: float, tol: floa
         ok = ok and gain < tol
     out["converged"] = ok
     return out
+
+
+def convergence_windows(stage_steps: int | Sequence[int], tail: float = 0.2) -> list[tuple[float, float]]:
+    """The global steps (first, last) of the last ``tail`` of each stage's steps: where :func:`convergence` judges
+    a run of ``stage_steps`` (one count, or one per stage)."""
+    steps = [int(stage_steps)] if isinstance(stage_steps, int) else [int(n) for n in stage_steps]
+    out, start = [], 0
+    for n in steps:
+        out.append((start + (1.0 - tail) * n, float(start + n)))
+        start += n
+    return out

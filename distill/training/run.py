@@ -1,4 +1,5 @@
-"""Execute a training Plan: model, datasets, DDP set-up, TensorBoard, validation, per-stage exports, RUN/config.toml."""
+"""Execute a training Plan: model, datasets, DDP set-up, TensorBoard, validation (RUN/val.jsonl, RUN/curves.png),
+per-stage exports, RUN/config.toml."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import torch
 from distill.labels.errors import ConfigError
 from distill.labels.memory import keep_freed_memory
 from distill.training.config_file import resolved_config, write_config
+from distill.training.curve_png import refresh_curves_png
 from distill.training.curves import CURVE, append_curve, read_curve
 from distill.training.data import StoreSource, TrainDataset
 from distill.training.loop import STATE, Hooks, finished_stages, read_state, train
@@ -164,6 +166,8 @@ def run(plan: Plan, log=None) -> dict:
         g = offsets[si] + step
         append_curve(out / CURVE, {"stage": si, "stage_name": plan.stages[si].name if si < len(plan.stages) else "",
                                    "step": step, "global_step": g, **{k: round(v, 4) for k, v in rates.items()}})
+        refresh_curves_png(out, plan.request.schedule, [s.name for s in plan.stages], [s.steps for s in plan.stages],
+                           log)
         if writer is not None:
             for k, v in rates.items():
                 writer.add_scalar(f"val/{k}", v, g)

@@ -1,40 +1,89 @@
-"""distill.reproduce.chart: round grid values, and a long title shrunk to fit the figure, not cut at its edge."""
+"""The charts of a Table 2 run drawn from a committed results folder: table2.png's bars are the rows' means and
+the paper's Table 2 sits in its own panel titled real KITTI; curves.png's lines are the seeds' means on log axes
+with every row in the legend and every stage's convergence window; scarcity.png's lines are the points' means;
+the titles are in words; redraw writes the three PNGs."""
 
 from __future__ import annotations
 
-import numpy as np
+import json
+import shutil
+import statistics
+from pathlib import Path
 
-from distill.reproduce.chart import render, render_curves, ticks
+import pytest
 
-ROWS = [{"label": "Gt", "stats": {c: {"mean": 5.0, "min": 4.0, "max": 6.0} for c in ("F1-All", "D1-All", "D2-All",
-                                                                                       "SF-All")}, "paper": None}]
-SERIES = [{"label": "Gt", "colour": 0, "points": [{"global_step": s, "D1-all": 2.0 - s / 100, "D2-all": 2.0,
-                                                    "Fl-all": 9.0, "SF-all": 9.5} for s in (0, 50, 100)]}]
+from distill.reproduce.chart import curve_windows, render, render_curves, table_title
+from distill.reproduce.redraw import redraw
+from distill.reproduce.scarcity import render as render_scarcity
+from distill.reproduce.table import COLS, PAPER_TABLE2
 
-
-def _title_ink(img: np.ndarray) -> tuple[int, int]:
-    """(leftmost, rightmost) column with dark pixels in the title band (the top 34 rows)."""
-    cols = np.flatnonzero((img[:34] < 128).any(axis=(0, 2)))
-    return int(cols[0]), int(cols[-1])
-
-
-def test_long_titles_fit_and_short_ones_keep_their_size():
-    long = "Table 2 reproduction, preset cpu: tiny student, 3 seed(s), 40 held-out pairs, teacher " * 2
-    # a title whose width at the first shrunk scale is still too wide (the width is not proportional to the scale)
-    curves = ("Table 2 reproduction, preset cpu: tiny student, 3 seed(s), 40 held-out pairs, teacher "
-              "distill.reproduce.teacher:RawOpenCVTeacher: held-out learning curves")
-    for img in (render(ROWS, long), render_curves(SERIES, long), render_curves(SERIES, curves)):
-        left, right = _title_ink(img)
-        assert right < img.shape[1] - 5  # nothing cut
-        assert right - left > 0.8 * img.shape[1]  # and it still spans the figure
-    assert not (render_curves(SERIES, "")[:34] < 128).any()  # no title: nothing drawn (and no division by zero)
-    short_a, short_b = render_curves(SERIES, "held-out"), render_curves(SERIES, "held-out curves of every cell")
-    a, b = _title_ink(short_a), _title_ink(short_b)
-    assert a[0] == b[0] and 40 < a[1] - a[0] < b[1] - b[0] < 400  # the default scale: width grows with the text
+RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results" / "table2_cpu"
 
 
-def test_ticks_are_round_values_below_the_top():
-    assert ticks(12.6).tolist() == [0, 2, 4, 6, 8, 10, 12]  # a grid line at 7.56 labelled "8" misleads
-    assert ticks(1.4).tolist() == [0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2]
-    assert ticks(5.5).tolist() == [0, 1, 2, 3, 4, 5]
-    assert ticks(80.0).tolist() == [0, 10, 20, 30, 40, 50, 60, 70]
+@pytest.fixture(scope="module")
+def results():
+    return json.loads((RESULTS / "results.json").read_text())
+
+
+def test_table_chart_bars_are_the_rows_means_and_the_paper_is_apart(results):
+    rows = results["rows"]
+    fig = render(rows, table_title("cpu", "tiny", 3, 40, results["teacher"]))
+    ours, paper = fig.axes
+    bars = [c for c in ours.containers if hasattr(c, "patches")]  # (the error bars are containers too)
+    drawn = [[p.get_height() for p in c.patches] for c in bars]
+    assert drawn == [[r["stats"][c]["mean"] for c in COLS] for r in rows]
+    assert [t.get_text() for t in ours.get_legend().get_texts()] == [r["label"] for r in rows]
+    assert "real KITTI" in paper.get_title() and "synthetic" in ours.get_title()
+    assert [[p.get_height() for p in c.patches] for c in paper.containers] == \
+        [[PAPER_TABLE2[k][c] for c in COLS] for k in PAPER_TABLE2]
+    # a row keeps its colour in both panels
+    assert bars[3].patches[0].get_facecolor() == paper.containers[3].patches[0].get_facecolor()
+
+
+def test_titles_are_words_not_module_paths():
+    assert table_title("cpu", "tiny", 3, 40, "distill.reproduce.teacher:RawOpenCVTeacher") == \
+        "Table 2 reproduction, preset cpu: tiny student, 3 seed(s), 40 held-out pairs, teacher OpenCV SGBM + DIS"
+    assert table_title("p", "tiny", 1, 2, "distill.student_teacher:StudentTeacher").endswith("a trained student")
+    assert table_title("p", "tiny", 1, 2, "my.module:MyTeacher").endswith("teacher MyTeacher")
+
+
+def test_curves_are_the_seeds_means_per_row_on_log_axes(results):
+    cells = results["cells"]
+    fig = render_curves(cells, "Held-out learning curves")
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(axes) == 4 and all(ax.get_yscale() == "log" for ax in axes)
+    fl = axes[2]
+    assert "Fl-all" in fl.get_title()
+    labels = [r["label"] for r in results["rows"]]
+    for line, label in zip(fl.get_lines(), labels, strict=False):
+        mine = [c for c in cells if c["label"] == label]
+        steps = sorted({r["global_step"] for r in mine[0]["curve"]})
+        want = [statistics.fmean(next(r["Fl-all"] for r in c["curve"] if r["global_step"] == s) for c in mine)
+                for s in steps]
+        assert line.get_xdata().tolist() == steps and line.get_ydata().tolist() == pytest.approx(want, abs=1e-12)
+    rows_legend, windows_legend = fig.legends
+    assert [t.get_text() for t in rows_legend.get_texts()] == labels
+    assert "3 seeds" in rows_legend.get_title().get_text()
+    # one-stage rows judged over steps 240–300; Px→Gt over the last fifth of each of its stages (240 + 60 steps)
+    assert [w[:2] for w in curve_windows(cells)] == [(192.0, 240.0), (240.0, 300.0), (288.0, 300.0)]
+    assert [t.get_text() for t in windows_legend.get_texts()][1] == "2: steps 240–300, Gt, Px, Px+Gt"
+
+
+def test_scarcity_lines_are_the_points_means():
+    sweep = json.loads((RESULTS / "scarcity.json").read_text())
+    fig = render_scarcity(sweep["points"], "GT scarcity")
+    f1, d1 = fig.axes
+    assert f1.get_xscale() == "log"
+    for ax, metric in ((f1, "F1-All"), (d1, "D1-All")):
+        for line, row in zip(ax.get_lines(), ("gt", "px-then-gt"), strict=True):
+            pts = sorted((p for p in sweep["points"] if p["row"] == row), key=lambda p: p["gt_count"])
+            assert line.get_xdata().tolist() == [p["gt_count"] for p in pts]
+            assert line.get_ydata().tolist() == [p["stats"][metric]["mean"] for p in pts]
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["Gt", "Px→Gt"]
+
+
+def test_redraw_writes_the_folders_charts(tmp_path):
+    for name in ("results.json", "scarcity.json"):
+        shutil.copy(RESULTS / name, tmp_path / name)
+    assert sorted(p.name for p in redraw(tmp_path)) == ["curves.png", "scarcity.png", "table2.png"]
+    assert all((tmp_path / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in ("curves.png", "table2.png"))

@@ -1,0 +1,30 @@
+"""Redraw a results folder's charts from its JSON: OUT/table2.png and OUT/curves.png from OUT/results.json,
+OUT/scarcity.png from OUT/scarcity.json (as `distill reproduce table2` / `gt-scarcity` draw them)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from distill.reproduce.chart import curves_title, table_title, write_chart, write_curves
+from distill.reproduce.scarcity import scarcity_title, write_scarcity
+
+
+def redraw(folder: Path) -> list[Path]:
+    """The PNGs written into ``folder``: those its results.json and scarcity.json give (curves.png only when the
+    cells carry learning curves)."""
+    folder, written = Path(folder), []
+    table = folder / "results.json"
+    if table.exists():
+        r = json.loads(table.read_text(encoding="utf-8"))
+        seeds, heldout = len(r["seeds"]), len(r["heldout"])
+        written.append(write_chart(folder / "table2.png", r["rows"],
+                                   table_title(r["preset"], r["variant"], seeds, heldout, r["teacher"])))
+        if any(c.get("curve") for c in r["cells"]):
+            written.append(write_curves(folder / "curves.png", r["cells"], curves_title(r["preset"], seeds, heldout)))
+    sweep = folder / "scarcity.json"
+    if sweep.exists():
+        s = json.loads(sweep.read_text(encoding="utf-8"))
+        written.append(write_scarcity(folder / "scarcity.png", s["points"],
+                                      scarcity_title(s["preset"], s["variant"], len(s["seeds"]), len(s["heldout"]))))
+    return written
