@@ -13,7 +13,7 @@ from distill.reproduce.table import COLS, PAPER_TABLE2
 CURVE_METRICS = ("D1-all", "D2-all", "Fl-all", "SF-all")
 PAPER_TITLE = "The paper (Aleotti et al., AAAI 2020)\non real KITTI 2015: not comparable with the left"
 TEACHER_WORDS = {"opencv-raw": "OpenCV SGBM + DIS", "opencv": "OpenCV SGBM + DIS, checked",
-                 "student": "a trained student", "gt": "KITTI GT"}
+                 "student": "a trained DWARF student", "gt": "KITTI GT"}
 
 
 def row_colour(key: str) -> int:
@@ -33,7 +33,7 @@ def teacher_words(name: str) -> str:
 def table_title(preset: str, variant: str, seeds: int, heldout: int, teacher: str) -> str:
     """The words heading a Table 2 run's table and charts."""
     return (f"Table 2 reproduction, preset {preset}: {variant} student, {seeds} seed(s), {heldout} held-out pairs, "
-            f"teacher {teacher_words(teacher)}")
+            f"teacher: {teacher_words(teacher)}")
 
 
 def curves_title(preset: str, seeds: int, heldout: int) -> str:

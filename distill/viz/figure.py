@@ -46,21 +46,27 @@ def new_figure(width_in: float, height_in: float):
     return fig
 
 
-NICE = (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+# mantissas of log-axis ticks, finest first: 0.1 steps below 2, 0.2 below 5, 0.5 below 10; then coarser sets
+FINE = tuple(round(1.0 + 0.1 * i, 1) for i in range(10)) + tuple(round(2.0 + 0.2 * i, 1) for i in range(15)) + \
+    tuple(round(5.0 + 0.5 * i, 1) for i in range(10))
+MANTISSAS = (FINE, (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0), (1.0, 2.0, 5.0), (1.0,))
 
 
 def log_ticks(lo: float, hi: float, most: int = 7) -> list[float]:
-    """Round values (1, 1.2, 1.5, 2, 2.5, 3, 4, 5, 6, 8 × a power of ten) in [lo, hi] for a log axis, at most
-    ``most`` of them, evenly thinned; [lo, hi] when none fall inside (a range narrower than one step)."""
+    """Round values in [lo, hi] for a log axis: those of the finest set of ``MANTISSAS`` (× powers of ten) that
+    gives at most ``most``, the decades thinned evenly when even they are more; [lo, hi] when no round value
+    falls inside (a range narrower than one step)."""
     if not (lo > 0 and hi >= lo):
         return []
-    found = [m * 10.0 ** e for e in range(math.floor(math.log10(lo)) - 1, math.ceil(math.log10(hi)) + 1)
-             for m in NICE]
-    found = [round(v, 12) for v in found if lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9)]
+    exps = range(math.floor(math.log10(lo)) - 1, math.ceil(math.log10(hi)) + 1)
+    for mantissas in MANTISSAS:
+        found = [v for v in (round(m * 10.0 ** e, 12) for e in exps for m in mantissas)
+                 if lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9)]
+        if len(found) <= most:
+            break
     if len(found) < 2:
         return [lo, hi] if hi > lo else [lo]
-    every = math.ceil(len(found) / most)
-    return found[::every]
+    return found[::math.ceil(len(found) / most)]
 
 
 def set_log_y(ax, values) -> None:

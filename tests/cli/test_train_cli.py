@@ -46,17 +46,51 @@ def _train(tree):
     return out, r
 
 
-def test_train_cli_end_to_end(tree):
+def test_train_cli_end_to_end(tree, monkeypatch):
     """One test, so that pytest -n 2 builds the tree once (a module fixture is built per xdist worker)."""
     _dry_run(tree)
     _print_config_round_trips(tree)
     _overlap_refused(tree)
     _masks_missing_refused(tree)
+    drawn = _record_curves_png(monkeypatch)
     finished = _train(tree)
     _exports_and_validation(finished)
+    _curves_png_after_each_validation(finished, drawn)
     _resume_is_a_no_op(tree, finished)
     _config_reproduces_the_run(tree, finished)
     _init_from_an_export(tree, finished)
+
+
+def _record_curves_png(monkeypatch) -> list[tuple[int, str]]:
+    """Each redraw of RUN/curves.png: (validations in val.jsonl then, the PNG's description after it)."""
+    from PIL import Image
+
+    import distill.training.run as run_mod
+    from distill.training.curves import CURVE, read_curve
+
+    drawn, real = [], run_mod.refresh_curves_png
+
+    def refresh(run, *a):
+        assert real(run, *a)
+        with Image.open(run / "curves.png") as im:
+            drawn.append((len(read_curve(run / CURVE)), im.text["Description"]))
+        return True
+
+    monkeypatch.setattr(run_mod, "refresh_curves_png", refresh)
+    return drawn
+
+
+def _curves_png_after_each_validation(finished, drawn):
+    """RUN/curves.png is redrawn after every validation (step 0, each stage's validations and ends: 4 + 2 steps)."""
+    from distill.training.curves import CURVE, read_curve
+
+    out, _ = finished
+    records = read_curve(out / CURVE)
+    steps = [r["global_step"] for r in records]
+    assert len(records) >= 3 and steps[0] == 0 and steps[-1] == 6
+    assert [n for n, _ in drawn] == list(range(1, len(records) + 1))
+    assert [d for _, d in drawn] == [f"validations {i + 1}, last global step {g}" for i, g in enumerate(steps)]
+    assert (out / "curves.png").is_file() and not list(out.glob(".curves.tmp-*"))
 
 
 def _print_config_round_trips(tree):

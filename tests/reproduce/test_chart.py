@@ -42,9 +42,10 @@ def test_table_chart_bars_are_the_rows_means_and_the_paper_is_apart(results):
 
 def test_titles_are_words_not_module_paths():
     assert table_title("cpu", "tiny", 3, 40, "distill.reproduce.teacher:RawOpenCVTeacher") == \
-        "Table 2 reproduction, preset cpu: tiny student, 3 seed(s), 40 held-out pairs, teacher OpenCV SGBM + DIS"
-    assert table_title("p", "tiny", 1, 2, "distill.student_teacher:StudentTeacher").endswith("a trained student")
-    assert table_title("p", "tiny", 1, 2, "my.module:MyTeacher").endswith("teacher MyTeacher")
+        "Table 2 reproduction, preset cpu: tiny student, 3 seed(s), 40 held-out pairs, teacher: OpenCV SGBM + DIS"
+    student = table_title("p", "tiny", 1, 2, "distill.student_teacher:StudentTeacher")
+    assert student.endswith("teacher: a trained DWARF student")
+    assert table_title("p", "tiny", 1, 2, "my.module:MyTeacher").endswith("teacher: MyTeacher")
 
 
 def test_curves_are_the_seeds_means_per_row_on_log_axes(results):

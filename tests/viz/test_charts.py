@@ -96,7 +96,8 @@ def test_scarcity_lines_are_the_means_against_gt_counts_on_a_log_x_axis():
 
 def test_log_ticks_are_round_and_inside_the_range():
     assert log_ticks(0.9, 1.6) == [1.0, 1.2, 1.5]
-    assert log_ticks(5.0, 40.0) == [5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 40.0][::2]
+    assert log_ticks(1.1, 1.55) == [1.1, 1.2, 1.3, 1.4, 1.5] and log_ticks(6.0, 16.0) == [6, 8, 10, 12, 15]
+    assert log_ticks(0.8, 50.0) == [1, 2, 5, 10, 20, 50] and log_ticks(1e-3, 1e6, most=5) == [1e-3, 0.1, 10, 1e3, 1e5]
     assert log_ticks(1.01, 1.05) == [1.01, 1.05] and log_ticks(0.0, 1.0) == []
     assert metric_title("F1-All") == "optical-flow outliers (F1-All)" and metric_title("x") == "x"
 
