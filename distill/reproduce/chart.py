@@ -51,10 +51,10 @@ def render(rows: list[dict], title: str):
 
 
 def write_chart(path: Path, rows: list[dict], title: str) -> Path:
-    """:func:`render` as a PNG at ``path`` (atomically)."""
+    """:func:`render` as a PNG at ``path`` (atomically), ``title`` also its description."""
     from distill.viz.figure import save_png
 
-    return save_png(render(rows, title), path)
+    return save_png(render(rows, title), path, description=title)
 
 
 def curve_series(cells: list[dict]) -> list[dict]:
@@ -93,7 +93,7 @@ def render_curves(cells: list[dict], title: str):
 
 
 def write_curves(path: Path, cells: list[dict], title: str) -> Path:
-    """:func:`render_curves` as a PNG at ``path`` (atomically)."""
+    """:func:`render_curves` as a PNG at ``path`` (atomically), ``title`` also its description."""
     from distill.viz.figure import save_png
 
-    return save_png(render_curves(cells, title), path)
+    return save_png(render_curves(cells, title), path, description=title)

@@ -10,21 +10,21 @@ from distill.reproduce.chart import curves_title, table_title, write_chart, writ
 from distill.reproduce.scarcity import scarcity_title, write_scarcity
 
 
-def redraw(folder: Path) -> list[Path]:
+def redraw(folder: Path, preset: str | None = None) -> list[Path]:
     """The PNGs written into ``folder``: those its results.json and scarcity.json give (curves.png only when the
-    cells carry learning curves)."""
+    cells carry learning curves). ``preset``: the preset the titles name (default: the one the JSON names)."""
     folder, written = Path(folder), []
     table = folder / "results.json"
     if table.exists():
         r = json.loads(table.read_text(encoding="utf-8"))
-        seeds, heldout = len(r["seeds"]), len(r["heldout"])
+        name, seeds, heldout = preset or r["preset"], len(r["seeds"]), len(r["heldout"])
         written.append(write_chart(folder / "table2.png", r["rows"],
-                                   table_title(r["preset"], r["variant"], seeds, heldout, r["teacher"])))
+                                   table_title(name, r["variant"], seeds, heldout, r["teacher"])))
         if any(c.get("curve") for c in r["cells"]):
-            written.append(write_curves(folder / "curves.png", r["cells"], curves_title(r["preset"], seeds, heldout)))
+            written.append(write_curves(folder / "curves.png", r["cells"], curves_title(name, seeds, heldout)))
     sweep = folder / "scarcity.json"
     if sweep.exists():
         s = json.loads(sweep.read_text(encoding="utf-8"))
-        written.append(write_scarcity(folder / "scarcity.png", s["points"],
-                                      scarcity_title(s["preset"], s["variant"], len(s["seeds"]), len(s["heldout"]))))
+        title = scarcity_title(preset or s["preset"], s["variant"], len(s["seeds"]), len(s["heldout"]))
+        written.append(write_scarcity(folder / "scarcity.png", s["points"], title))
     return written

@@ -76,10 +76,10 @@ def scarcity_title(preset: str, variant: str, seeds: int, heldout: int) -> str:
 
 
 def write_scarcity(path: Path, points: list[dict], title: str) -> Path:
-    """:func:`render` as a PNG at ``path`` (atomically)."""
+    """:func:`render` as a PNG at ``path`` (atomically), ``title`` also its description."""
     from distill.viz.figure import save_png
 
-    return save_png(render(points, title), path)
+    return save_png(render(points, title), path, description=title)
 
 
 SCARCITY_RECIPE = "scarcity_recipe.toml"  # the sweep's resolved recipe in OUT, beside its scarcity.json

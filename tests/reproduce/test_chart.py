@@ -86,5 +86,14 @@ def test_scarcity_lines_are_the_points_means():
 def test_redraw_writes_the_folders_charts(tmp_path):
     for name in ("results.json", "scarcity.json"):
         shutil.copy(RESULTS / name, tmp_path / name)
+    from PIL import Image
+
     assert sorted(p.name for p in redraw(tmp_path)) == ["curves.png", "scarcity.png", "table2.png"]
-    assert all((tmp_path / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in ("curves.png", "table2.png"))
+    with Image.open(tmp_path / "table2.png") as im:
+        assert im.text["Description"] == table_title("cpu", "tiny", 3, 40, "opencv-raw")
+    redraw(tmp_path, preset="cpu-frame")  # a study run under the cpu preset's name, titled as its own
+    for name, start in (("table2.png", "Table 2 reproduction, preset cpu-frame: tiny student, 3 seed(s)"),
+                        ("curves.png", "Held-out learning curves of Table 2's rows, preset cpu-frame: 3 seed(s)"),
+                        ("scarcity.png", "GT scarcity, preset cpu-frame: tiny student, 2 seed(s)")):
+        with Image.open(tmp_path / name) as im:
+            assert im.format == "PNG" and im.text["Description"].startswith(start), name

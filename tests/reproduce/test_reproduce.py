@@ -69,6 +69,7 @@ def test_smoke_table2_end_to_end_and_resume(cli, tmp_path):
     assert res["all_converged"] == all(res["converged"].values())
     curves = cv2.imread(str(out / "curves.png"))
     assert curves is not None and (curves < 255).any()
+    assert all((out / "cells" / c["row"] / f"seed{c['seed']}" / "run" / "curves.png").is_file() for c in res["cells"])
     # second invocation: every cell is skipped, same numbers. One cell reads as trained in bf16 (as on a CPU with
     # AMX): the key leaves the precision out, so it is still skipped, and the table says its cells are mixed
     other = "bf16" if res["precisions"] == ["fp32"] else "fp32"
