@@ -46,27 +46,40 @@ def new_figure(width_in: float, height_in: float):
     return fig
 
 
-# mantissas of log-axis ticks, finest first: 0.1 steps below 2, 0.2 below 5, 0.5 below 10; then coarser sets
-FINE = tuple(round(1.0 + 0.1 * i, 1) for i in range(10)) + tuple(round(2.0 + 0.2 * i, 1) for i in range(15)) + \
-    tuple(round(5.0 + 0.5 * i, 1) for i in range(10))
-MANTISSAS = (FINE, (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0), (1.0, 2.0, 5.0), (1.0,))
+
+
+def _steps(below_2: float, below_5: float, below_10: float) -> tuple[float, ...]:
+    """Mantissas from 1 to 10 (exclusive) in the given steps below 2, 5 and 10."""
+    out, m = [], 1.0
+    while m < 10.0 - 1e-9:
+        out.append(round(m, 3))
+        m += below_2 if m < 2.0 - 1e-9 else below_5 if m < 5.0 - 1e-9 else below_10
+    return tuple(out)
+
+
+# mantissas of log-axis ticks, coarsest first
+MANTISSAS = ((1.0,), (1.0, 2.0, 5.0), (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0), _steps(0.1, 0.2, 0.5),
+             _steps(0.05, 0.1, 0.2), _steps(0.01, 0.02, 0.05))
 
 
 def log_ticks(lo: float, hi: float, most: int = 7) -> list[float]:
-    """Round values in [lo, hi] for a log axis: those of the finest set of ``MANTISSAS`` (× powers of ten) that
-    gives at most ``most``, the decades thinned evenly when even they are more; [lo, hi] when no round value
-    falls inside (a range narrower than one step)."""
+    """Round values in [lo, hi] for a log axis: those of the coarsest set of ``MANTISSAS`` (× powers of ten) that
+    gives at least three, evenly thinned to at most ``most``; [lo, hi] when no set gives two (a range narrower than
+    the finest step)."""
     if not (lo > 0 and hi >= lo):
         return []
     exps = range(math.floor(math.log10(lo)) - 1, math.ceil(math.log10(hi)) + 1)
+    best: list[float] = []
     for mantissas in MANTISSAS:
         found = [v for v in (round(m * 10.0 ** e, 12) for e in exps for m in mantissas)
                  if lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9)]
-        if len(found) <= most:
+        if len(found) > len(best):
+            best = found
+        if len(found) >= 3:
             break
-    if len(found) < 2:
+    if len(best) < 2:
         return [lo, hi] if hi > lo else [lo]
-    return found[::math.ceil(len(found) / most)]
+    return best[::math.ceil(len(best) / most)]
 
 
 def set_log_y(ax, values) -> None:

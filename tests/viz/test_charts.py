@@ -98,7 +98,8 @@ def test_log_ticks_are_round_and_inside_the_range():
     assert log_ticks(0.9, 1.6) == [1.0, 1.2, 1.5]
     assert log_ticks(1.1, 1.55) == [1.1, 1.2, 1.3, 1.4, 1.5] and log_ticks(6.0, 16.0) == [6, 8, 10, 12, 15]
     assert log_ticks(0.8, 50.0) == [1, 2, 5, 10, 20, 50] and log_ticks(1e-3, 1e6, most=5) == [1e-3, 0.1, 10, 1e3, 1e5]
-    assert log_ticks(1.01, 1.05) == [1.01, 1.05] and log_ticks(0.0, 1.0) == []
+    assert log_ticks(29.6, 31.2) == [29.6, 30.0, 30.4, 30.8, 31.2] and log_ticks(0.9, 1.0) == [0.9, 0.95, 1.0]
+    assert log_ticks(1.001, 1.004) == [1.001, 1.004] and log_ticks(0.0, 1.0) == []
     assert metric_title("F1-All") == "optical-flow outliers (F1-All)" and metric_title("x") == "x"
 
 
