@@ -30,8 +30,7 @@ def write_curves_png(run: Path, label: str, stage_names: Sequence[str], stage_st
     run = Path(run)
     records = read_curve(run / CURVE)
     total = sum(stage_steps)
-    title = (f"Held-out learning curves of the run {run.name}: schedule {label}, "
-             f"{len(records)} validations over {total} steps")
+    title = f"Held-out learning curves of a {label} run: {len(records)} validations over {total} steps"
     fig = curves_figure([{"label": label, "colour": 0, "runs": [records]}], METRICS, title,
                         curve_windows(stage_names, stage_steps))
     last = records[-1]["global_step"] if records else None

@@ -37,7 +37,7 @@ def test_curves_png_draws_the_run_and_names_its_last_step(tmp_path, monkeypatch)
         assert im.text["Description"] == "validations 4, last global step 10"
     (series, metrics, title, windows), _ = drawn[0]
     assert [r["global_step"] for r in series[0]["runs"][0]] == [0, 4, 8, 10] and series[0]["label"] == "px-then-gt"
-    assert "Fl-all" in metrics and "schedule px-then-gt" in title and "4 validations over 10 steps" in title
+    assert "Fl-all" in metrics and title == "Held-out learning curves of a px-then-gt run: 4 validations over 10 steps"
     assert windows == curve_windows(["px", "gt"], [8, 2])
 
 
