@@ -62,13 +62,19 @@ def _recipe(preset: str, sets: list[str], print_config: bool):
     return recipe
 
 
+# the options table2 and gt-scarcity share (one definition each)
+PRESET = typer.Option("smoke", "--preset", help=PRESET_HELP)
+SETS = typer.Option([], "--set", help="KEY=VALUE over the recipe, e.g. seeds=6 or train.steps=600 (repeatable; "
+                    "the keys --print-config shows).")
+PRINT_CONFIG = typer.Option(False, "--print-config", help="Print the resolved recipe as TOML and exit (--preset "
+                            "takes the file back).")
+
+
 def table2(
     out: Path = typer.Option(..., "--out", help="Output folder (resumable: finished cells are skipped)."),
-    preset: str = typer.Option("smoke", "--preset", help=PRESET_HELP),
-    sets: list[str] = typer.Option([], "--set", help="KEY=VALUE over the recipe, e.g. seeds=6 or train.steps=600 "
-                                   "(repeatable; the keys --print-config shows)."),
-    print_config: bool = typer.Option(False, "--print-config", help="Print the resolved recipe as TOML and exit "
-                                      "(--preset takes the file back)."),
+    preset: str = PRESET,
+    sets: list[str] = SETS,
+    print_config: bool = PRINT_CONFIG,
     root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
     teacher: str = typer.Option(None, "--teacher", help="Proxy teacher (registry name or module:Class)."),
     teacher_weights: Path = typer.Option(None, "--teacher-weights", help="Weights file for a netdef teacher "
@@ -142,11 +148,9 @@ def pretrain_cmd(
 def gt_scarcity(
     out: Path = typer.Option(..., "--out", help="Output folder, shared with `reproduce table2` of the same "
                              "preset (its tree, labels and initial student are reused; resumable)."),
-    preset: str = typer.Option("smoke", "--preset", help=PRESET_HELP),
-    sets: list[str] = typer.Option([], "--set", help="KEY=VALUE over the recipe, e.g. seeds=6 or train.steps=600 "
-                                   "(repeatable; the keys --print-config shows)."),
-    print_config: bool = typer.Option(False, "--print-config", help="Print the resolved recipe as TOML and exit "
-                                      "(--preset takes the file back)."),
+    preset: str = PRESET,
+    sets: list[str] = SETS,
+    print_config: bool = PRINT_CONFIG,
     gt_counts: str = typer.Option(None, "--gt-counts", help="Comma-separated numbers of GT sequences "
                                      "(default: the preset's; cpu: 8,32,160)."),
     root: Path = typer.Option(None, "--root", help="KITTI root; omitted (smoke, cpu): a synthetic tree in OUT."),
