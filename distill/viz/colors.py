@@ -1,7 +1,8 @@
 """Pictures of flow, disparity and their errors: pure functions, array in, H×W×3 uint8 RGB out.
 
 - ``flow_to_color``: the Middlebury colour wheel (Baker et al. 2011; 55 hues RY 15, YG 6, GC 4, CB 11,
-  BM 13, MR 6), saturation by magnitude / max_flow; missing pixels black.
+  BM 13, MR 6; colorcode.cpp), saturation by magnitude / max_flow; missing pixels black. (The devkit's own
+  ``io_flow.h writeFalseColors`` is another map, an HSV one saturating at max_flow / 8.)
 - ``disp_to_color``: the devkit's disparity false colours (``io_disp.h writeFalseColors``: a piecewise
   linear 8-colour map over d / max_disp, black → blue → red → ... → white); missing pixels black.
 - ``disp_error_image`` / ``flow_error_image``: the devkit's ``errorImage(..., log_colors=true)``: the
@@ -9,6 +10,9 @@
   log colour table ``LC`` of ``log_colormap.h`` (blue = good ... red = bad), halved in brightness where the
   pixel is not in the noc GT, each GT pixel painted as a 3×3 block in raster order like the C++.
   The estimate is interpolated first, as the devkit scores it, when its validity is given.
+
+- ``NO_GT`` / ``NO_ESTIMATE``: the greys of pixels without GT and without an estimate; neither occurs in the maps
+  above. ``painted`` is where an error image has colour (every GT pixel's 3×3 block).
 
 Training logs reuse these on numpy arrays (or torch tensors, via ``.detach().cpu().numpy()``).
 """
@@ -38,17 +42,22 @@ LOG_COLORS = np.array([
 # io_disp.h writeFalseColors: R, G, B in {0, 1} and a relative bin width.
 _DISP_MAP = np.array([[0, 0, 0, 114], [0, 0, 1, 185], [1, 0, 0, 114], [1, 0, 1, 174],
                       [0, 1, 0, 114], [0, 1, 1, 185], [1, 1, 0, 114], [1, 1, 1, 0]], dtype=np.float32)
+NO_GT = (64, 64, 64)
+NO_ESTIMATE = (160, 160, 160)
 
 
 def _colorwheel() -> np.ndarray:
-    """55×3 Middlebury hues (float 0..255)."""
-    segs = [(15, (255, 0, 0), (255, 255, 0)), (6, (255, 255, 0), (0, 255, 0)), (4, (0, 255, 0), (0, 255, 255)),
-            (11, (0, 255, 255), (0, 0, 255)), (13, (0, 0, 255), (255, 0, 255)), (6, (255, 0, 255), (255, 0, 0))]
+    """55×3 Middlebury hues (float 0..255), as ``makecolorwheel`` of colorcode.cpp: a rising channel is
+    ``floor(255·i/n)``, a falling one ``255 − floor(255·i/n)``."""
+    segs = [(15, 1, 0, +1), (6, 0, 1, -1), (4, 2, 1, +1), (11, 1, 2, -1), (13, 0, 2, +1), (6, 2, 0, -1)]
     rows = []
-    for n, a, b in segs:
-        t = np.arange(n, dtype=np.float64)[:, None] / n
-        rows.append(np.array(a, np.float64) * (1 - t) + np.array(b, np.float64) * t)
-    return np.floor(np.concatenate(rows))
+    for n, moving, full, sign in segs:  # channel ``full`` stays 255, channel ``moving`` rises or falls
+        ramp = np.floor(255.0 * np.arange(n) / n)
+        seg = np.zeros((n, 3))
+        seg[:, full] = 255.0
+        seg[:, moving] = ramp if sign > 0 else 255.0 - ramp
+        rows.append(seg)
+    return np.concatenate(rows)
 
 
 _WHEEL = _colorwheel()
@@ -120,6 +129,13 @@ def _paint(colors: np.ndarray, src: np.ndarray) -> np.ndarray:
             m = src[sy, sx]
             img[ty, tx][m] = colors[sy, sx][m]
     return img
+
+
+def painted(gt_valid) -> np.ndarray:
+    """H×W bool: the pixels an error image colours, the 3×3 blocks of the GT pixels off the image border."""
+    src = as_numpy(gt_valid).astype(bool).copy()
+    src[0], src[-1], src[:, 0], src[:, -1] = False, False, False, False
+    return cv2.dilate(src.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
 
 
 def _error_image(err: np.ndarray, mag: np.ndarray, gt_valid, noc_valid) -> np.ndarray:
