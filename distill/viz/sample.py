@@ -65,7 +65,7 @@ class Sample:
 def pair_metrics(quantities: tuple[Quantity, ...]) -> dict[str, float]:
     """D1-all, D2-all, Fl-all, SF-all (% of the GT pixels) of one pair, as ``distill eval`` scores that image."""
     gt, pred = {}, {}
-    for (name, comp, folder, _), q in zip(QUANTITIES, quantities, strict=True):
+    for (_, comp, folder, _), q in zip(QUANTITIES, quantities, strict=True):
         if q.gt is not None:
             gt[OCC_FOLDERS[comp]] = (q.gt, q.gt_valid)
             if q.noc_valid is not None:

@@ -180,7 +180,8 @@ def sample_figure(sample: Sample) -> SampleFigure:
                 if q.gt is not None or q.est is not None)
     aspect = h / w
     cell = WIDTH_IN / 3.0
-    heights = ([WIDTH_IN / 4.0 * aspect + 0.45] if sample.images else []) + [cell * aspect + (1.3 if q.is_flow else 1.05) for q in sample.quantities]
+    heights = [WIDTH_IN / 4.0 * aspect + 0.45] if sample.images else []
+    heights += [cell * aspect + (1.3 if q.is_flow else 1.05) for q in sample.quantities]
     fig = new_figure(WIDTH_IN, sum(heights) + 0.9)
     subs = list(np.atleast_1d(fig.subfigures(len(heights), 1, height_ratios=heights)))
     title = f"{sample.title}\n{metrics_line(sample.metrics)}"
