@@ -48,7 +48,7 @@ class SampleFigure:
 def metrics_line(metrics: dict[str, float]) -> str:
     """"D1-all 4.12 %  ·  D2-all ...": the pair's outlier rates, in the order of ``METRICS``."""
     parts = [f"{k} {metrics[k]:.2f} %" for k in METRICS if k in metrics]
-    return "  ·  ".join(parts) if parts else "no metrics: the GT or the estimate is absent"
+    return "  ·  ".join(parts) if parts else "no devkit metrics: they need the GT and an estimate"
 
 
 def _rgb(values, valid, q: Quantity, scale: float, missing: tuple[int, int, int]) -> np.ndarray:
@@ -144,7 +144,7 @@ def _row(sub, q: Quantity, sample: Sample, colorbars: dict) -> tuple:
         ax_gt.set_title(f"GT, occ (all): {_share(q.gt_valid)}", fontsize=9)
         colorbars[ax_gt] = _value_bar(sub, ax_gt, q, scale)
     else:
-        _blank(ax_gt, "no GT")
+        _blank(ax_gt, "no GT for this pair")
     if q.est is not None:
         ax_est.imshow(_rgb(q.est, q.est_valid, q, scale, NO_ESTIMATE), interpolation="antialiased")
         cover = f": valid at {_share(q.est_valid)}" if q.est_valid is not None and not np.all(q.est_valid) else ""
@@ -167,11 +167,17 @@ def _row(sub, q: Quantity, sample: Sample, colorbars: dict) -> tuple:
 def _legend(fig, sample: Sample) -> None:
     from matplotlib.patches import Patch
 
-    handles = [Patch(facecolor=np.array(NO_GT) / 255.0, edgecolor="0.3", label="no GT"),
-               Patch(facecolor=np.array(NO_ESTIMATE) / 255.0, edgecolor="0.3", label=f"no {sample.estimate}"),
-               Patch(facecolor=np.array(LOG_COLORS[3, 2:]) / 510.0, edgecolor="0.3",
-                     label="error map at half brightness: occluded (GT in occ, not in noc)")]
-    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
+    qs = sample.quantities
+    entries = []
+    if any(q.gt is not None and not np.all(q.gt_valid) for q in qs):
+        entries.append((NO_GT, "no GT"))
+    if any(q.est is not None and q.est_valid is not None and not np.all(q.est_valid) for q in qs):
+        entries.append((NO_ESTIMATE, f"no {sample.estimate}"))
+    if any(q.gt is not None and q.est is not None and q.noc_valid is not None for q in qs):
+        entries.append((tuple(LOG_COLORS[3, 2:] // 2), "error map at half brightness: occluded (in occ GT, not noc)"))
+    if entries:
+        fig.legend(handles=[Patch(facecolor=np.array(c) / 255.0, edgecolor="0.3", label=t) for c, t in entries],
+                   loc="outside lower center", ncols=len(entries), fontsize=8, frameon=False)
 
 
 def sample_figure(sample: Sample) -> SampleFigure:

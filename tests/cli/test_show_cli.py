@@ -3,29 +3,59 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from distill.labels.kitti_png import read_image
 
 
-def test_show_prediction_panel(cli, kitti_a, tmp_path):
+def _description(png) -> str:
+    from PIL import Image
+
+    with Image.open(png) as im:
+        return im.text["Description"]
+
+
+def test_show_prediction_panel_titles_the_pairs_devkit_metrics(cli, kitti_a, tmp_path):
+    from distill.metrics import evaluate_dirs
+
     out = tmp_path / "p.png"
-    r = cli("show", "--gt", kitti_a / "training", "--pred", kitti_a / "eval_case" / "pred", "--seq", "2",
-            "--out", out)
+    pred = kitti_a / "eval_case" / "pred"
+    r = cli("show", "--gt", kitti_a / "training", "--pred", pred, "--seq", "2", "--out", out)
     assert r.code == 0, r.stderr
-    img = read_image(out)
-    # 2 images + 3 × (GT, estimate, error) = 11 tiles → 6 rows of 2, each a 22-px title over 375 rows.
-    assert img.shape == (6 * (22 + 375), 2 * 1242, 3)
-    assert "D2 error" in r.stderr
+    want = evaluate_dirs(kitti_a / "training", pred, sequences=[2]).scores()  # % of this one image
+    line = "  ·  ".join(f"{k} {want[k]:.2f} %" for k in ("D1-all", "D2-all", "Fl-all", "SF-all"))
+    assert line in _description(out) and line in r.stderr
+    assert read_image(out).shape[1] == 1800
+    same = tmp_path / "root.png"
+    assert cli("show", "--root", kitti_a, "--pred", pred, "--seq", "2", "--out", same).code == 0
+    assert line in _description(same)
 
 
-def test_show_gt_only_and_bad_usage(cli, kitti_a, tmp_path):
+def test_show_gt_only_and_a_sequence_without_files(cli, kitti_a, tmp_path):
     out = tmp_path / "g.png"
-    r = cli("show", "--gt", kitti_a / "training", "--seq", "3", "--out", out, "--cols", "1")
+    r = cli("show", "--gt", kitti_a / "training", "--seq", "3", "--out", out)
     assert r.code == 0, r.stderr
-    assert read_image(out).shape == (5 * 397, 1242, 3)
-    assert cli("show", "--out", out).code == 2
+    assert "no devkit metrics" in _description(out)
     r = cli("show", "--gt", kitti_a / "training", "--seq", "9", "--out", out)
     assert r.code == 1 and "000009" in r.stderr
+
+
+@pytest.mark.parametrize(("args", "names"), [
+    ((), ("--labels", "--seq")),
+    (("--labels", "L", "--id", "x", "--pred", "P"), ("--labels", "--pred")),
+    (("--labels", "L", "--id", "x", "--seq", "2"), ("--labels", "--seq")),
+    (("--labels", "L"), ("--labels", "--id")),
+    (("--id", "x", "--gt", "G", "--seq", "2"), ("--id", "--labels")),
+    (("--root", "R", "--gt", "G", "--seq", "2"), ("--root", "--gt")),
+    (("--pred", "P"), ("--seq",)),
+])
+def test_show_refuses_contradictory_inputs_in_one_line(cli, tmp_path, args, names):
+    r = cli("show", *args, "--out", tmp_path / "x.png")
+    assert r.code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    assert all(n in lines[0] for n in names), lines[0]
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_show_from_labels(cli, tmp_path):
@@ -51,11 +81,12 @@ def test_show_from_labels(cli, tmp_path):
     out = tmp_path / "l.png"
     r = cli("show", "--labels", labels, "--id", "kitti15/multiview/000001_04", "--out", out)
     assert r.code == 0, r.stderr
-    img = read_image(out)
-    assert img.shape == (3 * (22 + h), 2 * w, 3)
-    assert img[22 + 5, 5].tolist() == [0, 0, 0]  # L1 is black (value 0)
-    assert "D1 (opencv)" in r.stderr
-    assert cli("show", "--labels", labels, "--id", "nope", "--out", out).code == 2
+    assert "no devkit metrics" in r.stderr  # a multiview pair has no GT
+    assert "kitti15/multiview/000001_04 (opencv" in _description(out)
+    r = cli("show", "--labels", labels, "--id", "nope", "--out", out)
+    assert r.code == 2 and "nope" in r.stderr
+    r = cli("show", "--labels", labels, "--id", "kitti15/multiview/000001_04", "--gt", tmp_path, "--out", out)
+    assert r.code == 2 and "not a training pair" in r.stderr
 
 
 def test_show_from_labels_reads_unstored_images_relative_to_the_recorded_root(cli, tmp_path):
@@ -86,5 +117,8 @@ def test_show_from_labels_reads_unstored_images_relative_to_the_recorded_root(cl
     out = tmp_path / "l.png"
     r = cli("show", "--labels", labels, "--id", sid, "--out", out)
     assert r.code == 0, r.stderr
-    img = read_image(out)
-    assert img[22 + 5, 5].tolist() == [200, 200, 200] and img[22 + 5, w + 5].tolist() == [100, 100, 100]
+    from distill.viz.sample import sample_from_labels
+
+    images = sample_from_labels(labels, sid).images
+    assert sorted(images) == ["L1", "L2"]
+    assert images["L1"][5, 5].tolist() == [200, 200, 200] and images["L2"][5, 5].tolist() == [100, 100, 100]
