@@ -18,6 +18,24 @@ def test_flow_wheel_white_at_zero_red_to_the_right_black_when_missing():
     assert up[0, 0, 2] > 200 and up[0, 0, 1] < 60
 
 
+def test_middlebury_wheel_as_colorcode_cpp_rounds_it():
+    from distill.viz.colors import _WHEEL
+
+    assert _WHEEL.shape == (55, 3)
+    assert _WHEEL[0].tolist() == [255, 0, 0] and _WHEEL[15].tolist() == [255, 255, 0]
+    assert _WHEEL[16].tolist() == [213, 255, 0]  # a falling channel: 255 - floor(255 * 1 / 6), not floor(212.5)
+    assert _WHEEL[26].tolist() == [0, 232, 255] and _WHEEL[54].tolist() == [255, 0, 43]
+
+
+def test_painted_is_the_error_images_coloured_pixels():
+    from distill.viz.colors import painted
+
+    valid = np.zeros((6, 7), bool)
+    valid[0, 0] = valid[3, 3] = True  # a border pixel paints nothing
+    img = disp_error_image(np.ones((6, 7), np.float32), np.ones((6, 7), np.float32), valid)
+    assert (painted(valid) == img.any(axis=-1)).all() and painted(valid).sum() == 9
+
+
 def test_disp_colours_black_to_white_and_missing_black():
     d = np.array([[0.0, 50.0, 100.0, 7.0]], np.float32)
     img = disp_to_color(d, valid=np.array([[True, True, True, False]]))
