@@ -14,7 +14,7 @@ Nine steps, each a library call, each line of progress naming the step ("== 3/9 
    ``train/demo`` (distill/recipes/train/demo.toml), validated on the held-out sequence 3  → OUT/run
 7. its predictions of the held-out sequence in the KITTI submission layout               → OUT/pred
 8. their devkit-exact scores
-9. a picture panel: images, flow, disparities and error maps                            → OUT/panel_000003.png
+9. the picture of the held-out pair (`distill show`): GT, prediction, devkit error      → OUT/panel_000003.png
 
 Every step resumes: a second run on the same OUT finds the tree, the labels and the run finished and redoes
 only the prediction, the scores and the panel. Seeds are fixed (the tree's 0, the run's 0), so two runs on the
@@ -229,11 +229,12 @@ def _evaluate(gt_dir: Path, pred: Path, log) -> dict[str, float]:
 
 
 def _show(gt_dir: Path, pred: Path, seq: int, png: Path, log) -> Path:
-    from distill.labels.kitti_png import write_image
-    from distill.viz.colors import panel
-    from distill.viz.panels import tiles_from_files
+    from distill.viz.figure import save_png
+    from distill.viz.sample import sample_from_files
+    from distill.viz.sample_figure import metrics_line, sample_figure
 
-    tiles = tiles_from_files(gt_dir, seq, pred)
-    write_image(png, panel(tiles, cols=2))
-    log(f"wrote {png} ({len(tiles)} tiles: {', '.join(t for t, _ in tiles)})")
+    sample = sample_from_files(gt_dir, seq, pred)
+    drawn = sample_figure(sample)
+    save_png(drawn.fig, png, description=drawn.title)
+    log(f"wrote {png}: GT, prediction and devkit error of D1, D2 and Fl; {metrics_line(sample.metrics)}")
     return png

@@ -172,19 +172,3 @@ def flow_error_image(f_est, f_gt, gt_valid, noc_valid=None, est_valid=None) -> n
     err = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])
     mag = np.sqrt(f_gt[..., 0] * f_gt[..., 0] + f_gt[..., 1] * f_gt[..., 1])
     return _error_image(err, mag, gt_valid, noc_valid)
-
-
-def panel(tiles: list[tuple[str, np.ndarray]], cols: int = 2, title_px: int = 22) -> np.ndarray:
-    """Grid of titled RGB tiles (resized to the first tile's size), H×W×3 uint8."""
-    if not tiles:
-        raise ValueError("no tiles")
-    h, w = tiles[0][1].shape[:2]
-    cells = []
-    for name, img in tiles:
-        img = np.ascontiguousarray(img if img.shape[:2] == (h, w) else cv2.resize(img, (w, h)))
-        bar = np.full((title_px, w, 3), 255, np.uint8)
-        cv2.putText(bar, name, (4, title_px - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-        cells.append(np.vstack([bar, img]))
-    blank = np.zeros_like(cells[0])
-    cells += [blank] * (-len(cells) % cols)
-    return np.vstack([np.hstack(cells[i : i + cols]) for i in range(0, len(cells), cols)])

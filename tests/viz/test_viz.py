@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from distill.viz.colors import LOG_COLORS, disp_error_image, disp_to_color, flow_error_image, flow_to_color, panel
+from distill.viz.colors import LOG_COLORS, disp_error_image, disp_to_color, flow_error_image, flow_to_color
 
 
 def test_flow_wheel_white_at_zero_red_to_the_right_black_when_missing():
@@ -69,9 +69,3 @@ def test_flow_error_image_interpolates_first():
     est[:, 0] = (10, 0)  # extrapolated across each row: error 10 everywhere, n_err = min(3.33, inf)
     img = flow_error_image(est, gt, np.ones((4, 6), bool), est_valid=est_valid)
     assert (img[1:3, 1:5] == LOG_COLORS[6, 2:]).all()
-
-
-def test_panel_layout():
-    tiles = [("a", np.zeros((10, 20, 3), np.uint8))] * 3
-    out = panel(tiles, cols=2, title_px=12)
-    assert out.shape == (2 * 22, 40, 3)
