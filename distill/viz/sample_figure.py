@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from distill.labels.gt import OCC_FOLDERS
 from distill.viz.colors import (
     LOG_COLORS,
     NO_ESTIMATE,
@@ -31,6 +32,7 @@ WIDTH_IN = 18.0
 ERROR_EDGES_PX = tuple(3.0 * e for e in LOG_COLORS[:, 0]) + (96.0,)
 FLOW_KEY_DIRECTIONS = ((1.0, 0.0, "→"), (0.0, 1.0, "↓"), (-1.0, 0.0, "←"), (0.0, -1.0, "↑"))
 _WHAT = {name: what for name, _, _, what in QUANTITIES}
+_GT_FOLDER = {name: OCC_FOLDERS[comp] for name, comp, _, _ in QUANTITIES}
 
 
 @dataclass
@@ -117,8 +119,8 @@ def _error_bar(fig, ax):
     bar = fig.colorbar(sm, ax=ax, orientation="horizontal", fraction=0.08, pad=0.03, aspect=40, spacing="uniform",
                        ticks=edges[:-1])
     bar.ax.set_xticklabels([f"{e:.2g}" for e in edges[:-1]])
-    bar.set_label("error (px) bins; × |GT| / 60 where |GT| > 60 px; from 3: outlier (> 3 px and > 5 %)",
-                  fontsize=8)
+    bar.set_label("error (px): bin edges where |GT| ≤ 60 px (above: × |GT| / 60); from 3 on: outlier (> 3 px and "
+                  "> 5 %)", fontsize=8)
     bar.ax.tick_params(labelsize=7)
     return bar
 
@@ -141,7 +143,7 @@ def _row(sub, q: Quantity, sample: Sample, colorbars: dict) -> tuple:
     ax_gt, ax_est, ax_err = axes
     if q.gt is not None:
         ax_gt.imshow(_rgb(q.gt, q.gt_valid, q, scale, NO_GT), interpolation="antialiased")
-        ax_gt.set_title(f"GT, occ (all): {_share(q.gt_valid)}", fontsize=9)
+        ax_gt.set_title(f"GT ({_GT_FOLDER[q.name]}): {_share(q.gt_valid)}", fontsize=9)
         colorbars[ax_gt] = _value_bar(sub, ax_gt, q, scale)
     else:
         _blank(ax_gt, "no GT for this pair")
