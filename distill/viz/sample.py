@@ -174,7 +174,8 @@ def sample_from_labels(labels_dir: str | Path, sample_id: str, gt_dir: str | Pat
     if gt_dir is None and has_pair_gt and row.get("kitti_root"):
         gt_dir = training_gt(row["kitti_root"])
         if gt_dir is None:
-            notes.append(f"no GT: {row['kitti_root']} holds no training split")
+            notes.append(f"no GT: {row['kitti_root']}, the tree the row was labelled from, holds no training split "
+                         f"(--root names another)")
     png = f"{int(seq):06d}_{GT_PAIR}.png" if seq is not None else ""
     quantities = []
     for name, comp, _, _ in QUANTITIES:

@@ -192,7 +192,7 @@ def sample_figure(sample: Sample) -> SampleFigure:
     heights += [cell * aspect + (1.3 if q.is_flow else 1.05) for q in sample.quantities]
     fig = new_figure(WIDTH_IN, sum(heights) + 0.9)
     subs = list(np.atleast_1d(fig.subfigures(len(heights), 1, height_ratios=heights)))
-    title = f"{sample.title}\n{metrics_line(sample.metrics)}"
+    title = "\n".join([sample.title, metrics_line(sample.metrics), *sample.notes])
     fig.suptitle(title, fontsize=11)
     images = ()
     if sample.images:

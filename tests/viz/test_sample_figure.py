@@ -111,18 +111,18 @@ def test_sample_from_files_scores_the_pair_as_eval(kitti_a):
     assert sample.metrics == {k: want[k] for k in ("D1-all", "D2-all", "Fl-all", "SF-all")}
 
 
-def test_sample_from_labels_against_the_trees_gt(kitti_a, tmp_path):
-    """A training row's proxies are scored against the GT of the tree it was labelled from."""
+def _training_labels(tmp_path, kitti_root):
+    """A LABELS folder with one training row, 000002_10: the real GT with D1 off by 20 px in every other column."""
     from distill.labels.gt import read_gt_labels
     from distill.labels.manifest import Manifest
+    from distill.labels.schema import Labels
     from distill.labels.shard import ShardEntry, write_shard
+    from tests.conftest import KITTI_A
 
-    gt_dir = kitti_a / "training"
+    gt_dir = KITTI_A / "training"
     gt = read_gt_labels({f: gt_dir / f / "000002_10.png" for f in ("disp_occ_0", "disp_occ_1", "flow_occ")})
     d1 = np.where(gt.valid["d1"], gt.d1, 0).astype(np.float32)
-    d1[:, ::2] += 20.0  # every other column an outlier
-    from distill.labels.schema import Labels
-
+    d1[:, ::2] += 20.0
     lab = Labels(d1=d1, d2=np.where(gt.valid["d2"], gt.d2, 0).astype(np.float32),
                  flow=np.where(gt.valid["flow"][..., None], gt.flow, 0).astype(np.float32),
                  valid={"d1": np.ones_like(gt.valid["d1"]), "d2": gt.valid["d2"], "flow": gt.valid["flow"]})
@@ -133,12 +133,27 @@ def test_sample_from_labels_against_the_trees_gt(kitti_a, tmp_path):
     h, w = d1.shape
     Manifest(labels).commit(
         [{"sample_id": sid, "split": "training", "seq": 2, "t": 10, "source": "opencv", "status": "ok",
-          "shard": "shards/s.h5", "shard_index": 0, "height": h, "width": w, "kitti_root": str(kitti_a),
+          "shard": "shards/s.h5", "shard_index": 0, "height": h, "width": w, "kitti_root": str(kitti_root),
           "l1": "training/image_2/000002_10.png"}],
         {"shard": "shards/s.h5", "sha256": info.sha256, "bytes": info.bytes, "samples": 1, "codec": "x"},
     )
+    return labels, sid
+
+
+def test_sample_from_labels_against_the_trees_gt(kitti_a, tmp_path):
+    """A training row's proxies are scored against the GT of the tree it was labelled from, or of --gt."""
+    labels, sid = _training_labels(tmp_path, kitti_a)
     sample = sample_from_labels(labels, sid)
     assert sample.quantities[0].gt is not None and sorted(sample.images) == ["L1"]
     assert sample.metrics["D2-all"] == 0.0 and sample.metrics["Fl-all"] == 0.0
     assert sample.metrics == pair_metrics(sample.quantities)
     assert 40 < sample.metrics["D1-all"] < 60
+    assert sample_from_labels(labels, sid, kitti_a / "training").metrics == sample.metrics
+
+
+def test_sample_from_labels_of_a_tree_without_gt_says_so(tmp_path):
+    labels, sid = _training_labels(tmp_path, tmp_path / "moved")
+    sample = sample_from_labels(labels, sid)
+    assert sample.metrics == {} and all(q.gt is None and q.est is not None for q in sample.quantities)
+    assert "holds no training split" in sample.notes[0]
+    assert sample.notes[0] in sample_figure(sample).title
