@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from distill.viz.colors import LOG_COLORS, disp_error_image, disp_to_color, flow_error_image, flow_to_color, panel
+from distill.viz.colors import LOG_COLORS, disp_error_image, disp_to_color, flow_error_image, flow_to_color
 
 
 def test_flow_wheel_white_at_zero_red_to_the_right_black_when_missing():
@@ -16,6 +16,24 @@ def test_flow_wheel_white_at_zero_red_to_the_right_black_when_missing():
     assert img[0, 2].tolist() == [0, 0, 0]
     up = flow_to_color(np.array([[[0.0, -5.0]]]), max_flow=5)  # −v (up) is blue-ish/violet
     assert up[0, 0, 2] > 200 and up[0, 0, 1] < 60
+
+
+def test_middlebury_wheel_as_colorcode_cpp_rounds_it():
+    from distill.viz.colors import _WHEEL
+
+    assert _WHEEL.shape == (55, 3)
+    assert _WHEEL[0].tolist() == [255, 0, 0] and _WHEEL[15].tolist() == [255, 255, 0]
+    assert _WHEEL[16].tolist() == [213, 255, 0]  # a falling channel: 255 - floor(255 * 1 / 6), not floor(212.5)
+    assert _WHEEL[26].tolist() == [0, 232, 255] and _WHEEL[54].tolist() == [255, 0, 43]
+
+
+def test_painted_is_the_error_images_coloured_pixels():
+    from distill.viz.colors import painted
+
+    valid = np.zeros((6, 7), bool)
+    valid[0, 0] = valid[3, 3] = True  # a border pixel paints nothing
+    img = disp_error_image(np.ones((6, 7), np.float32), np.ones((6, 7), np.float32), valid)
+    assert (painted(valid) == img.any(axis=-1)).all() and painted(valid).sum() == 9
 
 
 def test_disp_colours_black_to_white_and_missing_black():
@@ -51,9 +69,3 @@ def test_flow_error_image_interpolates_first():
     est[:, 0] = (10, 0)  # extrapolated across each row: error 10 everywhere, n_err = min(3.33, inf)
     img = flow_error_image(est, gt, np.ones((4, 6), bool), est_valid=est_valid)
     assert (img[1:3, 1:5] == LOG_COLORS[6, 2:]).all()
-
-
-def test_panel_layout():
-    tiles = [("a", np.zeros((10, 20, 3), np.uint8))] * 3
-    out = panel(tiles, cols=2, title_px=12)
-    assert out.shape == (2 * 22, 40, 3)
