@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from distill.cli._gt import gt_folder
+
 # Row labels of the table: the leaderboard's names for the devkit's stats files.
 _LABELS = {
     "disp_noc_0": "D1 noc", "disp_occ_0": "D1 all", "disp_noc_1": "D2 noc", "disp_occ_1": "D2 all",
@@ -62,27 +64,6 @@ def _csv(result) -> str:
     return buf.getvalue()
 
 
-def _gt_folder(root: Path | None, gt: Path | None) -> Path:
-    """The GT folder: --gt itself, or the training split of the KITTI tree --root."""
-    import distill.checks as _checks
-    from distill.errors import ConfigError, DataError
-
-    if (root is None) == (gt is None):
-        raise ConfigError("give --root KITTI (its training split is the GT) or --gt GT_FOLDER, one of them")
-    if gt is not None:
-        return _checks.in_dir(gt, "--gt")
-    from distill.kitti.layout import locate
-
-    try:
-        _, sources, _ = locate(_checks.in_dir(root, "--root"))
-    except DataError as e:
-        raise DataError(e.path, f"{e.problem} (--root)") from None
-    found = next((s.dir for s in sources if s.split == "training"), None)
-    if found is None:
-        raise DataError(root, "holds no training split with GT (--root)")
-    return found
-
-
 def eval_(
     root: Path = typer.Option(None, "--root", help="KITTI root (or a `distill synth` tree): its training split "
                               "is the GT. Give --root or --gt."),
@@ -116,7 +97,7 @@ def eval_(
         raise ConfigError("--json and --csv: choose one")
     import distill.checks as _checks
 
-    gt = _gt_folder(root, gt)
+    gt = gt_folder(root, gt)
     _checks.in_dir(pred, "--pred")
     if obj_map is not None:
         _checks.in_dir(obj_map, "--obj-map")

@@ -43,7 +43,7 @@ def show(
     import sys
 
     import distill.checks as _checks
-    from distill.cli.eval import _gt_folder
+    from distill.cli._gt import gt_folder
     from distill.errors import ConfigError
     from distill.viz.figure import save_png
     from distill.viz.sample import sample_from_files, sample_from_labels
@@ -51,7 +51,7 @@ def show(
 
     _refuse_contradictions(root, gt, seq, pred, labels, sample_id)
     _checks.out_file(out, "--out")
-    gt_dir = _gt_folder(root, gt) if (root, gt) != (None, None) else None
+    gt_dir = gt_folder(root, gt) if (root, gt) != (None, None) else None
     if labels is not None:
         _checks.labels_dir(labels, "--labels")
         try:
