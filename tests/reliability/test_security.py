@@ -13,7 +13,7 @@ from distill.labels.errors import DataError
 from tests.reliability.figures import record
 
 REPO = Path(__file__).resolve().parents[2]
-PACKAGES = ("distill", "teachers", "students", "manifests")
+PACKAGES = ("distill",)
 
 
 class _Boom:
@@ -95,12 +95,14 @@ def _bad_calls(tree: ast.AST) -> list[str]:
 
 
 def test_no_package_evals_execs_or_unpickles():
-    found = []
+    found, scanned = [], 0
     for pkg in PACKAGES:
         for p in sorted((REPO / pkg).rglob("*.py")):
+            scanned += 1
             for what in _bad_calls(ast.parse(p.read_text(), str(p))):
                 found.append(f"{p.relative_to(REPO)}: {what}")
     assert not found, found
+    assert scanned > 150, f"scanned {scanned} files: the package list names no package"
     # the scan itself finds what it looks for
     probe = "import pickle, torch\npickle.loads(b'')\ntorch.load('x')\neval('1')\ntorch.load('y', weights_only=True)\n"
     assert _bad_calls(ast.parse(probe)) == ["pickle.loads()", "torch.load() without weights_only=True", "eval()"]
