@@ -106,14 +106,10 @@ def eval_(
     if obj_map is None and (gt / "obj_map").is_dir():
         obj_map = gt / "obj_map"
     seqs = parse_sequences(sequences) if sequences else None
-    last = [0]
+    from distill.progress import counter
 
-    def progress(done: int, total: int) -> None:
-        if done == total or done - last[0] >= 50:
-            last[0] = done
-            print(f"evaluated {done}/{total} images", file=sys.stderr)
-
-    result = evaluate_dirs(gt, pred, obj_map, sequences=seqs, workers=threads, progress=progress)
+    with counter("eval", "images", quiet=as_json or as_csv) as update:
+        result = evaluate_dirs(gt, pred, obj_map, sequences=seqs, workers=threads, progress=update)
     if write_stats is not None:
         for p in write_stats_files(result, write_stats):
             print(f"wrote {p}", file=sys.stderr)

@@ -119,10 +119,12 @@ def train_cmd(
         return
     from rich.console import Console
 
+    from distill.progress import counter
     from distill.training.run import run
 
     console = Console(stderr=True)
-    result = run(plan, log=lambda s: console.print(s, highlight=False, markup=False))
+    with counter("train", "steps") as update:
+        result = run(plan, log=lambda s: console.print(s, highlight=False, markup=False), on_progress=update)
     typer.echo(json.dumps({"out": str(out), **result}))
 
 

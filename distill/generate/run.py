@@ -22,10 +22,10 @@ from distill.generate.plan import (
     sample_task,
     shard_tasks,
 )
-from distill.generate.progress import progress
 from distill.labels.errors import ConfigError
 from distill.labels.lock import LabelsLock
 from distill.labels.manifest import Manifest, inside
+from distill.progress import progress
 
 
 @dataclass
@@ -207,7 +207,7 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
                 st = _state(cfg, prov)
             tasks = shard_tasks(st["todo"], cfg, prov)
             manifest = Manifest(cfg.out)
-            with progress(sum(len(t.samples) for t in tasks), quiet) as advance:
+            with progress("generate", sum(len(t.samples) for t in tasks), "samples", quiet) as advance:
                 def on_result(res) -> None:
                     for r in res.rows:
                         prev = st["rows"].get(r["sample_id"])

@@ -130,8 +130,9 @@ def _summary_writer(path: Path, log):
     return SummaryWriter(str(path))
 
 
-def run(plan: Plan, log=None) -> dict:
-    """Train the plan; ``log(str)`` receives progress lines (stderr in the CLI). Returns the trainer's result."""
+def run(plan: Plan, log=None, on_progress=None) -> dict:
+    """Train the plan; ``log(str)`` receives progress lines (stderr in the CLI), ``on_progress(done, total)`` the
+    global step at each logged step (a progress bar's). Returns the trainer's result."""
     log = log or (lambda s: print(s, file=sys.stderr))
     # a training process allocates the same batch and activation tensors every step: keep their pages mapped
     # (on CPU the batch's float images alone are ~3,400 page faults per sample otherwise; benchmarks/bench_loader)
@@ -158,6 +159,8 @@ def run(plan: Plan, log=None) -> dict:
                 writer.add_scalar(f"train/{k}", v, g)
         log(f"stage {si} {plan.stages[si].name} step {step}/{plan.stages[si].steps} "
             f"loss {logs['loss']:.4g} lr {logs['lr']:.3g}")
+        if on_progress is not None:
+            on_progress(g, sum(s.steps for s in plan.stages))
 
     def validate(model_, si, step):
         if not vals:
