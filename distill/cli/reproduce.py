@@ -111,7 +111,11 @@ def table2(
     console = Console(stderr=True)
     req = Table2Request(preset=recipe, out=out, root=root, teacher=teacher,
                         teacher_weights=teacher_weights, seeds=seeds, init=init, device=resolve_device(device))
-    res = reproduce_table2(req, log=lambda s: console.print(s, highlight=False, markup=False))
+    from distill.progress import counter
+
+    with counter("table2", "cells", quiet=as_json) as update:
+        res = reproduce_table2(req, log=lambda s: console.print(s, highlight=False, markup=False),
+                               on_progress=update)
     if as_json:
         typer.echo(json.dumps({k: v for k, v in res.items() if k != "markdown"}, indent=1, ensure_ascii=False))
     else:
@@ -189,7 +193,11 @@ def gt_scarcity(
     console = Console(stderr=True)
     req = Table2Request(preset=recipe, out=out, root=root, seeds=seeds, init=init,
                         device=resolve_device(device))
-    res = reproduce_gt_scarcity(req, counts, log=lambda s: console.print(s, highlight=False, markup=False))
+    from distill.progress import counter
+
+    with counter("gt-scarcity", "cells", quiet=as_json) as update:
+        res = reproduce_gt_scarcity(req, counts, log=lambda s: console.print(s, highlight=False, markup=False),
+                                    on_progress=update)
     if as_json:
         typer.echo(json.dumps(res, indent=1, ensure_ascii=False))
         return

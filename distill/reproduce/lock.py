@@ -50,9 +50,11 @@ def held_when_free(folder: Path, log, what: str, poll_s: float = 10.0) -> Iterat
         time.sleep(poll_s)
 
 
-def run_when_free(tasks: list[Callable[[], dict | None]], log, poll_s: float = 30.0, what: str = "cell(s)") -> list:
+def run_when_free(tasks: list[Callable[[], dict | None]], log, poll_s: float = 30.0, what: str = "cell(s)",
+                  on_done: Callable[[int, int], None] | None = None) -> list:
     """Run every task in order; one that returns None (its cell is another process's) is retried after the rest,
-    waiting ``poll_s`` between passes in which nothing could be run (logged as waiting for ``what``)."""
+    waiting ``poll_s`` between passes in which nothing could be run (logged as waiting for ``what``).
+    ``on_done(done, total)`` is called after each finished task (a progress bar's)."""
     results: list[dict | None] = [None] * len(tasks)
     pending = list(range(len(tasks)))
     while pending:
@@ -63,6 +65,8 @@ def run_when_free(tasks: list[Callable[[], dict | None]], log, poll_s: float = 3
                 left.append(i)
             else:
                 results[i] = out
+                if on_done is not None:
+                    on_done(sum(r is not None for r in results), len(tasks))
         if left and len(left) == len(pending):
             log(f"waiting for another process to finish {len(left)} {what}")
             time.sleep(poll_s)

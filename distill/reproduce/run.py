@@ -186,8 +186,9 @@ def write_recipe(path: Path, preset: ReproPreset) -> None:
     write_text_atomic(path, tomlconf.dumps(preset))
 
 
-def reproduce_table2(req: Table2Request, log=None) -> dict:
-    """Run (or resume) the whole table; returns the results dict also written to OUT/results.json."""
+def reproduce_table2(req: Table2Request, log=None, on_progress=None) -> dict:
+    """Run (or resume) the whole table; returns the results dict also written to OUT/results.json.
+    ``on_progress(done, total)`` is called after each finished cell."""
     from distill.reproduce.quality import shared_proxy_quality
 
     log = log or (lambda s: print(s, file=sys.stderr))
@@ -206,7 +207,7 @@ def reproduce_table2(req: Table2Request, log=None) -> dict:
             notes.append(f"row {row.label} skipped: the {teacher} proxies carry no '{MASK_PREFIX}_*' masks")
             continue
         tasks += [partial(run_cell, ctx, row, seed, log) for seed in range(seeds)]
-    cells = run_when_free(tasks, log)
+    cells = run_when_free(tasks, log, on_done=on_progress)
     if len(precisions := cell_precisions(cells)) > 1:
         notes.append(f"cells trained at different precisions ({', '.join(precisions)}), on different kinds of "
                      "machine: each cell's plan says which")

@@ -85,7 +85,7 @@ def write_scarcity(path: Path, points: list[dict], title: str) -> Path:
 SCARCITY_RECIPE = "scarcity_recipe.toml"  # the sweep's resolved recipe in OUT, beside its scarcity.json
 
 
-def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None) -> dict:
+def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None, on_progress=None) -> dict:
     """Run (or resume) the sweep for ``req`` (a run.Table2Request); returns what OUT/scarcity.json holds."""
     from distill.reproduce.run import _machine, prepare, write_recipe
 
@@ -109,7 +109,7 @@ def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None) 
                     tasks.append(partial(run_cell, ctx, row, seed, log, gt_sequences=subsets[n],
                                          cell=out / "scarcity" / row.key / f"gt{n}" / f"seed{seed}"))
                 counted.append(n)
-    cells = [{**cell, "gt_count": n} for cell, n in zip(run_when_free(tasks, log), counted, strict=True)]
+    cells = [{**cell, "gt_count": n} for cell, n in zip(run_when_free(tasks, log, on_done=on_progress), counted, strict=True)]
     points = summarise(cells)
     title = scarcity_title(preset.name, preset.variant, seeds, len(ctx.heldout))
     results = {"preset": preset.name, "variant": preset.variant, "counts": list(counts), "seeds": list(range(seeds)),
