@@ -109,7 +109,8 @@ def reproduce_gt_scarcity(req, counts: tuple[int, ...] | None = None, log=None, 
                     tasks.append(partial(run_cell, ctx, row, seed, log, gt_sequences=subsets[n],
                                          cell=out / "scarcity" / row.key / f"gt{n}" / f"seed{seed}"))
                 counted.append(n)
-    cells = [{**cell, "gt_count": n} for cell, n in zip(run_when_free(tasks, log, on_done=on_progress), counted, strict=True)]
+    done = run_when_free(tasks, log, on_done=on_progress)
+    cells = [{**cell, "gt_count": n} for cell, n in zip(done, counted, strict=True)]
     points = summarise(cells)
     title = scarcity_title(preset.name, preset.variant, seeds, len(ctx.heldout))
     results = {"preset": preset.name, "variant": preset.variant, "counts": list(counts), "seeds": list(range(seeds)),
