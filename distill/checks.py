@@ -5,16 +5,24 @@ input that does not exist is a DataError (exit 1, a bad file, as for a broken on
 input of the wrong kind, an output that cannot be created, a bad number or device) is a ConfigError (exit
 2, usage). The library functions behind the commands (generate, train) call them too, so a Python caller
 gets the same refusals.
+
+Numbers have one mechanism: a dataclass field declares its allowed range with ``ranged(default, low, high)``
+(``dataclasses.field`` metadata ``{"range": Range(...)}``), and ``check_value`` / ``check_fields`` hold a value
+against it, naming the option or key as the user wrote it. The CLI's option checks, TOML config and recipe
+loading (distill.tomlconf, distill.training.config_file) and the dataclasses' own ``__post_init__`` all call them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
 import types
 import typing
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from distill.labels.errors import ConfigError, DataError
 from distill.labels.manifest import label_set_problem
@@ -122,10 +130,86 @@ def device(text: str, arg: str = "--device", local: bool = True) -> str:
     return text
 
 
+MAX_SEED = 2**32 - 1  # the largest seed numpy and torch both take
+RANGE = "range"  # the dataclasses.field metadata key of a number's allowed range
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """Allowed values of a number (and of each item of a list of numbers): low ≤ v ≤ high, None: unbounded;
+    ``open_low`` / ``open_high`` exclude the bound itself (a learning rate > 0). nan and ±inf never pass."""
+
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    open_high: bool = False
+
+    def words(self) -> str:
+        """The range as the error says it: ``≥ 1``, ``> 0``, ``in [0, 1]``, ``in (0, 1)``."""
+        if self.high is None:
+            return f"{'>' if self.open_low else '≥'} {self.low}" if self.low is not None else "a finite number"
+        if self.low is None:
+            return f"{'<' if self.open_high else '≤'} {self.high}"
+        return f"in {'(' if self.open_low else '['}{self.low}, {self.high}{')' if self.open_high else ']'}"
+
+    def holds(self, v: float) -> bool:
+        """Whether the number ``v`` is finite and inside the range."""
+        if not math.isfinite(v):
+            return False
+        if self.low is not None and (v <= self.low if self.open_low else v < self.low):
+            return False
+        return self.high is None or (v < self.high if self.open_high else v <= self.high)
+
+
+def ranged(default: Any = dataclasses.MISSING, low: float | None = None, high: float | None = None, *,
+           open_low: bool = False, open_high: bool = False) -> Any:
+    """A dataclass field whose number must lie in ``Range(low, high, open_low, open_high)`` (see check_fields)."""
+    return dataclasses.field(default=default, metadata={RANGE: Range(low, high, open_low, open_high)})
+
+
+def field_range(cls: type, name: str) -> Range | None:
+    """The Range a field of dataclass ``cls`` declares, None when it declares none (or is no field)."""
+    f = {f.name: f for f in dataclasses.fields(cls)}.get(name)
+    return None if f is None else f.metadata.get(RANGE)
+
+
+def _numbers(value: object) -> list:
+    items = value if isinstance(value, list | tuple) else (value,)
+    return [v for v in items if isinstance(v, int | float) and not isinstance(v, bool)]
+
+
+def check_value(value: object, rng: Range | None, arg: str) -> None:
+    """ConfigError ``{arg} must be {range}, got {value}`` when a number of ``value`` (a number or a list of them)
+    is nan, ±inf or outside ``rng``; strings, None and booleans are the type checks' business."""
+    if rng is None:
+        return
+    for v in _numbers(value):
+        if not rng.holds(v):
+            raise ConfigError(f"{arg} must be {rng.words()}, got {value}")
+
+
+def check_field(cls: type, name: str, value: object, arg: str) -> None:
+    """``value`` held against the range field ``name`` of ``cls`` declares; ``arg`` is what the user wrote
+    (``--noise``, ``--set train.lr0``, ``config.toml: [train] lr0``)."""
+    check_value(value, field_range(cls, name), arg)
+
+
+def check_fields(obj: Any, values: Mapping[str, object] | None = None, args: Mapping[str, str] | None = None,
+                 prefix: str = "") -> None:
+    """Every ranged field of dataclass ``obj`` (a class or an instance): the values of ``values`` (default: the
+    instance's own), each named ``args[name]`` where given, else ``prefix + name``."""
+    cls = obj if isinstance(obj, type) else type(obj)
+    if values is None:
+        values = {f.name: getattr(obj, f.name) for f in dataclasses.fields(cls)}
+    args = args or {}
+    for name, value in values.items():
+        check_field(cls, name, value, args.get(name, prefix + name))
+
+
 def at_least(value: int | float | None, low: int | float, arg: str) -> None:
-    """ConfigError when a number given for ``arg`` is below ``low`` (None: not given, nothing to check)."""
-    if value is not None and value < low:
-        raise ConfigError(f"{arg} must be ≥ {low}, got {value}")
+    """ConfigError when a number given for ``arg`` is below ``low`` or not finite (None: not given)."""
+    if value is not None:
+        check_value(value, Range(low), arg)
 
 
 def _type_ok(value: object, hint: object) -> bool:
@@ -159,12 +243,11 @@ def _type_words(hint: object) -> str:
     return names.get(hint, str(hint))
 
 
-def config_fields(path: Path | str, section: str, values: dict, cls: type,
-                  ranges: dict[str, tuple[float | None, float | None]]) -> None:
-    """ConfigError naming ``[section] key`` for a value of the wrong type or outside ``ranges`` (low, high).
+def config_fields(path: Path | str, section: str, values: dict, cls: type) -> None:
+    """ConfigError naming ``[section] key`` for a value of the wrong type or outside the field's declared range.
 
-    Types come from the fields of dataclass ``cls``; a range applies to a number and to each item of a list;
-    a low of 0.0 (a float) excludes zero itself (a learning rate), a low of 0 (an int) allows it.
+    Types and ranges come from the fields of dataclass ``cls`` (``ranged``); a range applies to a number and to
+    each item of a list. ``path`` is the file, ``--set`` or ``FILE with --set``.
     """
     hints = typing.get_type_hints(cls)
     for key, value in values.items():
@@ -173,12 +256,4 @@ def config_fields(path: Path | str, section: str, values: dict, cls: type,
         where = f"{path}: [{section}] {key}"
         if not _type_ok(value, hints[key]):
             raise ConfigError(f"{where} must be {_type_words(hints[key])}, got {value!r}")
-        low, high = ranges.get(key, (None, None))
-        for v in value if isinstance(value, list | tuple) else (value,):
-            if isinstance(v, float) and not math.isfinite(v):  # nan compares false with every bound
-                raise ConfigError(f"{where} must be a finite number, got {value!r}")
-            strict = isinstance(low, float) and low == 0.0
-            below = low is not None and (v <= low if strict else v < low)
-            if isinstance(v, int | float) and (below or (high is not None and v > high)):
-                bound = ("> 0" if strict else f"≥ {low}") if high is None else f"in [{low}, {high}]"
-                raise ConfigError(f"{where} must be {bound}, got {value!r}")
+        check_value(value, field_range(cls, key) or Range(), where)  # nan, inf: never, ranged or not

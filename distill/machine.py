@@ -31,6 +31,14 @@ def machine() -> dict:
     return info
 
 
+def memory_bytes() -> int | None:
+    """This machine's physical memory in bytes (os.sysconf), None where the system does not say."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that nothing listens on now (a rendezvous for DDP ranks or a dask scheduler)."""
     with socket.socket() as s:

@@ -2,9 +2,9 @@
 
 ``dumps(obj)`` writes every field of a dataclass tree (nested dataclasses become tables, tuples arrays); a field
 that is None is left out, and reading fills it with its default, which must then be None too (checked on writing).
-``loads(cls, text, source)`` builds ``cls`` from TOML, refusing unknown keys and values of the wrong type with one
-line that names the source and the key. ``loads(cls, dumps(x)) == x`` and ``dumps(loads(cls, dumps(x))) ==
-dumps(x)``, byte for byte (a test).
+``loads(cls, text, source)`` builds ``cls`` from TOML, refusing unknown keys, values of the wrong type and numbers
+outside their field's range (distill.checks.ranged) with one line that names the source and the key.
+``loads(cls, dumps(x)) == x`` and ``dumps(loads(cls, dumps(x))) == dumps(x)``, byte for byte (a test).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from typing import Any
 
 import tomli_w
 
+from distill.checks import check_field
 from distill.labels.errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -79,6 +80,7 @@ def from_dict(cls: type, data: dict, source: str, where: str = "") -> Any:
         key = f"{where}{name}"
         if name in data:
             kwargs[name] = _convert(hints[name], data[name], source, key)
+            check_field(cls, name, kwargs[name], f"{source}: {key}")
         elif _default(f) is dataclasses.MISSING:
             raise ConfigError(f"{source}: missing key {key}")
     try:

@@ -94,7 +94,8 @@ def eval_(
     sequences: str = typer.Option(None, "--sequences", help="Only these ids, e.g. 0-159 or 2,3 "
                                   "(default: every id in the prediction folders)."),
     write_stats: Path = typer.Option(None, "--write-stats", help="Also write the devkit's stats_*.txt here."),
-    threads: int = typer.Option(None, "--threads", min=1, help="Threads reading PNGs (default min(4, cores))."),
+    threads: int = typer.Option(None, "--threads", min=1, max=1024,
+                                help="Threads reading PNGs (default min(4, cores))."),
     as_json: bool = typer.Option(False, "--json", help="Print every number and raw counter as JSON."),
     as_csv: bool = typer.Option(False, "--csv", help="Print the rates as CSV: a header row, then one row "
                                 "per metric (outlier fractions, density, EPE in px)."),

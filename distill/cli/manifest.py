@@ -113,7 +113,7 @@ def verify_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
 def repair_cmd(
     labels: Path = typer.Argument(..., help=LABELS_HELP),
     root: Path = typer.Option(None, "--root", help="KITTI root to relabel from (default: the one the rows record)."),
-    workers: int = typer.Option(0, "--workers", min=0, help="Local dask worker processes for the relabelling; "
+    workers: int = typer.Option(0, "--workers", min=0, max=256, help="Local dask worker processes for the relabelling; "
                                 "0 = in this process."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Only report what is damaged; change nothing."),
     as_json: bool = typer.Option(False, "--json", help="Print what was found and done as JSON."),

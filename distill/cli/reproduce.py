@@ -34,11 +34,17 @@ def _check_arguments(out: Path, root: Path | None, teacher: str | None, weights:
     return init
 
 
-def _set_threads(threads: int) -> None:
-    if threads < 0:
-        from distill.labels.errors import ConfigError
+def _check_numbers(seeds: int | None, threads: int, seeds_key: str = "seeds", counts: tuple | None = None) -> None:
+    """--seeds, --threads (and --gt-counts) held to the ranges of the recipe fields they stand for."""
+    from distill.checks import check_field
+    from distill.reproduce.presets import ReproPreset, StudentRecipe
 
-        raise ConfigError(f"--threads must be >= 0, got {threads}")
+    check_field(ReproPreset, seeds_key, seeds, "--seeds")
+    check_field(StudentRecipe, "threads", threads, "--threads")
+    check_field(ReproPreset, "scarcity_counts", counts, "--gt-counts")
+
+
+def _set_threads(threads: int) -> None:
     if threads:
         import torch
 
@@ -96,10 +102,7 @@ def table2(
     recipe = _recipe(preset, sets, print_config)
     if recipe is None:
         return
-    if seeds is not None and seeds < 1:
-        from distill.labels.errors import ConfigError
-
-        raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+    _check_numbers(seeds, threads)
     init = _check_arguments(out, root, teacher, teacher_weights, init, str(device))
     _set_threads(threads)
     console = Console(stderr=True)
@@ -178,8 +181,7 @@ def gt_scarcity(
         counts = tuple(int(x) for x in gt_counts.split(",")) if gt_counts else None
     except ValueError as e:
         raise ConfigError(f"--gt-counts must be comma-separated integers, got {gt_counts!r}") from e
-    if seeds is not None and seeds < 1:
-        raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+    _check_numbers(seeds, threads, "scarcity_seeds", counts)
     init = _check_arguments(out, root, None, None, init, str(device))
     _set_threads(threads)
     console = Console(stderr=True)

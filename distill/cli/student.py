@@ -11,13 +11,17 @@ from distill.errors import ConfigError
 
 
 def _parse_size(text: str) -> tuple[int, int]:
-    """``WxH`` (width first, as the configs' [W, H]) → (W, H), both positive multiples of 64."""
+    """``WxH`` (width first, as the configs' [W, H]) → (W, H), both multiples of 64 up to a crop's largest side."""
     try:
         w, h = (int(v) for v in text.lower().replace("×", "x").split("x"))
     except ValueError:
         raise ConfigError(f"--size must look like WxH (e.g. 1280x384), got {text!r}") from None
     if w <= 0 or h <= 0 or w % 64 or h % 64:
         raise ConfigError(f"--size must be positive multiples of 64 (WxH), got {text!r}")
+    from distill.checks import Range, check_value
+    from distill.training.stages import MAX_SIDE
+
+    check_value((w, h), Range(64, MAX_SIDE), "--size")  # sides as a crop's
     return w, h
 
 

@@ -9,6 +9,10 @@ import typer
 
 from distill.cli._choices import SynthPreset
 
+# SynthConfig's fields as this command's options spell them (their ranges are the fields')
+OPTIONS = {"sequences": "--num-sequences", "width": "--width", "height": "--height", "seed": "--seed",
+           "frames": "--frames", "noise_sigma": "--noise", "illumination": "--illumination"}
+
 
 def synth(
     out: Path = typer.Argument(..., help="Output root (becomes a KITTI root for --root)."),
@@ -33,14 +37,15 @@ def synth(
     import dataclasses
     import time
 
+    from distill.checks import check_fields, out_dir
     from distill.errors import ConfigError
-    from distill.synth import PRESETS, generate_tree, read_meta
+    from distill.synth import PRESETS, SynthConfig, generate_tree, read_meta
 
     over = {"sequences": sequences, "width": width, "height": height, "seed": seed, "frames": frames,
             "noise_sigma": noise, "illumination": illumination}
-    cfg = dataclasses.replace(PRESETS[preset.value], **{k: v for k, v in over.items() if v is not None})
-    from distill.checks import out_dir
-
+    over = {k: v for k, v in over.items() if v is not None}
+    check_fields(SynthConfig, over, OPTIONS)
+    cfg = dataclasses.replace(PRESETS[preset.value], **over)
     out_dir(out, "OUT")
     meta = read_meta(out) if out.is_dir() else None
     if meta is not None and meta.get("config") == dataclasses.asdict(cfg):

@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from distill.checks import ranged
 from distill.labels.codec import DEFAULT_FILTERS, Filters
 from distill.labels.errors import ConfigError
 from distill.labels.shard import IMAGE_KEYS
@@ -25,41 +26,41 @@ from distill.labels.shard import IMAGE_KEYS
 EST_BYTES_PER_PIXEL = {"teacher": 4.6, "files": 2.2, "images": 8.5}
 
 
+# GenerateConfig's numbers as `distill generate` spells them
+OPTIONS = {"workers": "--workers", "batch_size": "--batch-size", "shard_size": "--shard-size"}
+
+
 @dataclass(frozen=True)
 class GenerateConfig:
-    """Every option of ``distill generate`` (paths as given; validated by :func:`check_config`)."""
+    """Every option of ``distill generate`` (paths as given; validated by :func:`check_config`; each number's
+    range is its field's)."""
 
     root: Path
     split: str
     teacher: str
     out: Path
     sequences: tuple[int, ...] | None = None
-    workers: int = 1  # 0 = in-process, no dask
+    workers: int = ranged(1, 0, 256)  # 0 = in-process, no dask
     scheduler: str | None = None  # tcp://HOST:PORT of an existing dask cluster
     device: str = "cpu"
-    batch_size: int = 1
-    shard_size: int = 20
+    batch_size: int = ranged(1, 1, 256)  # samples per teacher call
+    shard_size: int = ranged(20, 1, 100_000)
     overwrite: bool = False
     drop_unselected: bool = False  # with overwrite: also drop other configs' labels outside the selection
     store_images: bool = False
     dry_run: bool = False
-    retries: int = 2
+    retries: int = ranged(2, 0, 100)
     teacher_kwargs: Mapping[str, str] = field(default_factory=dict)  # e.g. weights=PATH
     filters: Filters = DEFAULT_FILTERS
 
 
 def check_config(cfg: GenerateConfig) -> None:
     """ConfigError for impossible option values or combinations."""
-    if cfg.batch_size < 1:
-        raise ConfigError(f"--batch-size must be ≥ 1, got {cfg.batch_size}")
-    if cfg.shard_size < 1:
-        raise ConfigError(f"--shard-size must be ≥ 1, got {cfg.shard_size}")
-    if cfg.drop_unselected and not cfg.overwrite:
-        raise ConfigError("--drop-unselected goes with --overwrite (it drops what overwriting would leave)")
-    if cfg.workers < 0:
-        raise ConfigError(f"--workers must be ≥ 0, got {cfg.workers}")
     import distill.checks as _checks
 
+    _checks.check_fields(GenerateConfig, {k: getattr(cfg, k) for k in OPTIONS}, OPTIONS)
+    if cfg.drop_unselected and not cfg.overwrite:
+        raise ConfigError("--drop-unselected goes with --overwrite (it drops what overwriting would leave)")
     # with --scheduler the GPUs are the remote workers' (the engine checks their GPU resource)
     _checks.device(cfg.device, "--device", local=not cfg.scheduler)
     _checks.out_dir(cfg.out, "--out")

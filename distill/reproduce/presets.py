@@ -13,7 +13,9 @@ paper  the paper's ablation (docs/training.md): the real KITTI tree, the full mo
        lr 3e-5 halved at 25k/35k/45k, crop 896x320, batch 4, initialised from a FlyingThings3D run (--init).
 
 Any other recipe is a file passed by path (``--preset FILE.toml``); the studies that led to the cpu table keep
-theirs in experiments/tables/. The shipped students' recipes are distill/recipes/students/<name>.toml.
+theirs in experiments/tables/. The shipped students' recipes are distill/recipes/students/<name>.toml. Every
+number's allowed range is its field's (distill.checks.ranged): loading a recipe and ``--set`` refuse the rest
+with the key named.
 """
 
 from __future__ import annotations
@@ -22,29 +24,39 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from distill import tomlconf
+from distill.checks import ranged
 from distill.labels.errors import ConfigError
 from distill.recipes import preset_names, shipped
 from distill.synth import SynthConfig
+from distill.training.stages import MAX_BATCH, MAX_SIDE, MAX_STEPS
+
+MAX_SEEDS = 100  # seeds per cell or point
+MAX_WORKERS = 256  # processes (labelling, loading)
+MAX_THREADS = 1024  # torch threads of a process
 
 
 @dataclass(frozen=True)
 class TrainKnobs:
     """The [train] section handed to `distill train` (distill.training.stages.ScheduleConfig) for every cell."""
 
-    steps: int  # one-stage schedules; px-then-gt: steps = proxy stage + gt stage (split by gt_fraction)
-    gt_fraction: float = 0.2  # Px→Gt: the paper's 40k + 10k of 50k
-    batch: int = 4
-    crop: tuple[int, int] = (896, 320)
-    pad_to: tuple[int, int] = (1280, 384)
-    lr0: float = 3e-5
+    # one-stage schedules; px-then-gt: steps = proxy stage + gt stage (split by gt_fraction)
+    steps: int = ranged(low=1, high=MAX_STEPS)
+    gt_fraction: float = ranged(0.2, 0, 1, open_low=True, open_high=True)  # Px→Gt: the paper's 40k + 10k of 50k
+    batch: int = ranged(4, 1, MAX_BATCH)
+    crop: tuple[int, int] = ranged((896, 320), 64, MAX_SIDE)
+    pad_to: tuple[int, int] = ranged((1280, 384), 1, MAX_SIDE)
+    lr0: float = ranged(3e-5, 0, 1, open_low=True)
     stage2_lr: str = "continue"
-    val_points: int = 10  # held-out validations per cell (the learning curve; training.curves judges it)
+    # held-out validations per cell (the learning curve; training.curves judges it)
+    val_points: int = ranged(10, 0, 10_000)
     val_per_stage: bool = False  # val_points validations in each stage instead (LoopConfig.stage_val_points)
-    color_p: float | None = None  # None: the schedule's (the paper's KITTI augmentation)
-    zoom_p: float | None = None
-    ema: float | None = None  # decay of the weights' moving average (None: none, as the official code)
+    color_p: float | None = ranged(None, 0, 1)  # None: the schedule's (the paper's KITTI augmentation)
+    zoom_p: float | None = ranged(None, 0, 1)
+    # decay of the weights' moving average (None: none, as the official code)
+    ema: float | None = ranged(None, 0, 1, open_high=True)
     ema_warmup: bool = False  # ramp the average's decay up from each stage's start (Stage.ema_warmup)
-    halvings: tuple[float, ...] | None = None  # fractions of the steps after which lr0 is halved (None: 0.5, 0.7, 0.9)
+    # fractions of the steps after which lr0 is halved (None: 0.5, 0.7, 0.9)
+    halvings: tuple[float, ...] | None = ranged(None, 0, 1, open_low=True, open_high=True)
 
     def schedule_config(self, schedule: str, valid_with: str | None = None) -> dict:
         """The [train] TOML table for ``schedule``."""
@@ -70,18 +82,20 @@ class Pretrain:
     """The FlyingThings3D stand-in: a separate synthetic tree with dense GT, trained with the FT3D loss form."""
 
     synth: SynthConfig
-    steps: int  # on the tree's dense GT (0: the translations of match_steps alone, then the validated stage)
-    lr0: float = 1e-4
-    batch: int = 4
-    crop: tuple[int, int] = (768, 384)
-    color_p: float = 1.0  # FlyingThings3D's colour augmentation (the official pre-training always applies it)
-    zoom_p: float = 0.5
-    ema: float = 0.0  # decay of the weights' moving average (Stage.ema; 0: none)
+    # on the tree's dense GT (0: the translations of match_steps alone, then the validated stage)
+    steps: int = ranged(low=0, high=MAX_STEPS)
+    lr0: float = ranged(1e-4, 0, 1, open_low=True)
+    batch: int = ranged(4, 1, MAX_BATCH)
+    crop: tuple[int, int] = ranged((768, 384), 64, MAX_SIDE)
+    # FlyingThings3D's colour augmentation (the official pre-training always applies it)
+    color_p: float = ranged(1.0, 0, 1)
+    zoom_p: float = ranged(0.5, 0, 1)
+    ema: float = ranged(0.0, 0, 1, open_high=True)  # decay of the weights' moving average (Stage.ema; 0: none)
     # a first stage on pure translations of the tree's own training images (distill.training.translations), at lr0
     # constant on random match_crop windows: it teaches the correlations to carry the answer (0: none)
-    match_steps: int = 0
-    match_batch: int = 4
-    match_crop: tuple[int, int] = (128, 64)
+    match_steps: int = ranged(0, 0, MAX_STEPS)
+    match_batch: int = ranged(4, 1, MAX_BATCH)
+    match_crop: tuple[int, int] = ranged((128, 64), 64, MAX_SIDE)
     model: dict = field(default_factory=dict)  # DwarfConfig overrides of the variant (build_student(variant, **model))
 
 
@@ -91,17 +105,19 @@ class ReproPreset:
     variant: str
     train: TrainKnobs
     train_preset: str  # distill.training.stages preset whose structure the cells use ("ablation" | "smoke")
-    seeds: int
+    seeds: int = ranged(low=1, high=MAX_SEEDS)
     synth: SynthConfig | None = None  # the KITTI stand-in generated into OUT when --root is omitted
     pretrain: Pretrain | None = None  # None: --init is required (unless shipped_init)
     shipped_init: str | None = None  # a student of distill/student/pretrained/ (sha256 checked) instead of pre-training
-    scarcity_counts: tuple[int, ...] = (8, 32, 160)  # `reproduce gt-scarcity`: numbers of GT sequences
-    scarcity_seeds: int = 2
-    heldout: tuple[int, ...] | None = None  # None: distill.train.split_sequences (160–199 on a full tree)
+    # `reproduce gt-scarcity`: numbers of GT sequences
+    scarcity_counts: tuple[int, ...] = ranged((8, 32, 160), 1, 1_000_000)
+    scarcity_seeds: int = ranged(2, 1, MAX_SEEDS)
+    # None: distill.train.split_sequences (160–199 on a full tree)
+    heldout: tuple[int, ...] | None = ranged(None, 0, 999_999)
     teacher: str = "distill.reproduce.teacher:RawOpenCVTeacher"
     teacher_kwargs: dict = field(default_factory=dict)
-    gen_workers: int = 0  # 0: in-process (no dask) for small trees
-    loader_workers: int = 1
+    gen_workers: int = ranged(0, 0, MAX_WORKERS)  # 0: in-process (no dask) for small trees
+    loader_workers: int = ranged(1, 0, MAX_WORKERS)
     cost: str = ""
 
 
@@ -114,9 +130,9 @@ class StudentRecipe:
     name: str
     variant: str
     pretrain: Pretrain
-    heldout: tuple[int, ...]
-    val_every: int
-    threads: int = 2  # torch threads of the training process
+    heldout: tuple[int, ...] = ranged(low=0, high=999_999)
+    val_every: int = ranged(low=1, high=MAX_STEPS)
+    threads: int = ranged(2, 0, MAX_THREADS)  # torch threads of the training process
 
 
 

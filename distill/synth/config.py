@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from distill.errors import ConfigError
+from distill.checks import check_fields, ranged
 
 KITTI_SIZE = (1242, 375)  # (W, H) of the 2011_09_26 recordings
 
@@ -20,29 +20,21 @@ class SynthConfig:
     change (0 gives photometrically constant frames; tests use 0/0 to check the GT by warping);
     lidar_top: fraction of rows at the top without GT in data_scene_flow (KITTI: rows < ~100 of 375);
     lidar_range: metres beyond which data_scene_flow has no GT (a LiDAR's reach).
+    Each number's range is its field's (distill.checks.ranged); `distill synth` names its options instead.
     """
 
-    sequences: int = 4
-    width: int = KITTI_SIZE[0]
-    height: int = KITTI_SIZE[1]
-    seed: int = 0
-    frames: int = 21
-    noise_sigma: float = 2.0
-    illumination: float = 0.06
-    lidar_top: float = 0.27
-    lidar_range: float = 80.0
+    sequences: int = ranged(4, 1, 999_999)
+    width: int = ranged(KITTI_SIZE[0], 64, 8192)
+    height: int = ranged(KITTI_SIZE[1], 32, 4096)
+    seed: int = ranged(0, 0, 2**32 - 1)
+    frames: int = ranged(21, 12, 99)
+    noise_sigma: float = ranged(2.0, 0, 64)  # beyond 64 DN the 8-bit images are saturated noise
+    illumination: float = ranged(0.06, 0, 0.5)
+    lidar_top: float = ranged(0.27, 0, 1, open_high=True)
+    lidar_range: float = ranged(80.0, 0, 10_000, open_low=True)
 
     def __post_init__(self) -> None:
-        if self.sequences < 1 or self.sequences > 1_000_000:
-            raise ConfigError(f"sequences (--num-sequences) must be in 1..999999, got {self.sequences}")
-        if self.width < 64 or self.height < 32 or self.width > 8192 or self.height > 4096:
-            raise ConfigError(f"image size {self.width}x{self.height} is outside 64x32 .. 8192x4096")
-        if self.frames < 12 or self.frames > 99:
-            raise ConfigError(f"--frames must be in 12..99 (the GT pair is 10->11), got {self.frames}")
-        if self.noise_sigma < 0 or self.illumination < 0 or self.illumination > 0.5:
-            raise ConfigError("noise_sigma must be >= 0 and illumination in [0, 0.5]")
-        if not 0.0 <= self.lidar_top < 1.0 or self.lidar_range <= 0:
-            raise ConfigError("lidar_top must be in [0, 1) and lidar_range > 0")
+        check_fields(self)
 
 
 # `distill synth OUT` with no options: 4 full-size KITTI-like sequences.

@@ -27,11 +27,19 @@ except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
 import tomli_w
 
 from distill import tomlconf
+from distill.checks import MAX_SEED, ranged
 from distill.labels.atomic import write_text_atomic
 from distill.labels.errors import ConfigError
 from distill.machine import PRECISIONS
 from distill.training.loop import LoopConfig
-from distill.training.stages import ScheduleConfig, check_halvings
+from distill.training.stages import (
+    PRESETS,
+    SCHEDULES,
+    SMALLEST_CROP,
+    ScheduleConfig,
+    check_batch_memory,
+    check_halvings,
+)
 
 CONFIG = "config.toml"
 PATH_KEYS = ("root", "labels", "gt_labels", "ft3d", "init")
@@ -45,7 +53,7 @@ class RunSection:
     schedule: str = ""
     preset: str = ""
     variant: str = ""
-    seed: int = 0
+    seed: int = ranged(0, 0, MAX_SEED)
     root: str = ""
     labels: str = ""
     gt_labels: str = ""
@@ -53,16 +61,22 @@ class RunSection:
     init: str = ""
 
 
-# Allowed ranges of the numbers (low, high); types come from the dataclasses' fields.
-RUN_RANGES = {"seed": (0, None)}
-TRAIN_RANGES = {"steps": (1, None), "gt_steps": (1, None), "batch": (1, None), "crop": (1, None),
-                "pad_to": (1, None), "lr0": (0.0, None), "color_p": (0, 1), "zoom_p": (0, 1),
-                "ema": (0, 0.9999)}  # ema < 1 (Stage refuses 1 too); the bound here lets the message name the key
-LOOP_RANGES = {"seed": (0, None), "workers": (0, None), "ckpt_every": (0, None), "val_every": (0, None),
-               "stage_val_points": (0, None), "log_every": (1, None), "stop_at": (0, None)}
-_SECTIONS = {"run": (RunSection, RUN_RANGES, {f.name for f in fields(RunSection)} | set(SEQUENCE_KEYS)),
-             "train": (ScheduleConfig, TRAIN_RANGES, {f.name for f in fields(ScheduleConfig)}),
-             "loop": (LoopConfig, LOOP_RANGES, {f.name for f in fields(LoopConfig)})}
+# each section's types and ranges are its dataclass's fields (distill.checks.ranged)
+_SECTIONS = {"run": (RunSection, {f.name for f in fields(RunSection)} | set(SEQUENCE_KEYS)),
+             "train": (ScheduleConfig, {f.name for f in fields(ScheduleConfig)}),
+             "loop": (LoopConfig, {f.name for f in fields(LoopConfig)})}
+
+
+def _check_choices(path, data: dict) -> None:
+    """ConfigError naming the key for a [run] schedule, preset or variant or a [loop] precision not known."""
+    from distill.student.variants import VARIANTS
+
+    known = {("run", "schedule"): SCHEDULES, ("run", "preset"): PRESETS, ("run", "variant"): tuple(VARIANTS),
+             ("loop", "precision"): PRECISIONS}
+    for (section, key), choices in known.items():
+        value = data.get(section, {}).get(key)
+        if value is not None and value not in choices:
+            raise ConfigError(f"{path}: [{section}] {key} must be one of {', '.join(choices)}, got {value!r}")
 
 
 def set_config_key(data: dict, item: str) -> dict:
@@ -92,7 +106,7 @@ def read_config(path: Path | None, sets: tuple[str, ...] = ()) -> dict:
     if sets:
         path = f"{path} with --set" if path is not None else "--set"
     unknown = sorted(set(data) - set(_SECTIONS))
-    for name, (_, _, keys) in _SECTIONS.items():
+    for name, (_, keys) in _SECTIONS.items():
         section = data.get(name, {})
         if not isinstance(section, dict):
             raise ConfigError(f"{path}: [{name}] must be a table")
@@ -101,16 +115,17 @@ def read_config(path: Path | None, sets: tuple[str, ...] = ()) -> dict:
         raise ConfigError(f"{path}: unknown config keys {unknown}")
     from distill.checks import config_fields
 
-    for name, (cls, ranges, _) in _SECTIONS.items():
-        config_fields(path, name, data.get(name, {}), cls, ranges)
+    for name, (cls, _) in _SECTIONS.items():
+        config_fields(path, name, data.get(name, {}), cls)
+    _check_choices(path, data)
     if data.get("train", {}).get("halvings") is not None:  # the schedule's own check, with the file and key named
         try:
             check_halvings(tuple(data["train"]["halvings"]))
         except ConfigError as e:
             raise ConfigError(f"{path}: [train] {e}") from e
-    precision = data.get("loop", {}).get("precision", "auto")
-    if precision not in PRECISIONS:
-        raise ConfigError(f"{path}: [loop] precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    train = data.get("train", {})
+    if train.get("batch") is not None:  # at the smallest crop a schedule may give it, unless [train] crop says
+        check_batch_memory(train["batch"], tuple(train.get("crop") or SMALLEST_CROP), f"{path}: [train] batch")
     run = dict(data.get("run", {}))
     for key in SEQUENCE_KEYS:
         if key in run:

@@ -27,32 +27,40 @@ import torch
 import torch.distributed as dist
 from torch.optim.swa_utils import AveragedModel
 
+from distill.checks import MAX_SEED, check_fields, ranged
 from distill.labels.errors import DataError
 from distill.labels.faults import fault_point
 from distill.student.checkpoint import read_checkpoint, save_checkpoint
 from distill.training.data import StepSampler, TrainDataset, batches, images_to_float
 from distill.training.losses import LossConfig, masks4, targets, total_loss
 from distill.training.lr import lr_at
-from distill.training.stages import Stage
+from distill.training.stages import MAX_STEPS, Stage
 
 STATE = "state.pt"
 
 
 @dataclass(frozen=True)
 class LoopConfig:
-    seed: int = 0
-    workers: int = 2
-    ckpt_every: int = 500
-    val_every: int = 0  # steps between validations inside a stage (0: only at each stage's end); make_plan
-    # sets it to a tenth of the run unless the config says otherwise, so every run has a learning curve
+    """The loop's knobs (section [loop] of a train config); each number's range is its field's."""
+
+    seed: int = ranged(0, 0, MAX_SEED)
+    workers: int = ranged(2, 0, 256)
+    ckpt_every: int = ranged(500, 0, MAX_STEPS)
+    # steps between validations inside a stage (0: only at each stage's end); make_plan sets it to a tenth of the
+    # run unless the config says otherwise, so every run has a learning curve
+    val_every: int = ranged(0, 0, MAX_STEPS)
     # validations inside each stage, spread over its own steps (0: val_every): a short stage after a long one
     # (Px→Gt's GT stage) still gets a curve dense enough for distill.training.curves to read its tail
-    stage_val_points: int = 0
-    log_every: int = 10
-    stop_at: int | None = None  # global step (over all stages) at which to checkpoint and return (tests, kill drills)
+    stage_val_points: int = ranged(0, 0, 100_000)
+    log_every: int = ranged(10, 1, MAX_STEPS)
+    # global step (over all stages) at which to checkpoint and return (tests, kill drills)
+    stop_at: int | None = ranged(None, 0, MAX_STEPS)
     # the forward's arithmetic: "fp32", or "bf16" autocast (weights, Adam and the loss stay fp32); make_plan
     # resolves "auto" per machine (distill.machine.train_precision). Like the rest of [loop], a resume may change it.
     precision: str = "fp32"
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclass

@@ -157,9 +157,12 @@ def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainReques
 def make_plan(req: TrainRequest) -> Plan:
     """Stages, per-stage selections and the validation split; raises ConfigError on any inconsistency."""
     import distill.checks as _checks
+    from distill.student.variants import VARIANTS
 
-    _checks.at_least(req.seed, 0, "--seed")
-    _checks.at_least(req.workers, 0, "--workers")
+    _checks.check_field(LoopConfig, "seed", req.seed, "--seed")
+    _checks.check_field(LoopConfig, "workers", req.workers, "--workers")
+    if req.variant not in VARIANTS:
+        raise ConfigError(f"--variant must be one of {', '.join(VARIANTS)}, got {req.variant!r}")
     _checks.out_dir(req.out, "--out")
     _checks.device(req.device)
     if req.init is not None:  # a shipped student's name or a checkpoint's path: the plan holds the file

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from distill.checks import check_fields, ranged
 from distill.labels.errors import ConfigError
 from distill.training.augment import Augment
 from distill.training.lr import LRSchedule, halvings, lr_at, scaled, shifted
@@ -23,6 +24,13 @@ KITTI_LR0 = 3e-5
 KITTI_HALVINGS = (25_000, 35_000, 45_000)
 FT3D_STEPS = 1_200_000
 FT3D_HALVINGS = (400_000, 600_000, 800_000, 1_000_000)
+MAX_STEPS = 100_000_000  # steps of a stage
+MAX_BATCH = 4096  # samples per step, before the memory check
+MAX_SIDE = 16_384  # px of a crop or pad side
+# bytes per pixel of one training sample as the loader holds it: 4 RGB float32 images (48), disparities and flow
+# (4 float32: 16), 3 boolean validity masks (3)
+SAMPLE_BYTES_PER_PX = 67
+SMALLEST_CROP = (256, 64)  # the smallest crop any preset gives (smoke's)
 
 
 @dataclass(frozen=True)
@@ -68,32 +76,33 @@ class Stage:
 class ScheduleConfig:
     """Knobs a --config TOML may set (section [train]); None = the preset's value."""
 
-    steps: int | None = None  # total steps of the first stage (or of a one-stage schedule)
-    gt_steps: int | None = None  # steps of the GT stage of px-then-gt
-    batch: int | None = None
-    crop: tuple[int, int] | None = None
-    pad_to: tuple[int, int] | None = None
-    lr0: float | None = None
+    steps: int | None = ranged(None, 1, MAX_STEPS)  # total steps of the first stage (or of a one-stage schedule)
+    gt_steps: int | None = ranged(None, 1, MAX_STEPS)  # steps of the GT stage of px-then-gt
+    batch: int | None = ranged(None, 1, MAX_BATCH)  # and batch × crop must fit in memory (check_batch_memory)
+    crop: tuple[int, int] | None = ranged(None, 64, MAX_SIDE)
+    pad_to: tuple[int, int] | None = ranged(None, 1, MAX_SIDE)
+    lr0: float | None = ranged(None, 0, 1, open_low=True)
     # the GT stage's learning rate (ambiguous in the paper): "continue" the global piecewise schedule,
     # "restart" it (the code's retrain: true), "own": lr0 halved after the same fractions of the GT stage's own
     # steps (a restart whose halvings fall inside the stage), or a float multiplying the first stage's final value.
-    stage2_lr: str | float | None = None
+    stage2_lr: str | float | None = ranged(None, 0, 100, open_low=True)
     # proxy stages only: AND these boolean extras into label validity (Selection.valid_with), e.g. "consistent"
     proxy_valid_with: str | None = None
     # probabilities of the colour and zoom augmentations (0 turns each off; the crop is then the only randomness)
-    color_p: float | None = None
-    zoom_p: float | None = None
+    color_p: float | None = ranged(None, 0, 1)
+    zoom_p: float | None = ranged(None, 0, 1)
     # decay of the weights' moving average (Stage.ema); 0 or None: the plain weights, as the official code
-    ema: float | None = None
+    ema: float | None = ranged(None, 0, 1, open_high=True)
     ema_warmup: bool | None = None  # Stage.ema_warmup; None: off
     # fractions of the run's steps (both stages of px-then-gt; the proxy stage under "paper") after which lr0 is
     # halved, in increasing order; None: the official 25k/35k/45k of 50k (0.5, 0.7, 0.9; "paper": 0.5, 0.7)
-    halvings: tuple[float, ...] | None = None
+    halvings: tuple[float, ...] | None = None  # check_halvings: increasing, in (0, 1)
 
     def __post_init__(self) -> None:  # sizes as tuples whether given as tuples or as TOML / JSON lists
         for key in ("crop", "pad_to", "halvings"):
             if getattr(self, key) is not None:
                 object.__setattr__(self, key, tuple(getattr(self, key)))
+        check_fields(self)
 
 
 PX = Selection("proxy", "multiview")
@@ -106,6 +115,18 @@ _PRESET = {
     "paper": (50_000, (50_000, 5_000), 4, (896, 320), (1280, 384), 0.25),
     "smoke": (6, (4, 2), 2, (256, 64), (256, 64), "continue"),
 }
+
+
+def check_batch_memory(batch: int, crop: tuple[int, int], arg: str) -> None:
+    """ConfigError naming ``arg`` when one batch of ``crop``-sized samples does not fit in this machine's memory
+    (batch × crop pixels × SAMPLE_BYTES_PER_PX; the network's activations come on top)."""
+    from distill.machine import memory_bytes
+
+    need, have = batch * crop[0] * crop[1] * SAMPLE_BYTES_PER_PX, memory_bytes()
+    if have is not None and need > have:
+        most = have // (crop[0] * crop[1] * SAMPLE_BYTES_PER_PX)
+        raise ConfigError(f"{arg} {batch}: {batch} samples of {crop[0]}x{crop[1]} px need {need / 2**30:.3g} GiB, "
+                          f"more than this machine's memory ({have / 2**30:.3g} GiB): at most {most} at this crop")
 
 
 def check_halvings(fractions: tuple[float, ...]) -> tuple[float, ...]:
@@ -137,6 +158,7 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     lr0 = cfg.lr0 or KITTI_LR0
     if crop[0] % 64 or crop[1] % 64:
         raise ConfigError(f"crop {crop} must be multiples of 64 (DWARF's 6-level pyramid)")
+    check_batch_memory(batch, crop, "[train] batch")
     aug = Augment(pad_to=pad_to, crop=crop)
     aug = replace(aug, color_p=aug.color_p if cfg.color_p is None else cfg.color_p,
                   zoom_p=aug.zoom_p if cfg.zoom_p is None else cfg.zoom_p)
@@ -182,7 +204,9 @@ def ft3d_stage(preset: str = "paper", cfg: ScheduleConfig = ScheduleConfig()) ->
     steps = cfg.steps or (8 if preset == "smoke" else FT3D_STEPS)
     lr0 = cfg.lr0 or 1e-4
     crop = tuple(cfg.crop or ((256, 128) if preset == "smoke" else (768, 384)))
+    batch = cfg.batch or (2 if preset == "smoke" else 4)
+    check_batch_memory(batch, crop, "[train] batch")
     aug = Augment(pad_to=crop, crop=crop, color_p=1.0)
-    return Stage("ft3d", Selection("ft3d", "train"), steps, cfg.batch or (2 if preset == "smoke" else 4),
+    return Stage("ft3d", Selection("ft3d", "train"), steps, batch,
                  ft3d_lr(lr0, steps), loss="ft3d", augment=aug, ema=cfg.ema or 0.0)
 

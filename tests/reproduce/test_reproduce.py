@@ -269,6 +269,7 @@ def test_print_config_round_trips_and_set_overrides(cli, tmp_path, command):
     assert again.code == 0 and again.stdout == first.stdout and not out.exists()
     for bad, says in (("train.stepz=1", "--set: unknown key train.stepz"), ("seeds", "--set seeds: expected KEY"),
                       ("train.lr0=nan", "--set: train.lr0 must be a finite number"),
-                      ("synth.sequences=0", "--set: synth: sequences (--num-sequences) must be in 1..999999")):
+                      ("synth.sequences=0", "--set: synth.sequences must be in [1, 999999], got 0"),
+                      ("train.lr0=1e300", "--set: train.lr0 must be in (0, 1], got 1e+300")):
         r = cli("reproduce", command, "--out", out, "--preset", "cpu", "--set", bad, "--print-config")
         assert r.code == 2 and len(r.stderr.strip().splitlines()) == 1 and says in r.stderr, (bad, r.stderr)
