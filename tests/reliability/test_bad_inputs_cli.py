@@ -17,6 +17,7 @@ import pytest
 from tests.conftest import run_cli
 from tests.generate._tree import make_multiview
 from tests.kitti.kitti_trees import scene_flow_split
+from tests.reliability._bad_numbers import NUMBER_CASES, NUMBER_CONFIGS
 from tests.reliability.figures import record
 
 DET = "tests.teachers._teacher:DetTeacher"
@@ -193,6 +194,7 @@ BAD_CONFIGS = {
     "ckpt_every-negative": ("[loop]\nckpt_every = -1\n", "[loop] ckpt_every"),
     "unknown-key": ("[train]\nbatchsize = 4\n", "unknown config keys"),
     "not-toml": ("garbage [[[", "cannot read TOML"),
+    **NUMBER_CONFIGS,
 }
 
 
@@ -312,7 +314,7 @@ def _other_cases() -> list[Case]:
         Case("synth/--num-sequences/zero", 2, lambda w, n: ("synth", n, "--preset", "test", "--num-sequences", "0"),
              lambda w, n: ("--num-sequences",)),
         Case("synth/--width/negative", 2, lambda w, n: ("synth", n, "--preset", "test", "--width", "-5"),
-             lambda w, n: ("-5x",)),
+             lambda w, n: ("--width", "-5")),
         Case("synth/--frames/too-few", 2, lambda w, n: ("synth", n, "--preset", "test", "--frames", "1"),
              lambda w, n: ("--frames",)),
         Case("synth/--preset/unknown", 2, lambda w, n: ("synth", n, "--preset", "bogus"),
@@ -369,7 +371,26 @@ def _cuda_cases() -> list[Case]:
     ]
 
 
-CASES: list[Case] = [*_manifest_cases(), *_generate_cases(), *_train_cases(), *_other_cases(), *_cuda_cases()]
+# the command column of _bad_numbers.NUMBER_CASES: (World, new path, *extra argv) -> argv
+_COMMANDS = {
+    "synth": lambda w, n, *x: ("synth", n, "--preset", "test", *x),
+    "generate": _gen,
+    "train": lambda w, n, *x: _train(w, n, *x),
+    "table2": lambda w, n, *x: ("reproduce", "table2", "--out", n, *x),
+    "gt-scarcity": lambda w, n, *x: ("reproduce", "gt-scarcity", "--out", n, *x),
+    "eval": lambda w, n, *x: ("eval", "--gt", w.kitti / "data_scene_flow" / "training", "--pred", w.folder, *x),
+    "repair": lambda w, n, *x: ("manifest", "repair", w.labels, *x),
+    "student-info": lambda w, n, *x: ("student", "info", *x),
+}
+
+
+def _number_cases() -> list[Case]:
+    return [Case(cid, 2, lambda w, n, c=cmd, x=extra: _COMMANDS[c](w, n, *x), lambda w, n, m=names: m)
+            for cid, cmd, extra, names in NUMBER_CASES]
+
+
+CASES: list[Case] = [*_manifest_cases(), *_generate_cases(), *_train_cases(), *_other_cases(), *_cuda_cases(),
+                     *_number_cases()]
 
 
 def _error_lines(stderr: str) -> list[str]:
