@@ -24,11 +24,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from distill import tomlconf
-from distill.checks import ranged
+from distill.checks import check_fields, ranged
 from distill.labels.errors import ConfigError
 from distill.recipes import preset_names, shipped
 from distill.synth import SynthConfig
-from distill.training.stages import MAX_BATCH, MAX_SIDE, MAX_STEPS
+from distill.training.stages import MAX_BATCH, MAX_SIDE, MAX_STEPS, check_batch_memory
 
 MAX_SEEDS = 100  # seeds per cell or point
 MAX_WORKERS = 256  # processes (labelling, loading)
@@ -57,6 +57,10 @@ class TrainKnobs:
     ema_warmup: bool = False  # ramp the average's decay up from each stage's start (Stage.ema_warmup)
     # fractions of the steps after which lr0 is halved (None: 0.5, 0.7, 0.9)
     halvings: tuple[float, ...] | None = ranged(None, 0, 1, open_low=True, open_high=True)
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        check_batch_memory(self.batch, self.crop, "batch")
 
     def schedule_config(self, schedule: str, valid_with: str | None = None) -> dict:
         """The [train] TOML table for ``schedule``."""
@@ -97,6 +101,11 @@ class Pretrain:
     match_batch: int = ranged(4, 1, MAX_BATCH)
     match_crop: tuple[int, int] = ranged((128, 64), 64, MAX_SIDE)
     model: dict = field(default_factory=dict)  # DwarfConfig overrides of the variant (build_student(variant, **model))
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        check_batch_memory(self.batch, self.crop, "batch")
+        check_batch_memory(self.match_batch, self.match_crop, "match_batch")
 
 
 @dataclass(frozen=True)
