@@ -154,7 +154,7 @@ class Range:
 
     def holds(self, v: float) -> bool:
         """Whether the number ``v`` is finite and inside the range."""
-        if not math.isfinite(v):
+        if isinstance(v, float) and not math.isfinite(v):  # an int of any size compares exactly
             return False
         if self.low is not None and (v <= self.low if self.open_low else v < self.low):
             return False
@@ -189,7 +189,7 @@ def check_value(value: object, rng: Range | None, arg: str) -> None:
 
 
 def check_field(cls: type, name: str, value: object, arg: str) -> None:
-    """``value`` held against the range field ``name`` of ``cls`` declares; ``arg`` is what the user wrote
+    """``value`` held against the range that field ``name`` of ``cls`` declares; ``arg`` is what the user wrote
     (``--noise``, ``--set train.lr0``, ``config.toml: [train] lr0``)."""
     check_value(value, field_range(cls, name), arg)
 
@@ -204,12 +204,6 @@ def check_fields(obj: Any, values: Mapping[str, object] | None = None, args: Map
     args = args or {}
     for name, value in values.items():
         check_field(cls, name, value, args.get(name, prefix + name))
-
-
-def at_least(value: int | float | None, low: int | float, arg: str) -> None:
-    """ConfigError when a number given for ``arg`` is below ``low`` or not finite (None: not given)."""
-    if value is not None:
-        check_value(value, Range(low), arg)
 
 
 def _type_ok(value: object, hint: object) -> bool:

@@ -49,6 +49,12 @@ def test_nan_and_inf_never_pass(v):
         check_value([1.0, v], Range(0, 2), "--x")
 
 
+def test_an_int_too_large_for_a_float_is_compared_exactly():
+    check_value(10**400, Range(0), "--x")
+    with pytest.raises(ConfigError, match="^--count must be in"):
+        check_field(Knobs, "count", 10**400, "--count")
+
+
 def test_the_message_names_the_users_spelling_and_the_range():
     with pytest.raises(ConfigError) as e:
         check_field(Knobs, "rate", 1e300, "--set train.rate")

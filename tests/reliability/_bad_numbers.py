@@ -22,6 +22,7 @@ NUMBER_CASES = [
     ("synth/--width/huge", "synth", ("--width", "100000"), ("--width", "[64, 8192]")),
     ("synth/--height/huge", "synth", ("--height", "100000"), ("--height", "[32, 4096]")),
     ("synth/--frames/huge", "synth", ("--frames", "100000"), ("--frames", "[12, 99]")),
+    ("synth/--seed/past-any-float", "synth", ("--seed", "9" * 400), ("--seed",)),
     ("synth/--num-sequences/huge", "synth", ("--num-sequences", "10000000"), ("--num-sequences", "999999")),
     # distill generate: GenerateConfig's ranges
     ("generate/--batch-size/huge", "generate", ("--batch-size", "1000000000"), ("--batch-size", "[1, 256]")),
