@@ -108,3 +108,13 @@ def test_train_config_batch_past_memory_names_the_key_and_the_limit(tmp_path, mo
     f.write_text("[train]\nbatch = 1024\ncrop = [256, 64]\n")  # 1.05 GiB
     with pytest.raises(ConfigError, match=r"c.toml: \[train\] batch 1024: .* memory \(1 GiB\): at most 978"):
         read_config(f)
+
+
+def test_synth_size_past_memory_names_both_options(monkeypatch):
+    import distill.machine
+    from distill.synth import SynthConfig
+
+    monkeypatch.setattr(distill.machine, "memory_bytes", lambda: 2**30)
+    SynthConfig(width=1024, height=1024)  # 400 MiB
+    with pytest.raises(ConfigError, match=r"^--width × --height 4096x1024: .* memory \(1 GiB\)"):
+        SynthConfig(width=4096, height=1024)

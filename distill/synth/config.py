@@ -5,8 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from distill.checks import check_fields, ranged
+from distill.errors import ConfigError
 
 KITTI_SIZE = (1242, 375)  # (W, H) of the 2011_09_26 recordings
+# peak memory of rendering one frame per pixel of the image (measured: ~360 B/px at 320x96 … 1920x576, the same
+# for 12 or 24 frames), with a margin
+RENDER_BYTES_PER_PX = 400
 
 
 @dataclass(frozen=True)
@@ -35,6 +39,17 @@ class SynthConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
+        check_render_memory(self.width, self.height)
+
+
+def check_render_memory(width: int, height: int) -> None:
+    """ConfigError when rendering a ``width``×``height`` frame would not fit in this machine's memory."""
+    from distill.machine import memory_bytes
+
+    need, have = width * height * RENDER_BYTES_PER_PX, memory_bytes()
+    if have is not None and need > have:
+        raise ConfigError(f"--width × --height {width}x{height}: rendering needs about {need / 2**30:.3g} GiB, more "
+                          f"than this machine's memory ({have / 2**30:.3g} GiB)")
 
 
 # `distill synth OUT` with no options: 4 full-size KITTI-like sequences.
