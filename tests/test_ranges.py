@@ -118,3 +118,17 @@ def test_synth_size_past_memory_names_both_options(monkeypatch):
     SynthConfig(width=1024, height=1024)  # 400 MiB
     with pytest.raises(ConfigError, match=r"^--width × --height 4096x1024: .* memory \(1 GiB\)"):
         SynthConfig(width=4096, height=1024)
+
+
+def test_generate_batch_past_memory_names_the_option(monkeypatch):
+    from types import SimpleNamespace
+
+    import distill.machine
+    from distill.generate.plan import check_batch_memory
+
+    monkeypatch.setattr(distill.machine, "memory_bytes", lambda: 2**30)
+    sample = SimpleNamespace(width=1024, height=1024)
+    check_batch_memory([SimpleNamespace(samples=(sample,) * 16)], 16)  # 16 × 1 Mpx × 64 B = 1 GiB: fits
+    with pytest.raises(ConfigError, match=r"^--batch-size 17: 17 samples .* memory \(1 GiB\): at most 16$"):
+        check_batch_memory([SimpleNamespace(samples=(sample,) * 17)], 17)
+    check_batch_memory([SimpleNamespace(samples=(sample,) * 4)], 17)  # a call holds at most a shard's samples

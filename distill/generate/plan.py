@@ -24,6 +24,9 @@ from distill.labels.shard import IMAGE_KEYS
 # opencv's), the sparse ones a FileSource reads (KITTI GT), the four stored images; used only for the dry-run
 # estimate before any shard of the run exists.
 EST_BYTES_PER_PIXEL = {"teacher": 4.6, "files": 2.2, "images": 8.5}
+# bytes per pixel of one sample in a teacher call: its 4 RGB images as float32 (48) and the labels (disparities
+# and flow, 4 float32: 16); the teacher's own working memory comes on top
+BATCH_BYTES_PER_PX = 64
 
 
 # GenerateConfig's numbers as `distill generate` spells them
@@ -160,6 +163,20 @@ def sample_task(s: object) -> SampleTask:
         inputs=input_identity(paths),
         width=size[0] if size else None, height=size[1] if size else None,
     )
+
+
+def check_batch_memory(tasks: Sequence[ShardTask], batch_size: int) -> None:
+    """ConfigError naming --batch-size when one teacher call over the largest images of ``tasks`` would not fit in
+    this machine's memory (samples of unknown size are not counted)."""
+    from distill.machine import memory_bytes
+
+    px = max((t.width * t.height for task in tasks for t in task.samples if t.width and t.height), default=0)
+    batch = min(batch_size, max((len(task.samples) for task in tasks), default=0))
+    need, have = batch * px * BATCH_BYTES_PER_PX, memory_bytes()
+    if have is not None and need > have:
+        most = have // (px * BATCH_BYTES_PER_PX)
+        raise ConfigError(f"--batch-size {batch_size}: {batch} samples of {px} px need {need / 2**30:.3g} GiB, more "
+                          f"than this machine's memory ({have / 2**30:.3g} GiB): at most {most}")
 
 
 def shard_tasks(todo: Sequence[SampleTask], cfg: GenerateConfig, prov: Provenance) -> list[ShardTask]:

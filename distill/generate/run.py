@@ -17,6 +17,7 @@ from distill.generate.engine import execute, where
 from distill.generate.plan import (
     GenerateConfig,
     Provenance,
+    check_batch_memory,
     check_config,
     estimate_bytes,
     sample_task,
@@ -187,6 +188,7 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
     prov = provenance(cfg)
     st = _state(cfg, prov)
     tasks = shard_tasks(st["todo"], cfg, prov)
+    check_batch_memory(tasks, cfg.batch_size)
     plan = _plan(cfg, prov, st, tasks)
     if plan["refusal"] and not cfg.dry_run:  # a dry run shows the plan, and the CLI then refuses
         raise ConfigError(plan["refusal"])
