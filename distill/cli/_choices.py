@@ -64,6 +64,11 @@ class Precision(Choice):
     FP16 = "fp16"
 
 
+class Scale(Choice):
+    AUTO = "auto"
+    NATIVE = "native"
+
+
 class Images(Choice):
     AUTO = "auto"
     KITTI = "kitti"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from distill.cli._choices import DEVICE_HELP, Device, Precision, Split, Variant, resolve_device
+from distill.cli._choices import DEVICE_HELP, Device, Precision, Scale, Split, Variant, resolve_device
 
 
 def predict(
@@ -22,6 +22,10 @@ def predict(
     device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the network runs. {DEVICE_HELP}"),
     precision: Precision = typer.Option(Precision.AUTO, "--precision", help="Arithmetic: auto (fp32: bf16 moves "
                                         "the tiny variant's outputs by 3.4 %), fp32, or bf16 / fp16 autocast."),
+    scale: Scale = typer.Option(Scale.AUTO, "--scale", help="auto: run the student at the image size it was "
+                                "trained at (the trained width, the input's aspect) and resize its outputs back "
+                                "(disparities and u × the width ratio, v × the height ratio); native: at the "
+                                "input's size. A checkpoint that records no size runs native."),
     variant: Variant = typer.Option(None, "--variant", help="Refuse a checkpoint of another variant."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
@@ -29,7 +33,8 @@ def predict(
 
     One <seq>_<tt>.png per pair in disp_0/ (D1), disp_1/ (D2) and flow/, at the input's size, ready for
     `distill eval` or the KITTI server; a progress bar on stderr. A pair whose images are missing or broken
-    is named on stderr ("failed: ...") and the command exits 3 after writing the others.
+    is named on stderr ("failed: ...") and the command exits 3 after writing the others. A student run at more
+    than 2× (or under ½ of) the size it was trained at says so in one "warning: ..." line on stderr.
     """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -60,7 +65,8 @@ def predict(
     try:
         summary = predict_split(
             checkpoint, root, split.value, out, sequences=seqs, device=resolve_device(device),
-            precision=precision.value, variant=variant.value if variant else None, on_progress=on_progress,
+            precision=precision.value, scale=scale.value, variant=variant.value if variant else None,
+            on_progress=on_progress,
         )
     finally:
         bar.stop()
@@ -68,9 +74,13 @@ def predict(
         typer.echo(json.dumps(summary.to_dict()))
     else:
         s = summary
-        typer.echo(f"wrote {s.written} predictions ({s.variant}, {s.device}, {s.precision}, "
+        at = f"{s.ran_at[0]}×{s.ran_at[1]}" if s.ran_at else "-"
+        typer.echo(f"wrote {s.written} predictions ({s.variant}, {s.device}, {s.precision}, scale {s.scale}: "
+                   f"trained at {s.trained_scale or 'an unrecorded size'}, ran at {at}, "
                    f"{s.seconds_per_sample:.3f} s/sample) to {s.out}" +
                    (f"; {len(s.failed)} pairs failed" if s.failed else ""))
+    if summary.warning:
+        typer.echo(summary.warning, err=True)
     for e in summary.failed:
         typer.echo(f"failed: {e}", err=True)
     if summary.failed:

@@ -160,7 +160,9 @@ def load_checkpoint(
             file and both variants.
     Returns:
         (model in eval mode on map_location, meta) where meta holds variant, config, provenance, optimizer
-        (state_dict or None) and trainer_state (exactly as saved, or None).
+        (state_dict or None), trainer_state (exactly as saved, or None) and scale: the
+        ``distill.student.scale.TrainedScale`` the student learned at (its provenance's, or a shipped student's
+        record's), or None where neither records one; the model carries it too, as ``model.trained_scale``.
     """
     from distill.student import DwarfConfig
     from distill.student.model import DWARF
@@ -177,4 +179,18 @@ def load_checkpoint(
         raise ConfigError(f"{path}: weights do not fit DWARF variant {stored!r}: {str(e).splitlines()[0]}") from e
     model.to(map_location).eval()
     meta = {k: blob[k] for k in ("variant", "config", "provenance", "optimizer", "trainer_state")}
+    meta["scale"] = model.trained_scale = trained_scale_of(path, blob["provenance"])
     return model, meta
+
+
+def trained_scale_of(path: Path, provenance: dict | None):
+    """The TrainedScale a checkpoint's provenance records, else its shipped record's (a file of
+    distill/student/pretrained/), else None."""
+    from distill.student.pretrained import record_of_file
+    from distill.student.scale import from_provenance, from_record
+
+    found = from_provenance(provenance)
+    if found is None:
+        record = record_of_file(path)
+        found = from_record(record) if record is not None else None
+    return found

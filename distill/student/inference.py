@@ -51,7 +51,7 @@ def autocast(device: torch.device | str, precision: str):
 
 
 def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: ImageLike, r2: ImageLike, *,
-                 precision: str = "fp32") -> dict[str, np.ndarray]:
+                 precision: str = "fp32", scale: str = "auto") -> dict[str, np.ndarray]:
     """Run ``model`` (a DWARF, e.g. from :func:`distill.student.checkpoint.load_checkpoint`) on one pair.
 
     Args:
@@ -59,26 +59,54 @@ def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: Image
             all four of one size, any size (``DWARF.predict`` pads to multiples of 64 and crops back).
         precision: "auto" (fp32), "fp32", or "bf16" / "fp16" autocast (bf16 ran the forward 1.8–3.5× faster than
             fp32 on the AMX CPU of docs/results.md, within 1e-2 relative error).
+        scale: "auto" runs the network at the student's trained scale (``model.trained_scale``, set by
+            ``load_checkpoint``; distill.student.scale.run_size: the trained width, the input's aspect): the
+            images are resized there (AREA when shrinking, bilinear when enlarging), the outputs resized back
+            bilinearly, disparities and u × W_in / W_net, v × H_in / H_net (distill.student.resample).
+            "native" runs at the input's size; so does "auto" for a model without a recorded scale. A run far
+            from the trained scale (distill.student.scale.far_from_scale) warns once (UserWarning).
     Returns:
         d1 H×W and d2 H×W float32 disparities in positive px (d2 at t+1 on the L1 grid), flow H×W×2 float32
-        in px (L1 → L2, u right, v down): the arrays ``distill.student.predict.write_prediction`` writes as KITTI PNGs.
+        in px (L1 → L2, u right, v down), all at the input's H×W: the arrays
+        ``distill.student.predict.write_prediction`` writes as KITTI PNGs.
         The model runs on the device its weights are on, in eval mode.
     """
+    import warnings
+
+    from distill.student.scale import far_from_scale
+
     images = [as_image(im, name) for im, name in zip((l1, r1, l2, r2), IMAGE_KEYS, strict=True)]
     _same_size(images)
+    out, size = predict_images(model, images, precision=precision, scale=scale)
+    line = far_from_scale(getattr(model, "trained_scale", None), size)
+    if line is not None:
+        warnings.warn(line, UserWarning, stacklevel=2)
+    return out
+
+
+def predict_images(model: torch.nn.Module, images: Sequence[np.ndarray], *, precision: str = "fp32",
+                   scale: str = "auto") -> tuple[dict[str, np.ndarray], tuple[int, int]]:
+    """(outputs at the input's size, (W, H) px the network ran at) for four same-sized H×W×3 uint8 images
+    (L1, R1, L2, R2); ``precision`` and ``scale`` as in :func:`predict_pair`, without its warning."""
+    from distill.student.resample import outputs_to_size, resize_image
+    from distill.student.scale import run_size
+
+    h, w = images[0].shape[:2]
+    size = run_size(getattr(model, "trained_scale", None), (w, h), scale)
     device = next(model.parameters()).device
     was_training = model.training
     model.eval()
     try:
         with torch.inference_mode(), autocast(device, precision):
-            out = model.predict(*(to_tensor(im, device) for im in images))
+            out = model.predict(*(to_tensor(resize_image(im, size), device) for im in images))
     finally:
         model.train(was_training)
-    return {
+    arrs = {
         "d1": out["d1"][0, 0].float().cpu().numpy(),
         "d2": out["d2"][0, 0].float().cpu().numpy(),
         "flow": out["flow"][0].float().permute(1, 2, 0).contiguous().cpu().numpy(),
     }
+    return outputs_to_size(arrs, (w, h)), size
 
 
 def _same_size(images: Sequence[np.ndarray]) -> None:

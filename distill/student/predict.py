@@ -27,8 +27,11 @@ OUT_FOLDERS = ("disp_0", "disp_1", "flow")
 
 @dataclass(frozen=True)
 class PredictSummary:
-    """What ``predict_split`` wrote: count, output folder, variant, timing (s per sample, model only), and the
-    pairs it could not predict (``"<sample id>: <why>"``, empty when none failed)."""
+    """What ``predict_split`` wrote: count, output folder, variant, timing (s per sample: the network and the
+    resampling of ``scale="auto"``), the pairs it could not predict (``"<sample id>: <why>"``, empty when none
+    failed), the scale asked for ("auto" / "native"), the student's trained scale ("W×H" px, None when its
+    checkpoint records none), the largest size (W, H) px the network ran at, and ``warning``: one line when
+    that size is far from the trained scale (distill.student.scale.far_from_scale), else None."""
 
     written: int
     out: Path
@@ -37,9 +40,13 @@ class PredictSummary:
     precision: str
     seconds_per_sample: float
     failed: tuple[str, ...] = ()
+    scale: str = "auto"
+    trained_scale: str | None = None
+    ran_at: tuple[int, int] | None = None
+    warning: str | None = None
 
     def to_dict(self) -> dict:
-        return {**self.__dict__, "out": str(self.out)}
+        return {**self.__dict__, "out": str(self.out), "ran_at": list(self.ran_at) if self.ran_at else None}
 
 
 def _check_options(device: str, precision: str) -> None:
@@ -88,23 +95,28 @@ def predict_split(
     sequences: Sequence[int] | None = None,
     device: str = "cpu",
     precision: str = "auto",
+    scale: str = "auto",
     variant: str | None = None,
     on_progress: Callable[[int, int, str], None] | None = None,
 ) -> PredictSummary:
     """Predict every usable sample of ``split`` under ``root`` and write KITTI submission PNGs into ``out``.
 
     Raises DataError (missing / corrupt checkpoint, bad root, a split without pairs), ConfigError (wrong variant,
-    bad device or precision, unknown split). A pair whose images are missing or unreadable is recorded in
+    bad device, precision or scale, unknown split). A pair whose images are missing or unreadable is recorded in
     ``failed`` and the others go on. ``on_progress(done, total, sample_id)`` is called after each sample.
+    ``scale``: "auto" runs the student at its trained scale and writes the outputs at the input's size,
+    "native" at the input's size (distill.student.inference.predict_pair; distill.student.scale).
     """
     import torch
 
     from distill.kitti import list_samples, past_the_end
     from distill.student.checkpoint import load_checkpoint
-    from distill.student.inference import autocast, inference_precision
+    from distill.student.inference import inference_precision, predict_images
     from distill.student.pretrained import resolve_checkpoint
+    from distill.student.scale import check_scale, far_from_scale
 
     _check_options(device, precision)
+    check_scale(scale)
     checkpoint = resolve_checkpoint(checkpoint, "--checkpoint")  # a path, or a shipped student's name
     model, meta = load_checkpoint(checkpoint, variant=variant, map_location=device)
     listed = list_samples(root, split, sequences, usable_only=False)
@@ -118,6 +130,7 @@ def predict_split(
         (out / folder).mkdir(parents=True, exist_ok=True)
     model_s = 0.0
     failed: list[str] = []
+    ran_at: tuple[int, int] | None = None
     for i, s in enumerate(samples):
         try:  # only the four images matter here (discovery's problems may be about GT, which predict ignores)
             imgs = _load_images(s)
@@ -126,21 +139,17 @@ def predict_split(
             if on_progress is not None:
                 on_progress(i + 1, len(samples), s.sample_id)
             continue
-        x = [torch.from_numpy(im).permute(2, 0, 1)[None].float().div_(255).to(device) for im in imgs]
         t0 = time.perf_counter()
-        with torch.inference_mode(), autocast(device, precision):
-            pred = model.predict(*x)
+        arrs, size = predict_images(model, imgs, precision=precision, scale=scale)
         if device.startswith("cuda"):
             torch.cuda.synchronize()
         model_s += time.perf_counter() - t0
-        arrs = {
-            "d1": pred["d1"][0, 0].float().cpu().numpy(),
-            "d2": pred["d2"][0, 0].float().cpu().numpy(),
-            "flow": pred["flow"][0].float().permute(1, 2, 0).cpu().numpy(),
-        }
+        ran_at = size if ran_at is None or size[0] * size[1] > ran_at[0] * ran_at[1] else ran_at
         write_prediction(out, f"{s.seq:06d}_{s.t:02d}.png", arrs)
         if on_progress is not None:
             on_progress(i + 1, len(samples), s.sample_id)
     written = len(samples) - len(failed)
+    trained = meta.get("scale")
     return PredictSummary(written, out, meta["variant"], device, inference_precision(precision),
-                          model_s / max(written, 1), tuple(failed))
+                          model_s / max(written, 1), tuple(failed), scale, trained.text() if trained else None,
+                          ran_at, far_from_scale(trained, ran_at) if ran_at else None)

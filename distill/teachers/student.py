@@ -5,7 +5,10 @@
 
 The paper's teachers learned on FlyingThings3D and label KITTI; a student pre-trained on a synthetic tree of its
 own (distill/student/pretrained/) labels another tree the same way. Its labels are dense: valid wherever the network's
-value is finite and its disparities are not negative, without confidence (the network gives none). It lives
+value is finite and its disparities are not negative, without confidence (the network gives none). It labels at
+the student's trained scale (``--teacher-option scale=auto``, the default: the images resized to the size the
+student learned at, its outputs resized back and rescaled, distill.student.inference.predict_pair) or at the
+tree's size (``scale=native``); a student that records no scale labels at the tree's size either way. It lives
 here, above distill/teachers/ and distill/training/, because it is both: a Teacher built from a student.
 """
 
@@ -40,9 +43,11 @@ class StudentTeacher:
     version = "1.0"
     components = ("d1", "d2", "flow")
 
-    def __init__(self, weights: str | Path | None = None, device: str = "cpu") -> None:
+    def __init__(self, weights: str | Path | None = None, device: str = "cpu", scale: str = "auto") -> None:
         from distill.student.checkpoint import load_checkpoint
+        from distill.student.scale import check_scale
 
+        self.scale = check_scale(str(scale))
         self.weights_path, self.weights_sha256 = resolve_weights(weights)
         self.model, _ = load_checkpoint(self.weights_path, map_location="cpu")
         self.model.eval()
@@ -62,7 +67,13 @@ class StudentTeacher:
                            self.weights_sha256, self.device)
 
     def config_hash(self) -> str:
-        return config_digest({"name": self.name, "version": self.version, "weights": self.weights_sha256})
+        """The labels' identity: name, version and weights, plus ``scale: native`` for a student with a recorded
+        scale run at the tree's size. Without it (scale=auto) the hash is the one of a tree at the student's own
+        size, where both modes give the same labels (the committed results' label stores)."""
+        cfg = {"name": self.name, "version": self.version, "weights": self.weights_sha256}
+        if self.scale == "native" and getattr(self.model, "trained_scale", None) is not None:
+            cfg["scale"] = "native"
+        return config_digest(cfg)
 
     def to(self, device: str) -> StudentTeacher:
         self.device = check_device(device)
@@ -74,7 +85,8 @@ class StudentTeacher:
         from distill.student.inference import predict_pair
 
         n, _, _ = check_batch(l1, r1, l2, r2)
-        return [self._labels(predict_pair(self.model, l1[i], r1[i], l2[i], r2[i])) for i in range(n)]
+        return [self._labels(predict_pair(self.model, l1[i], r1[i], l2[i], r2[i], scale=self.scale))
+                for i in range(n)]
 
     def _labels(self, out: dict[str, np.ndarray]) -> Labels:
         valid = {"d1": np.isfinite(out["d1"]) & (out["d1"] >= 0), "d2": np.isfinite(out["d2"]) & (out["d2"] >= 0),

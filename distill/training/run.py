@@ -17,6 +17,7 @@ from distill.training.curves import CURVE, append_curve, read_curve
 from distill.training.data import StoreSource, TrainDataset
 from distill.training.loop import STATE, Hooks, finished_stages, read_state, train
 from distill.training.plan import Plan
+from distill.training.trained_scale import stage_scale
 from distill.training.validate import ValSample, evaluate_model
 
 
@@ -94,7 +95,7 @@ def _export(out: Path, model, stage_index: int, stage, plan: Plan) -> Path:
     path = out / f"stage{stage_index}_{stage.name}.pt"
     prov = {"schedule": plan.request.schedule, "preset": plan.request.preset, "stage": stage.name,
             "steps": stage.steps, "variant": plan.request.variant, "seed": plan.request.seed,
-            "config": resolved_config(plan)}
+            "config": resolved_config(plan), "scale": stage_scale(plan, stage_index)}
     save_safetensors(path.with_suffix(".safetensors"), model, provenance=prov)
     save_checkpoint(path, model, provenance=prov)  # last: the .pt marks the stage's export as complete
     return path

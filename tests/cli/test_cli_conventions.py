@@ -70,6 +70,7 @@ def test_enums_match_the_library():
     from distill.kitti.model import SPLITS
     from distill.machine import PRECISIONS as TRAIN_PRECISIONS
     from distill.student.inference import PRECISIONS
+    from distill.student.scale import SCALES
     from distill.student.variants import VARIANTS
     from distill.synth import PRESETS as SYNTH
     from distill.teachers.netdef.names import NETS
@@ -80,7 +81,7 @@ def test_enums_match_the_library():
 
     assert values(ch.Schedule) == set(SCHEDULES) and values(ch.TrainPreset) == set(PRESETS)
     assert values(ch.Variant) == set(VARIANTS) and values(ch.Split) == set(SPLITS)
-    assert values(ch.Precision) == set(PRECISIONS)
+    assert values(ch.Precision) == set(PRECISIONS) and values(ch.Scale) == set(SCALES)
     assert values(ch.SynthPreset) == set(SYNTH) and values(ch.NetdefTeacher) == set(NETS)
     assert set(TRAIN_PRECISIONS) < values(ch.Precision)  # one enum: train takes all but fp16
     assert f"{ch.Schedule.PX_THEN_GT}" == str(ch.Schedule.PX_THEN_GT) == "px-then-gt"

@@ -138,6 +138,10 @@ def _exports_and_validation(finished):
     m0, meta0 = load_checkpoint(ex0, variant="tiny")
     m1, meta1 = load_checkpoint(ex1, variant="tiny")
     assert meta0["provenance"]["stage"] == "px" and meta1["provenance"]["steps"] == 2
+    # each export records the frames it trained at (the tree's 256×128, beside the stage's crop)
+    for m, meta in ((m0, meta0), (m1, meta1)):
+        assert meta["provenance"]["scale"]["width"] == 256 and meta["provenance"]["scale"]["height"] == 128
+        assert (m.trained_scale.width, m.trained_scale.height, m.trained_scale.source) == (256, 128, "frames")
     from distill.training.loop import read_state
 
     state = read_state(out / "state.pt")  # one checkpoint format: the resume state carries the run's config
