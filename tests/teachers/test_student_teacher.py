@@ -78,3 +78,22 @@ def test_the_config_hash_names_the_weights():
     a, b = StudentTeacher(weights=NAME), StudentTeacher(weights="tiny-synth320-match")
     assert a.config_hash() != b.config_hash() and a.config_hash() == StudentTeacher(weights=NAME).config_hash()
     assert a.info().weights_sha256 == pretrained_path(NAME)[1]["sha256"]
+
+
+def test_it_labels_at_the_students_scale_unless_told_native():
+    """On frames 2× the student's 320×128 the auto labels are its outputs at 320 wide, resized back (×2 px)."""
+    from distill.student.inference import predict_pair
+    from distill.teachers.student import StudentTeacher
+
+    rng = np.random.default_rng(1)
+    imgs = [rng.integers(0, 256, (1, 256, 640, 3), dtype=np.uint8) for _ in range(4)]
+    auto, native = StudentTeacher(weights=NAME), StudentTeacher(weights=NAME, scale="native")
+    assert auto.scale == "auto" and (auto.model.trained_scale.width, auto.model.trained_scale.height) == (320, 128)
+    got_auto, got_native = auto.predict(*imgs)[0], native.predict(*imgs)[0]
+    want_auto = predict_pair(auto.model, *(x[0] for x in imgs), scale="auto")
+    np.testing.assert_allclose(got_auto.d1, np.clip(want_auto["d1"], 0, None), atol=1e-5)
+    assert got_auto.d1.shape == got_native.d1.shape == (256, 640)
+    assert not np.allclose(got_auto.d1, got_native.d1)
+    assert auto.config_hash() != native.config_hash()
+    with pytest.raises(Exception, match="--scale must be one of auto, native"):
+        StudentTeacher(weights=NAME, scale="half")
