@@ -25,7 +25,8 @@ def list_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print JSON: one object per student (sizes in bytes, "
                                  "scores in % outliers)."),
 ) -> None:
-    """List the shipped pre-trained students: name, when to use it, size, sha256, recipe, held-out scores.
+    """List the shipped pre-trained students: name, when to use it, size, trained scale (W×H px), sha256, recipe,
+    held-out scores.
 
     Any of the names (or a record's own, the aliases) works wherever a checkpoint's path does: train --init,
     predict --checkpoint, distill.load_student. Each file's sha256 is checked against its record here.
@@ -90,12 +91,13 @@ def _students_report(students: list[dict]) -> None:
 
     console = Console(width=160)
     t = Table(title="shipped students (held-out synthetic pairs, % outliers as the devkit counts them)")
-    for col in ("name", "aliases", "MB", "D1-all", "D2-all", "Fl-all", "SF-all", "sha256"):
+    for col in ("name", "aliases", "MB", "trained at", "D1-all", "D2-all", "Fl-all", "SF-all", "sha256"):
         t.add_column(col, justify="right" if col not in ("name", "aliases", "sha256") else "left")
     for d in students:
         sc = d["scores"]
         t.add_row(d["name"] + (" (default)" if d["default"] else ""), ", ".join(d["aliases"]),
-                  f"{d['bytes'] / 1e6:.1f}", *(f"{sc[k]:.2f}" for k in ("D1-all", "D2-all", "Fl-all", "SF-all")),
+                  f"{d['bytes'] / 1e6:.1f}", f"{d['scale']['width']}×{d['scale']['height']}" if d["scale"] else "-",
+                  *(f"{sc[k]:.2f}" for k in ("D1-all", "D2-all", "Fl-all", "SF-all")),
                   d["sha256"][:16])
     console.print(t, markup=False, highlight=False)
     for d in students:

@@ -26,6 +26,8 @@ def test_student_list_json_holds_each_file_s_facts(cli):
         record = json.loads(path.with_suffix(".json").read_text())
         assert d["scores"] == record["heldout"] and d["recipe"] == record["command"]
         assert d["when"] and "\n" not in d["when"]
+        assert (d["scale"]["width"], d["scale"]["height"]) == (record["pretrain"]["synth"]["width"],
+                                                               record["pretrain"]["synth"]["height"])
     default = listed[0]
     assert default["aliases"] == [OLD] and default["file"] == f"{OLD}.pt"
 
@@ -35,6 +37,7 @@ def test_student_list_table_names_every_student(cli):
     assert r.code == 0, r.stderr
     for name in (*names(), OLD):
         assert name in r.stdout
+    assert "trained at" in r.stdout and "320×128" in r.stdout
 
 
 def test_every_name_and_alias_resolves_to_its_checked_file():

@@ -105,13 +105,18 @@ def resolve_checkpoint(value: str | Path, arg: str = "checkpoint") -> Path:
 
 def describe() -> list[dict]:
     """Every shipped student as ``distill student list`` prints it: name, aliases, default, when to use it,
-    file, sha256 (checked against the file), size in bytes, recipe, and its held-out scores (% outliers)."""
+    file, sha256 (checked against the file), size in bytes, recipe, its held-out scores (% outliers) and its
+    trained scale (distill.student.scale.TrainedScale.to_dict: the frames of its record's synthetic tree, px)."""
+    from distill.student.scale import from_record
+
     out = []
     for e in CATALOG:
         path, record = pretrained_path(e.name)
+        scale = from_record(record)
         out.append({"name": e.name, "aliases": [e.record] if e.record != e.name else [],
                     "default": e.name == DEFAULT, "when": e.when, "file": path.name, "sha256": record["sha256"],
-                    "bytes": path.stat().st_size, "recipe": record["command"], "scores": record["heldout"]})
+                    "bytes": path.stat().st_size, "recipe": record["command"], "scores": record["heldout"],
+                    "scale": scale.to_dict() if scale is not None else None})
     return out
 
 
