@@ -166,6 +166,7 @@ def load_checkpoint(
     """
     from distill.student import DwarfConfig
     from distill.student.model import DWARF
+    from distill.student.scale import trained_scale_of
 
     path = Path(path)
     blob = read_checkpoint(path, map_location)
@@ -179,18 +180,6 @@ def load_checkpoint(
         raise ConfigError(f"{path}: weights do not fit DWARF variant {stored!r}: {str(e).splitlines()[0]}") from e
     model.to(map_location).eval()
     meta = {k: blob[k] for k in ("variant", "config", "provenance", "optimizer", "trainer_state")}
-    meta["scale"] = model.trained_scale = trained_scale_of(path, blob["provenance"])
+    meta["scale"] = model.trained_scale = trained_scale_of(path, blob["provenance"])  # distill.student.scale
     return model, meta
 
-
-def trained_scale_of(path: Path, provenance: dict | None):
-    """The TrainedScale a checkpoint's provenance records, else its shipped record's (a file of
-    distill/student/pretrained/), else None."""
-    from distill.student.pretrained import record_of_file
-    from distill.student.scale import from_provenance, from_record
-
-    found = from_provenance(provenance)
-    if found is None:
-        record = record_of_file(path)
-        found = from_record(record) if record is not None else None
-    return found

@@ -14,8 +14,11 @@ width or height there gets one warning line (:func:`far_from_scale`).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
+SHIPPED = Path(__file__).resolve().parent / "pretrained"  # the shipped students' folder (distill.student.pretrained)
 SCALES = ("auto", "native")  # predict_pair / predict_split / distill predict / StudentTeacher's scale=
 FAR = 2.0  # a native run more than FAR× (or under 1/FAR of) the trained width or height is warned about
 
@@ -73,6 +76,29 @@ def from_record(record: dict) -> TrainedScale | None:
     if crop:
         return TrainedScale(crop[0], crop[1], crop, f"record {record.get('name', '?')} (crop)")
     return None
+
+
+def shipped_record(path: str | Path) -> dict | None:
+    """The record of the shipped file at ``path`` (a ``.pt`` of distill/student/pretrained/), or None for any
+    other file."""
+    path = Path(path).resolve()
+    if path.parent != SHIPPED:
+        return None
+    for record_file in sorted(SHIPPED.glob("*.json")):
+        record = json.loads(record_file.read_text())
+        if record.get("file") == path.name:
+            return record
+    return None
+
+
+def trained_scale_of(path: str | Path, provenance: dict | None) -> TrainedScale | None:
+    """The scale a checkpoint's provenance records, else its shipped record's (a file of
+    distill/student/pretrained/), else None."""
+    found = from_provenance(provenance)
+    if found is None:
+        record = shipped_record(path)
+        found = from_record(record) if record is not None else None
+    return found
 
 
 def run_size(trained: TrainedScale | None, size: tuple[int, int], scale: str) -> tuple[int, int]:

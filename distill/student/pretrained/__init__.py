@@ -24,7 +24,7 @@ from distill.student.pretrained.catalog import CATALOG, DEFAULT, Entry
 HERE = Path(__file__).resolve().parent
 
 __all__ = ["DEFAULT", "HERE", "Entry", "describe", "entry", "known", "load_pretrained", "load_student", "names",
-           "pretrained_path", "record_of_file", "records", "resolve_checkpoint"]
+           "pretrained_path", "records", "resolve_checkpoint"]
 
 
 def names() -> tuple[str, ...]:
@@ -63,18 +63,6 @@ def pretrained_path(name: str) -> tuple[Path, dict]:
     if digest != record["sha256"]:
         raise DataError(path, f"sha256 {digest} differs from the recorded {record['sha256']}")
     return path, record
-
-
-def record_of_file(path: str | Path) -> dict | None:
-    """The record of the shipped file at ``path`` (a ``.pt`` in this folder), or None for any other file."""
-    path = Path(path).resolve()
-    if path.parent != HERE:
-        return None
-    for record_file in sorted(HERE.glob("*.json")):
-        record = json.loads(record_file.read_text())
-        if record.get("file") == path.name:
-            return record
-    return None
 
 
 def _looks_like_path(text: str) -> bool:
