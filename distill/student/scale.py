@@ -7,7 +7,9 @@ were cut from, written by ``distill train``); a shipped student's scale is its r
 (``pretrain.synth``, distill/student/pretrained/), read when its file is loaded.
 
 Rule of ``scale="auto"``: an input W_in×H_in runs at ``trained_width × round(H_in · trained_width / W_in)``
-(the width matched, the aspect kept): KITTI's 1242×375 runs at 320×97 for the 320×128 shipped students.
+(the width matched, the aspect kept): KITTI's 1242×375 runs at 320×97 for the 320×128 shipped students. An
+input whose width is within ±10 % of the trained width (NEAR) runs at its own size: KITTI's frames, 1224 to
+1242 px wide, are not resampled for a student trained on one of them.
 ``"native"`` runs at the input's size; a student whose input is more than 2× (or under ½ of) its trained
 width or height there gets one warning line (:func:`far_from_scale`).
 """
@@ -20,6 +22,7 @@ from pathlib import Path
 
 SHIPPED = Path(__file__).resolve().parent / "pretrained"  # the shipped students' folder (distill.student.pretrained)
 SCALES = ("auto", "native")  # predict_pair / predict_split / distill predict / StudentTeacher's scale=
+NEAR = 0.1  # auto leaves an input whose width is within this fraction of the trained width at its size
 FAR = 2.0  # a native run more than FAR× (or under 1/FAR of) the trained width or height is warned about
 
 
@@ -102,11 +105,12 @@ def trained_scale_of(path: str | Path, provenance: dict | None) -> TrainedScale 
 
 
 def run_size(trained: TrainedScale | None, size: tuple[int, int], scale: str) -> tuple[int, int]:
-    """(W, H) px the network runs at for an input of ``size`` (W, H) px: the input's size for "native" or an
-    unknown scale, else the trained width and the height that keeps the input's aspect (at least 1 px)."""
+    """(W, H) px the network runs at for an input of ``size`` (W, H) px: the input's size for "native", an
+    unknown scale or a width within NEAR of the trained one, else the trained width and the height that keeps
+    the input's aspect (at least 1 px)."""
     check_scale(scale)
     w, h = size
-    if scale == "native" or trained is None:
+    if scale == "native" or trained is None or abs(w / trained.width - 1) <= NEAR:
         return w, h
     return trained.width, max(1, round(h * trained.width / w))
 

@@ -89,6 +89,9 @@ def test_run_size_keeps_the_aspect_and_kitti_runs_320_wide():
     assert run_size(TrainedScale(320, 128), (1242, 375), "native") == (1242, 375)
     assert run_size(None, (1242, 375), "auto") == (1242, 375)
     assert run_size(TrainedScale(320, 128), (160, 64), "auto") == (320, 128)  # enlarged too
+    # KITTI's frames vary from 1224 to 1242 px: a student trained on them runs each at its own size
+    assert run_size(TrainedScale(1242, 375), (1224, 370), "auto") == (1224, 370)
+    assert run_size(TrainedScale(1242, 375), (1000, 300), "auto") == (1242, 373)
 
 
 def test_native_far_from_the_trained_scale_warns_in_one_line():
