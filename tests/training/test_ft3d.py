@@ -101,3 +101,23 @@ def test_ft3d_source_refuses_a_tree_without_pairs(tmp_path):
     (tmp_path / "train" / "image_clean" / "left").mkdir(parents=True)
     with pytest.raises(DataError, match="no complete pair"):
         FT3DSource(tmp_path, "train")
+
+
+def test_an_ft3d_stage_records_flyingthings3d_frames_as_its_scale(sceneflow_samples, tmp_path):
+    """The export's provenance scale (distill.training.trained_scale): the frames' size, the crop beside it."""
+    from types import SimpleNamespace
+
+    from distill.training.stages import ft3d_stage
+    from distill.training.trained_scale import stage_scale
+
+    d = sceneflow_samples / "camliflow_ft3d_subset"
+    disp = read_pfm(d / "demo_disp1.pfm")
+    h, w = disp.shape
+    root = _tree(tmp_path / "ft3d", "train", d / "demo_image1.png", d / "demo_image2.png", d / "demo_disp1.pfm",
+                 np.zeros((h, w), np.float32), _known(h, w))
+    stage = ft3d_stage("smoke")
+    plan = SimpleNamespace(request=SimpleNamespace(schedule="ft3d", ft3d=root), stages=(stage,), items=((),))
+    assert stage_scale(plan, 0) == {"width": w, "height": h, "crop": list(stage.augment.crop), "source": "frames"}
+    plan.request.ft3d = tmp_path / "absent"
+    crop = list(stage.augment.crop)
+    assert stage_scale(plan, 0) == {"width": crop[0], "height": crop[1], "crop": crop, "source": "crop"}
