@@ -160,10 +160,13 @@ def load_checkpoint(
             file and both variants.
     Returns:
         (model in eval mode on map_location, meta) where meta holds variant, config, provenance, optimizer
-        (state_dict or None) and trainer_state (exactly as saved, or None).
+        (state_dict or None), trainer_state (exactly as saved, or None) and scale: the
+        ``distill.student.scale.TrainedScale`` the student learned at (its provenance's, or a shipped student's
+        record's), or None where neither records one; the model carries it too, as ``model.trained_scale``.
     """
     from distill.student import DwarfConfig
     from distill.student.model import DWARF
+    from distill.student.scale import trained_scale_of
 
     path = Path(path)
     blob = read_checkpoint(path, map_location)
@@ -177,4 +180,6 @@ def load_checkpoint(
         raise ConfigError(f"{path}: weights do not fit DWARF variant {stored!r}: {str(e).splitlines()[0]}") from e
     model.to(map_location).eval()
     meta = {k: blob[k] for k in ("variant", "config", "provenance", "optimizer", "trainer_state")}
+    meta["scale"] = model.trained_scale = trained_scale_of(path, blob["provenance"])  # distill.student.scale
     return model, meta
+
