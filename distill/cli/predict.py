@@ -36,8 +36,6 @@ def predict(
     is named on stderr ("failed: ...") and the command exits 3 after writing the others. A student run at more
     than 2× (or under ½ of) the size it was trained at says so in one "warning: ..." line on stderr.
     """
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     import distill.checks as _checks
     from distill.kitti import check_sequences, parse_sequences
@@ -50,26 +48,14 @@ def predict(
     seqs = parse_sequences(sequences) if sequences else None
     if seqs is not None:  # before the progress bar: a refusal is one line
         check_sequences(root, str(split), seqs)
-    console = Console(stderr=True)
-    columns = (
-        TextColumn("predict"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-        TextColumn("{task.description}"),
-    )
-    bar = Progress(*columns, console=console, transient=False)
-    task = bar.add_task("", total=None)
+    from distill.progress import counter
 
-    def on_progress(done: int, total: int, sid: str) -> None:
-        bar.start()  # shown from the first prediction on (a no-op after): a refusal before it stays one line
-        bar.update(task, completed=done, total=total, description=sid)
-
-    try:
+    with counter("predict", "pairs", quiet=as_json) as update:
         summary = predict_split(
             checkpoint, root, split.value, out, sequences=seqs, device=resolve_device(device),
             precision=precision.value, scale=scale.value, variant=variant.value if variant else None,
-            on_progress=on_progress,
+            on_progress=lambda done, total, sid: update(done, total),
         )
-    finally:
-        bar.stop()
     if as_json:
         typer.echo(json.dumps(summary.to_dict()))
     else:
