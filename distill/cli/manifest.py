@@ -89,12 +89,15 @@ def stats_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
 @manifest_app.command("verify")
 def verify_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
                as_json: bool = typer.Option(False, "--json", help="Print the problems found as JSON.")) -> None:
-    """Check that a label set is intact: every shard present with its sha256, every sample readable.
+    """Check that a label set is intact: every shard present with its sha256, every sample readable, no
+    unfinished repair.
 
-    Also reports damaged chunks, orphan shards and duplicate ids; exit 1 when anything is wrong.
+    Also reports damaged chunks, orphan shards, duplicate ids and the samples left unlabelled. Exit 1 when
+    anything is wrong (the message says which command repairs it), 3 when the set is intact but holds failed
+    samples (generate retries them), 0 otherwise.
     """
     from distill.checks import labels_dir
-    from distill.errors import EXIT_FAILURE
+    from distill.errors import EXIT_FAILED_SAMPLES, EXIT_FAILURE
     from distill.generate.inspect import verify
 
     v = verify(labels_dir(labels))
@@ -103,10 +106,13 @@ def verify_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
     else:
         for p in v["problems"]:
             typer.echo(f"problem: {p}")
-        typer.echo(f"{'ok' if v['ok'] else 'FAILED'}: {v['samples']} samples, {v['shards']} shards, "
+        typer.echo(f"{'ok' if v['ok'] else 'FAILED'}: {v['samples']} samples ({v['labelled']} labelled, "
+                   f"{v['unlabelled']} unlabelled, {v['failed']} failed), {v['shards']} shards, "
                    f"{len(v['problems'])} problems")
     if not v["ok"]:
         raise typer.Exit(EXIT_FAILURE)
+    if v["failed"]:
+        raise typer.Exit(EXIT_FAILED_SAMPLES)
 
 
 @manifest_app.command("repair")
@@ -148,6 +154,9 @@ def repair_cmd(
             typer.echo(f"dry run: {len(res.damaged)} damaged shards ({res.marked} samples), "
                        f"{len(res.removed)} orphan shards; nothing changed")
             return
+        if not res.committed:
+            typer.echo(f"the repair is unfinished ({labels}/REPAIR is kept): verify fails until "
+                       f"`distill manifest repair {labels}` finishes it")
         restored = f"restored CURRENT (generation {res.restored_generation}); " if res.restored_generation else ""
         typer.echo(f"{restored}relabelled {res.relabelled} of {res.marked} samples of {len(res.damaged)} damaged "
                    f"shards, removed {len(res.removed)} shard files; verify {'ok' if res.ok else 'FAILED'}")

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from distill.labels.errors import DataError
+from distill.labels.journal import REPAIRED, read_journal, resume_command, unfinished
 from distill.labels.manifest import Manifest, inside, label_set_problem
 from distill.labels.shard import open_shard, read_labels, sha256_file, verify_shard
 from distill.labels.store import LabelStore, row_quant
@@ -93,36 +94,56 @@ def shard_problems(labels: Path, rel: str, meta: dict | None, srows: list[dict],
 
 
 def verify(labels: Path, read_back: bool = True) -> dict:
-    """Every shard present with its sha256 and intact chunks, every ok row readable, no orphans or duplicates."""
+    """Every shard present with its sha256 and intact chunks, every ok row readable, no orphans or duplicates,
+    no unfinished repair and no sample whose shard a repair removed. ``labelled``, ``unlabelled`` (their shard is
+    missing or damaged) and ``failed`` (recorded failures, retried by generate) count the samples."""
     labels = Path(labels)
     problems: list[str] = []
+    empty = {"labels": str(labels), "ok": False, "shards": 0, "samples": 0, "labelled": 0, "unlabelled": 0,
+             "failed": 0, "repair_unfinished": False}
     if not labels.is_dir():  # a typo must not verify as an empty, healthy label set
-        return {"labels": str(labels), "ok": False, "problems": [f"{labels}: {label_set_problem(labels)}"],
-                "shards": 0, "samples": 0}
+        return {**empty, "problems": [f"{labels}: {label_set_problem(labels)}"]}
+    journal = read_journal(labels)
+    if journal is not None:
+        problems.append(unfinished(labels, journal))
     try:
         samples, shards = Manifest(labels).read()
     except DataError as e:
-        return {"labels": str(labels), "ok": False, "problems": [str(e)], "shards": 0, "samples": 0}
+        return {**empty, "problems": [*problems, str(e)], "repair_unfinished": journal is not None}
     rows = samples.to_pylist()
     ids = [r["sample_id"] for r in rows]
     for sid, n in Counter(ids).items():
         if n > 1:
             problems.append(f"duplicate sample id {sid} ({n} rows)")
     by_shard: dict[str, list[dict]] = {}
+    why: Counter[str] = Counter()  # reason -> unlabelled samples
     for r in rows:
         if r["status"] == "ok":
             if not r["shard"]:
                 problems.append(f"{r['sample_id']}: status ok but no shard")
+                why["no shard"] += 1
                 continue
             by_shard.setdefault(r["shard"], []).append(r)
+        elif (r["error"] or "").startswith(REPAIRED):
+            why["a repair removed their damaged shard"] += 1
     shard_rows = {s["shard"]: s for s in shards.to_pylist()}
     for rel, srows in sorted(by_shard.items()):
-        problems += shard_problems(labels, rel, shard_rows.get(rel), srows, read_back)
+        found = shard_problems(labels, rel, shard_rows.get(rel), srows, read_back)
+        if found:
+            missing = any("shard file is missing" in p for p in found)
+            why["their shard is missing" if missing else "their shard is damaged"] += len(srows)
+        problems += found
     used = {inside(labels, rel) for rel in by_shard if not rel.startswith("/")}
     shard_dir = labels / "shards"
     if shard_dir.is_dir():
         for p in sorted(shard_dir.rglob("*.h5")):
             if p.resolve() not in used:
                 problems.append(f"{p}: orphan shard (no manifest row refers to it)")
+    unlabelled = sum(why.values())
+    if unlabelled:
+        reasons = "; ".join(f"{n}: {w}" if len(why) > 1 else w for w, n in sorted(why.items()))
+        problems.append(f"{unlabelled} samples unlabelled ({reasons}): run `{resume_command(labels)}`")
+    failed = sum(1 for r in rows if r["status"] != "ok") - why["a repair removed their damaged shard"]
     return {"labels": str(labels), "ok": not problems, "problems": problems, "shards": len(by_shard),
-            "samples": len(rows)}
+            "samples": len(rows), "labelled": len(rows) - failed - unlabelled, "unlabelled": unlabelled,
+            "failed": failed, "repair_unfinished": journal is not None}

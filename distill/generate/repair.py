@@ -1,6 +1,12 @@
 """``distill manifest repair LABELS``: bring a damaged label set back to what an undamaged run holds.
 
-1. A lost ``manifest/CURRENT`` is pointed again at the newest generation whose tables read.
+A repair is a transaction: before it changes a row or a shard it writes the journal ``LABELS/REPAIR``
+(distill.labels.journal) naming the shards it rebuilds and their samples, and it removes the journal last, once
+every one of those samples is labelled again in an intact shard. Until then ``verify`` fails; a rerun of
+``repair`` or of ``generate`` finishes it (a relabelling that fails, e.g. from a wrong root, leaves the journal).
+
+1. A lost or garbage ``manifest/CURRENT`` is pointed again at the newest generation whose tables read; a
+   manifest table that does not read is named, with what to do (remove it, then repair and generate).
 2. Every shard is checked as ``manifest verify`` checks it (presence, size, sha256, chunk checksums, read-back).
    The rows of a damaged shard become ``failed`` rows naming the damage, and the shard file is removed,
    as are orphan shards (files no row refers to).
@@ -19,12 +25,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from distill.generate.inspect import shard_problems, verify
+from distill.generate.journal import commit_repair, repaired_ids
 from distill.labels.errors import ConfigError, DataError
+from distill.labels.faults import fault_point
+from distill.labels.journal import REPAIRED, read_journal, write_journal
 from distill.labels.lock import LabelsLock
 from distill.labels.manifest import Manifest, inside
 from distill.labels.tree import check_tree
-
-REPAIRED = "damaged shard, relabelled by distill manifest repair"
 
 
 @dataclass
@@ -40,6 +47,8 @@ class RepairResult:
     pending: list[str] = field(default_factory=list)  # what must still be relabelled, and how
     notes: list[str] = field(default_factory=list)
     ok: bool = False  # verify passes afterwards
+    resumed: bool = False  # an unfinished repair's journal was found and this run finished or continued it
+    committed: bool = False  # the journal is removed: every sample it named is labelled in an intact shard
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -134,27 +143,64 @@ def repair(labels: str | Path, root: str | Path | None = None, workers: int = 0,
     manifest = Manifest(labels)
     with LabelsLock(labels):
         if dry_run:
-            try:
-                res.damaged, rows = _damaged(labels, manifest)
-            except DataError as e:  # a lost CURRENT: the repair restores it before it can look at the shards
-                res.notes.append(f"{e}; the repair restores it first, then checks the shards")
-                return res
-            res.marked = len(rows)
-            res.removed = [str(p.relative_to(labels)) for p in _orphans(labels, manifest)]
-            return res
+            return _dry_run(labels, manifest, res)
         res.restored_generation = manifest.restore_current()
         if res.restored_generation is not None:
             log(f"restored manifest/CURRENT: generation {res.restored_generation}")
-        res.damaged, rows = _damaged(labels, manifest)
+        try:
+            res.damaged, rows = _damaged(labels, manifest)
+        except DataError as e:
+            res.notes.append(manifest_file_advice(labels, e))
+            return res
         for why in res.damaged.values():
             log(f"damaged: {why}")
+        journal = read_journal(labels)
+        res.resumed = journal is not None
+        waiting = repaired_ids(manifest.read()[0])
+        if rows or waiting or journal is not None:  # the intent, durable before anything changes
+            write_journal(labels, [*res.damaged, *(journal or {}).get("shards", [])],
+                          [*(r["sample_id"] for r in rows), *waiting, *(journal or {}).get("samples", [])])
+        fault_point("repair-journal")
         if rows:
             _mark_failed(manifest, rows, res.damaged)
             res.marked = len(rows)
+        fault_point("repair-marked")
         manifest.compact()
         for p in _orphans(labels, manifest):  # the damaged shards, now unreferenced, and crash leftovers
             res.removed.append(str(p.relative_to(labels)))
             p.unlink(missing_ok=True)
     res.relabelled, res.pending = _relabel(labels, Path(root) if root else None, workers, log)
+    with LabelsLock(labels):
+        res.committed = commit_repair(labels, manifest)
     res.ok = verify(labels)["ok"] and not res.pending
     return res
+
+
+def _dry_run(labels: Path, manifest: Manifest, res: RepairResult) -> RepairResult:
+    if read_journal(labels) is not None:
+        res.notes.append("a repair is unfinished (LABELS/REPAIR); this repair finishes it")
+    try:
+        res.damaged, rows = _damaged(labels, manifest)
+    except DataError as e:  # a lost CURRENT: the repair restores it before it can look at the shards
+        res.notes.append(f"{e}; the repair restores it first, then checks the shards")
+        return res
+    res.marked = len(rows)
+    res.removed = [str(p.relative_to(labels)) for p in _orphans(labels, manifest)]
+    return res
+
+
+def manifest_file_advice(labels: Path, e: DataError) -> str:
+    """What to do about a manifest file that does not read (the repair rebuilds only CURRENT itself)."""
+    path = Path(getattr(e, "path", "") or "")
+    name = path.name
+    if name.endswith(".samples.parquet"):
+        then = (f"; then `distill manifest repair {labels}` removes the shard its rows named, and the original "
+                "`distill generate` command labels those samples again")
+    elif name.endswith(".shards.parquet"):
+        then = f"; then `distill manifest repair {labels}` relabels the samples of the shard it named"
+    elif name.startswith(("samples-", "shards-")):
+        then = (f"with manifest/CURRENT; then `distill manifest repair {labels}` removes the shards no row names, "
+                "and the original `distill generate` command labels the set again")
+    else:
+        return f"{e}: the repair cannot rebuild it"
+    return f"{e}: remove {path} {then}"

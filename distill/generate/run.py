@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from distill.generate.engine import execute, where
+from distill.generate.journal import commit_repair
 from distill.generate.plan import (
     GenerateConfig,
     Provenance,
@@ -24,8 +25,10 @@ from distill.generate.plan import (
     shard_tasks,
 )
 from distill.labels.errors import ConfigError
+from distill.labels.journal import read_journal
 from distill.labels.lock import LabelsLock
 from distill.labels.manifest import Manifest, inside
+from distill.labels.shard import sha256_file
 from distill.progress import progress
 
 
@@ -93,12 +96,13 @@ def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
 
 
 def _intact_shards(out: Path, shards) -> set[str]:
-    """Shards whose file is there with the size the manifest recorded (a stat each): the samples of a deleted or
-    truncated shard are labelled again. Changed bytes of the same size are `distill manifest repair`'s to find."""
+    """Shards whose file is there with the size and sha256 the manifest recorded, as ``manifest verify`` checks
+    them first: the samples of a deleted, truncated or changed shard are labelled again."""
     intact = set()
     for r in shards.to_pylist():
         try:
-            if inside(out, r["shard"]).stat().st_size == r["bytes"]:
+            path = inside(out, r["shard"])
+            if path.stat().st_size == r["bytes"] and sha256_file(path) == r["sha256"]:
                 intact.add(r["shard"])
         except OSError:
             pass
@@ -193,7 +197,8 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
     if plan["refusal"] and not cfg.dry_run:  # a dry run shows the plan, and the CLI then refuses
         raise ConfigError(plan["refusal"])
     result = GenerateResult(plan)
-    if cfg.dry_run or (not tasks and not st["foreign"] and not st["unusable"]):
+    repairing = read_journal(cfg.out) is not None  # an unfinished repair: this run finishes it
+    if cfg.dry_run or (not tasks and not st["foreign"] and not st["unusable"] and not repairing):
         return result
     created = not Path(cfg.out).exists()
     Path(cfg.out).mkdir(parents=True, exist_ok=True)
@@ -227,6 +232,7 @@ def generate(cfg: GenerateConfig, quiet: bool = False) -> GenerateResult:
                     on_result(_unusable_result(cfg, prov, st["unusable"]))
             manifest.compact()
             _remove_orphans(cfg.out, manifest)
+            commit_repair(cfg.out, manifest)
     except BaseException:
         if created:  # a failed start (e.g. an unreachable scheduler) leaves no empty LABELS behind
             _remove_if_empty(Path(cfg.out))

@@ -220,12 +220,14 @@ class Manifest:
                                      f"{self.root} restores it)")
 
     def restore_current(self) -> int | None:
-        """Point a lost CURRENT at the newest generation whose two tables read; its number (None: not lost).
+        """Point a lost or garbage CURRENT (not JSON naming a generation, or naming one whose tables are gone) at
+        the newest generation whose two tables read; its number (None: CURRENT holds, or no generation reads).
 
         The caller holds the lock. Fragments committed after that compaction are read on top of it, as always.
+        A CURRENT of a schema version this distill does not read is left as it is.
         """
         cur = self.dir / "CURRENT"
-        if cur.is_file():
+        if cur.is_file() and not self._current_is_garbage(cur):
             return None
         gens = sorted((int(p.stem.split("-")[1]) for p in self.dir.glob("samples-*.parquet")
                        if p.stem.split("-")[1].isdigit()), reverse=True)
@@ -238,6 +240,14 @@ class Manifest:
             _write_current(cur, gen)
             return gen
         return None
+
+    def _current_is_garbage(self, cur: Path) -> bool:
+        try:
+            info = json.loads(cur.read_text())
+            gen, version = int(info["generation"]), int(info["schema_version"])
+        except (ValueError, KeyError, TypeError):  # UnicodeDecodeError is a ValueError
+            return True
+        return version in READABLE_VERSIONS and not (self.dir / f"samples-{gen}.parquet").is_file()
 
     def read(self) -> tuple[pa.Table, pa.Table]:
         """(samples, shards): the committed state, one row per sample id, shards referenced by some row.
