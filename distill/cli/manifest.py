@@ -148,6 +148,8 @@ def repair_cmd(
             typer.echo(f"damaged: {rel}: {why}")
         for line in res.pending:
             typer.echo(f"left to relabel: {line}")
+        for line in res.rebuilt:
+            typer.echo(f"rebuilt from the shard files: {line}")
         for line in res.notes:
             typer.echo(f"note: {line}")
         if dry_run:

@@ -31,6 +31,7 @@ from distill.labels.faults import fault_point
 from distill.labels.journal import REPAIRED, read_journal, write_journal
 from distill.labels.lock import LabelsLock
 from distill.labels.manifest import Manifest, inside
+from distill.labels.rebuild import rebuild_shard_tables
 from distill.labels.tree import check_tree
 
 
@@ -40,6 +41,7 @@ class RepairResult:
 
     labels: str
     restored_generation: int | None = None
+    rebuilt: list[str] = field(default_factory=list)  # shard tables that did not read, rebuilt from the shard files
     damaged: dict[str, str] = field(default_factory=dict)  # shard -> its first problem
     marked: int = 0  # samples of damaged shards, marked failed for relabelling
     removed: list[str] = field(default_factory=list)  # shard files deleted: the damaged ones and orphans
@@ -148,10 +150,13 @@ def repair(labels: str | Path, root: str | Path | None = None, workers: int = 0,
         if res.restored_generation is not None:
             log(f"restored manifest/CURRENT: generation {res.restored_generation}")
         try:
+            res.rebuilt = rebuild_shard_tables(labels)
             res.damaged, rows = _damaged(labels, manifest)
         except DataError as e:
             res.notes.append(manifest_file_advice(labels, e))
             return res
+        for p in res.rebuilt:
+            log(f"rebuilt {p} from the shard files")
         for why in res.damaged.values():
             log(f"damaged: {why}")
         journal = read_journal(labels)
@@ -190,17 +195,15 @@ def _dry_run(labels: Path, manifest: Manifest, res: RepairResult) -> RepairResul
 
 
 def manifest_file_advice(labels: Path, e: DataError) -> str:
-    """What to do about a manifest file that does not read (the repair rebuilds only CURRENT itself)."""
+    """What to do about a manifest file that does not read and that the repair cannot rebuild (sample tables)."""
     path = Path(getattr(e, "path", "") or "")
     name = path.name
     if name.endswith(".samples.parquet"):
         then = (f"; then `distill manifest repair {labels}` removes the shard its rows named, and the original "
                 "`distill generate` command labels those samples again")
-    elif name.endswith(".shards.parquet"):
-        then = f"; then `distill manifest repair {labels}` relabels the samples of the shard it named"
-    elif name.startswith(("samples-", "shards-")):
-        then = (f"with manifest/CURRENT; then `distill manifest repair {labels}` removes the shards no row names, "
-                "and the original `distill generate` command labels the set again")
+    elif name.startswith("samples-"):
+        then = (f"and {path.with_name(name.replace('samples-', 'shards-'))} and manifest/CURRENT; then the original "
+                "`distill generate` command labels the set again (and removes the shards no row names)")
     else:
         return f"{e}: the repair cannot rebuild it"
     return f"{e}: remove {path} {then}"

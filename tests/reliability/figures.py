@@ -26,6 +26,7 @@ LABELS = {
     "bad_inputs": "bad-input kinds refused (message names the file, non-zero exit)",
     "provenance": "runs from a moved tree (train, iterate, resume from the new root)",
     "repairs": "damaged label sets repaired (verify ok, labels equal)",
+    "repair_kills": "interrupted repairs finished (SIGKILL, SIGINT; verify failed until then, labels equal)",
     "fuzz_parsers": "parsers fuzzed (arbitrary bytes, damaged files; hypothesis)",
     "fuzz_examples": "  examples run, each a DataError naming the file or a valid value",
     "flips_tried": "single-byte flips in shard data chunks",

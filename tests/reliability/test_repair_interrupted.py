@@ -1,0 +1,178 @@
+"""An interrupted repair, or one against the wrong tree, never reads as "ok": `distill manifest repair` (a real
+subprocess) SIGKILLed at fault points or sent SIGINT leaves LABELS/REPAIR, verify exits 1 naming the command
+that finishes it, and that command (or a plain generate) brings back labels equal to an uninterrupted run's."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import time
+
+import pytest
+
+from distill.labels.journal import journal_path
+from tests.generate._tree import make_multiview
+from tests.reliability import _gen
+from tests.reliability.figures import record
+
+# the repair of one deleted shard (2 samples): its journal, its failed rows (commit), their compaction, the
+# relabelling's teacher call, shard rename and compaction, and the commit of the repair (journal removal)
+POINTS = ["repair-journal@1", "commit@1", "repair-marked@1", "compact@1", "teacher@1", "shard-renamed@1",
+          "compact@2", "repair-commit@1"]
+
+
+@pytest.fixture
+def deleted(mv_reference, tmp_path):
+    """A copy of the reference labels with one shard (2 samples) deleted."""
+    out = tmp_path / "labels"
+    shutil.copytree(mv_reference[0], out)
+    sorted((out / "shards").rglob("*.h5"))[1].unlink()
+    return out
+
+
+def _unfinished(cli, out) -> str:
+    """verify of a set whose repair is unfinished: exit 1, one line naming the command that finishes it."""
+    r = cli("manifest", "verify", out)
+    assert r.code == 1, r.stdout
+    line = f"run `distill manifest repair {out}` to finish it"
+    assert sum("a repair is unfinished" in x and line in x for x in r.stdout.splitlines()) == 1, r.stdout
+    assert journal_path(out).is_file()
+    return r.stdout
+
+
+def _finished_like_reference(cli, out, ref) -> None:
+    r = cli("manifest", "verify", out)
+    assert r.code == 0, r.stdout
+    assert "10 samples (10 labelled, 0 unlabelled, 0 failed), 5 shards, 0 problems" in r.stdout, r.stdout
+    assert not journal_path(out).exists()
+    assert not _gen.same_labels(_gen.labels_of(out), ref[1])
+    assert not _gen.leftovers(out)
+
+
+def test_verify_counts_the_samples_of_a_missing_shard(cli, deleted):
+    r = cli("manifest", "verify", deleted)
+    assert r.code == 1
+    assert f"2 samples unlabelled (their shard is missing): run `distill manifest repair {deleted}`" in r.stdout
+    assert "FAILED: 10 samples (8 labelled, 2 unlabelled, 0 failed)" in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize("point", POINTS)
+def test_repair_killed_then_rerun(cli, deleted, mv_reference, point):
+    p = _gen.run(["manifest", "repair", str(deleted)], DISTILL_FAULT_POINT=point)
+    assert p.returncode == -9, f"{point} not reached (rc {p.returncode}): {p.stderr[-2000:]}"
+    _unfinished(cli, deleted)
+    r = cli("manifest", "repair", deleted, "--json")
+    assert r.code == 0, (r.stdout, r.stderr)
+    res = json.loads(r.stdout)
+    assert res["ok"] and res["committed"] and res["resumed"]
+    _finished_like_reference(cli, deleted, mv_reference)
+    record("repair_kills")
+
+
+@pytest.mark.parametrize("point", ["repair-marked@1", "repair-commit@1"])
+def test_repair_killed_then_generate_finishes_it(cli, deleted, mv_tree, mv_reference, point):
+    p = _gen.run(["manifest", "repair", str(deleted)], DISTILL_FAULT_POINT=point)
+    assert p.returncode == -9, p.stderr[-2000:]
+    out = _unfinished(cli, deleted)
+    if point == "repair-marked@1":
+        assert "2 samples unlabelled (a repair removed their damaged shard)" in out, out
+    r = cli(*_gen.gen_args(mv_tree, deleted))
+    assert r.code == 0, r.stderr
+    _finished_like_reference(cli, deleted, mv_reference)
+    record("repair_kills")
+
+
+def test_repair_interrupted_by_sigint_then_rerun(cli, deleted, mv_reference):
+    """Ctrl-C while the repair relabels (the teacher sleeps 1 s per sample)."""
+    p = _gen.popen(["manifest", "repair", str(deleted)], DISTILL_TEST_TEACHER_DELAY="1.0")
+    assert _gen.wait_for(journal_path(deleted)), p.communicate()[1][-2000:]
+    time.sleep(0.5)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode != 0, err[-2000:]
+    _unfinished(cli, deleted)
+    assert cli("manifest", "repair", deleted).code == 0
+    _finished_like_reference(cli, deleted, mv_reference)
+    record("repair_kills")
+
+
+def _other_tree(tmp_path):
+    """Another tree with the same sample names (its images of other sizes: the tree identity of distill.labels.tree)."""
+    return make_multiview(tmp_path / "other", seqs=_gen.SEQS, frames=_gen.FRAMES, w=_gen.W + 16, h=_gen.H, seed=8)
+
+
+@pytest.mark.parametrize("where", ["empty", "other-tree"])
+def test_repair_from_the_wrong_root_leaves_the_set_damaged(cli, deleted, mv_reference, tmp_path, where):
+    root = tmp_path / "empty" if where == "empty" else _other_tree(tmp_path)
+    root.mkdir(exist_ok=True)
+    r = cli("manifest", "repair", deleted, "--root", root)
+    assert r.code == 3, (r.stdout, r.stderr)
+    assert "left to relabel: 2 multiview samples" in r.stdout and "the repair is unfinished" in r.stdout
+    out = _unfinished(cli, deleted)
+    assert "2 samples unlabelled (a repair removed their damaged shard)" in out, out
+    assert "FAILED: 10 samples (8 labelled, 2 unlabelled, 0 failed)" in out, out
+    assert cli("manifest", "verify", deleted).code == 1  # and stays so
+    r = cli("manifest", "repair", deleted)  # from the tree the rows record
+    assert r.code == 0, (r.stdout, r.stderr)
+    _finished_like_reference(cli, deleted, mv_reference)
+    record("repairs")
+
+
+def test_generate_relabels_a_bit_flipped_shard(cli, mv_reference, mv_tree, tmp_path):
+    out = tmp_path / "labels"
+    shutil.copytree(mv_reference[0], out)
+    p = sorted((out / "shards").rglob("*.h5"))[0]
+    data = bytearray(p.read_bytes())
+    data[len(data) // 2] ^= 0x40
+    p.write_bytes(bytes(data))
+    assert cli("manifest", "verify", out).code == 1
+    r = cli(*_gen.gen_args(mv_tree, out))
+    assert r.code == 0 and "labelled 2 samples" in r.stdout, (r.stdout, r.stderr)
+    _finished_like_reference(cli, out, mv_reference)
+    record("repairs")
+
+
+@pytest.mark.parametrize("garbage", [b"\x00\xffnot json", b'{"schema_version": 3, "generation": 7}'],
+                         ids=["bytes", "dangling"])
+def test_repair_restores_a_garbage_current(cli, mv_reference, tmp_path, garbage):
+    out = tmp_path / "labels"
+    shutil.copytree(mv_reference[0], out)
+    (out / "manifest" / "CURRENT").write_bytes(garbage)
+    r = cli("manifest", "verify", out)
+    assert r.code == 1 and ("CURRENT" in r.stdout or "samples-7.parquet" in r.stdout), r.stdout
+    r = cli("manifest", "repair", out, "--json")
+    assert r.code == 0, (r.stdout, r.stderr)
+    assert json.loads(r.stdout)["restored_generation"] == 1
+    _finished_like_reference(cli, out, mv_reference)
+    record("repairs")
+
+
+def test_repair_rebuilds_a_garbage_shard_table(cli, mv_reference, tmp_path):
+    out = tmp_path / "labels"
+    shutil.copytree(mv_reference[0], out)
+    table = out / "manifest" / "shards-1.parquet"
+    before = table.read_bytes()
+    table.write_bytes(before[: len(before) // 3])
+    assert cli("manifest", "verify", out).code == 1
+    r = cli("manifest", "repair", out, "--json")
+    assert r.code == 0, (r.stdout, r.stderr)
+    assert json.loads(r.stdout)["rebuilt"] == [str(table)]
+    _finished_like_reference(cli, out, mv_reference)
+    record("repairs")
+
+
+def test_repair_names_a_garbage_sample_table_to_remove(cli, mv_reference, mv_tree, tmp_path):
+    out = tmp_path / "labels"
+    shutil.copytree(mv_reference[0], out)
+    table = out / "manifest" / "samples-1.parquet"
+    table.write_bytes(b"garbage")
+    r = cli("manifest", "repair", out)
+    assert r.code == 1, (r.stdout, r.stderr)
+    assert f"remove {table} and {out / 'manifest' / 'shards-1.parquet'} and manifest/CURRENT" in r.stdout, r.stdout
+    assert cli("manifest", "verify", out).code == 1
+    for name in ("samples-1.parquet", "shards-1.parquet", "CURRENT"):  # what the message says
+        (out / "manifest" / name).unlink()
+    assert cli(*_gen.gen_args(mv_tree, out)).code == 0
+    _finished_like_reference(cli, out, mv_reference)
+    record("repairs")
