@@ -110,6 +110,8 @@ def train_cmd(
             return
         typer.echo(f"schedule {info['schedule']} (preset {info['preset']}, variant {info['variant']})")
         typer.echo(f"train sequences {info['train_sequences']}; {info['validation']}; {info['precision_note']}")
+        for line in info["skipped"]:
+            typer.echo(line)
         for i, st in enumerate(info["stages"]):
             lrs = ", ".join(f"{lr:.3g} from step {s}" for s, lr in st["lr"])
             typer.echo(f"stage {i} {st['name']}: {st['samples']} samples ({st['of_which_gt']} GT) of "

@@ -67,6 +67,7 @@ class Plan:
     loop: LoopConfig = field(default_factory=LoopConfig)
     stores: Mapping[str, LabelStore] = field(default_factory=dict)  # "proxy" / "gt": the stores the items are of
     precision_note: str = ""  # why loop.precision is what it is ("auto: this CPU has no AMX, ...")
+    skip_notes: tuple[str, ...] = ()  # per label set read: the samples of the selection without labels, and why
     # an experiment's change of the labels every stage reads (StoreSource's transform; see with_label_transform):
     # not part of the request, so it enters no run key or RUN/config.toml
     label_transform: Callable[[StoreItem, Labels], Labels] | None = None
@@ -217,7 +218,26 @@ def make_plan(req: TrainRequest) -> Plan:
     _check_valid_with(stages, stores, items, req)
     if req.images == "shard":
         _check_stored_images(stores, items, req)
-    return Plan(req, stages, items, train, val, note, loop, stores, why)
+    return Plan(req, stages, items, train, val, note, loop, stores, why, _skip_notes(stages, stores, train, req))
+
+
+def _skip_notes(stages: tuple[Stage, ...], stores: dict, train: tuple[int, ...], req: TrainRequest) -> tuple[str, ...]:
+    """skipped_line of each (label set, split) the stages select from, once each."""
+    from distill.training.skipped import skipped_line
+
+    seen, notes = set(), []
+    gt_seqs = req.gt_sequences if req.gt_sequences is not None else train
+    for st in stages:
+        sel = st.selection
+        name, where = ("gt", req.gt_labels) if sel.labels == "gt" else ("proxy", req.labels)
+        seqs = gt_seqs if name == "gt" else train
+        if (name, sel.split) in seen or name not in stores:
+            continue
+        seen.add((name, sel.split))
+        line = skipped_line(stores[name], sel.split, seqs, f"--{'gt-' if name == 'gt' else ''}labels {where}")
+        if line:
+            notes.append(line)
+    return tuple(notes)
 
 
 # Hooks of experiments (experiments/lr_check's probes): each returns a changed copy of a plan made by make_plan, to
@@ -267,6 +287,7 @@ def describe(plan: Plan) -> dict:
     out = {"schedule": plan.request.schedule, "preset": plan.request.preset, "variant": plan.request.variant,
            "train_sequences": _ranges(plan.train_sequences), "val_sequences": _ranges(plan.val_sequences),
            "validation": plan.val_note, "precision": plan.loop.precision, "precision_note": plan.precision_note,
+           "skipped": list(plan.skip_notes),
            "stages": []}
     for st, items in zip(plan.stages, plan.items, strict=True):
         n_gt = sum(1 for i in items if i.store == "gt")

@@ -186,6 +186,8 @@ def run(plan: Plan, log=None, on_progress=None) -> dict:
                   on_batch=(lambda si, g, b, p: _panels(writer, g, b, p)) if writer is not None else None)
     log(plan.val_note)
     log(plan.precision_note)
+    for line in plan.skip_notes:
+        log(line)
     if rank == 0 and vals and not any(r["global_step"] == 0 for r in read_curve(out / CURVE)):
         validate(model.to(device), 0, 0)  # the curve's first point: the initial weights
     result = train(model, plan.stages, _datasets(plan), out, plan.loop, hooks, plan.request.resume, device,

@@ -176,3 +176,19 @@ def test_repair_names_a_garbage_sample_table_to_remove(cli, mv_reference, mv_tre
     assert cli(*_gen.gen_args(mv_tree, out)).code == 0
     _finished_like_reference(cli, out, mv_reference)
     record("repairs")
+
+
+def test_train_says_which_samples_it_skips(cli, deleted):
+    """What train prints (its --dry-run and its log) about a set whose repair was killed after marking the rows."""
+    from distill.labels.store import LabelStore
+    from distill.training.skipped import skipped_line
+
+    p = _gen.run(["manifest", "repair", str(deleted)], DISTILL_FAULT_POINT="repair-marked@1")
+    assert p.returncode == -9, p.stderr[-2000:]
+    line = skipped_line(LabelStore(deleted), "multiview", [0, 1], f"--labels {deleted}")
+    cmd = f"distill manifest repair {deleted}"
+    assert line == (f"--labels {deleted}: skipping 2 of 10 samples of the selection (2 unlabelled, their damaged "
+                    f"shard removed: run `{cmd}`; a repair of {deleted} is unfinished: run `{cmd}`)"), line
+    assert skipped_line(LabelStore(deleted), "multiview", [1], "x").startswith("x: skipping 0 of 5 samples")
+    assert cli("manifest", "repair", deleted).code == 0
+    assert skipped_line(LabelStore(deleted), "multiview", [0, 1], "x") is None
