@@ -93,6 +93,15 @@ def shard_problems(labels: Path, rel: str, meta: dict | None, srows: list[dict],
     return problems
 
 
+def _resume_root(journal: dict | None, rows: list[dict]) -> str | None:
+    """The --root an unfinished repair was given, when the tree its rows record is gone (it moved)."""
+    if journal is None or not journal["root"]:
+        return None
+    named = set(journal["samples"])
+    gone = any(not Path(r["kitti_root"] or "").is_dir() for r in rows if r["sample_id"] in named)
+    return journal["root"] if gone else None
+
+
 def verify(labels: Path, read_back: bool = True) -> dict:
     """Every shard present with its sha256 and intact chunks, every ok row readable, no orphans or duplicates,
     no unfinished repair and no sample whose shard a repair removed. ``labelled``, ``unlabelled`` (their shard is
@@ -104,13 +113,15 @@ def verify(labels: Path, read_back: bool = True) -> dict:
     if not labels.is_dir():  # a typo must not verify as an empty, healthy label set
         return {**empty, "problems": [f"{labels}: {label_set_problem(labels)}"]}
     journal = read_journal(labels)
-    if journal is not None:
-        problems.append(unfinished(labels, journal))
     try:
         samples, shards = Manifest(labels).read()
     except DataError as e:
-        return {**empty, "problems": [*problems, str(e)], "repair_unfinished": journal is not None}
+        found = [unfinished(labels, journal)] if journal is not None else []
+        return {**empty, "problems": [*found, str(e)], "repair_unfinished": journal is not None}
     rows = samples.to_pylist()
+    root = _resume_root(journal, rows)
+    if journal is not None:
+        problems.append(unfinished(labels, journal, root))
     ids = [r["sample_id"] for r in rows]
     for sid, n in Counter(ids).items():
         if n > 1:
@@ -142,7 +153,7 @@ def verify(labels: Path, read_back: bool = True) -> dict:
     unlabelled = sum(why.values())
     if unlabelled:
         reasons = "; ".join(f"{n}: {w}" if len(why) > 1 else w for w, n in sorted(why.items()))
-        problems.append(f"{unlabelled} samples unlabelled ({reasons}): run `{resume_command(labels)}`")
+        problems.append(f"{unlabelled} samples unlabelled ({reasons}): run `{resume_command(labels, root)}`")
     failed = sum(1 for r in rows if r["status"] != "ok") - why["a repair removed their damaged shard"]
     return {"labels": str(labels), "ok": not problems, "problems": problems, "shards": len(by_shard),
             "samples": len(rows), "labelled": len(rows) - failed - unlabelled, "unlabelled": unlabelled,

@@ -163,8 +163,9 @@ def repair(labels: str | Path, root: str | Path | None = None, workers: int = 0,
         res.resumed = journal is not None
         waiting = repaired_ids(manifest.read()[0])
         if rows or waiting or journal is not None:  # the intent, durable before anything changes
+            given = str(Path(root).resolve()) if root is not None else (journal or {}).get("root")
             write_journal(labels, [*res.damaged, *(journal or {}).get("shards", [])],
-                          [*(r["sample_id"] for r in rows), *waiting, *(journal or {}).get("samples", [])])
+                          [*(r["sample_id"] for r in rows), *waiting, *(journal or {}).get("samples", [])], given)
         fault_point("repair-journal")
         if rows:
             _mark_failed(manifest, rows, res.damaged)

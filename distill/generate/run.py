@@ -95,14 +95,24 @@ def _state(cfg: GenerateConfig, prov: Provenance) -> dict:
                     r["sample_id"] for r in other if r["sample_id"] in selected))
 
 
+_SHA: dict[tuple[str, int, int, int], str] = {}  # (path, inode, size, mtime_ns) -> sha256, hashed once a process
+
+
 def _intact_shards(out: Path, shards) -> set[str]:
     """Shards whose file is there with the size and sha256 the manifest recorded, as ``manifest verify`` checks
-    them first: the samples of a deleted, truncated or changed shard are labelled again."""
+    them first: the samples of a deleted, truncated or changed shard are labelled again. A file is hashed once per
+    process while its inode, size and mtime stay (a run reads the state before and under the lock)."""
     intact = set()
     for r in shards.to_pylist():
         try:
             path = inside(out, r["shard"])
-            if path.stat().st_size == r["bytes"] and sha256_file(path) == r["sha256"]:
+            st = path.stat()
+            if st.st_size != r["bytes"]:
+                continue
+            key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
+            if key not in _SHA:
+                _SHA[key] = sha256_file(path)
+            if _SHA[key] == r["sha256"]:
                 intact.add(r["shard"])
         except OSError:
             pass

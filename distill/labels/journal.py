@@ -1,6 +1,7 @@
 """The repair journal ``LABELS/REPAIR``: a repair's intent, written before it changes a row or a shard.
 
-It names the shards the repair rebuilds and their samples (JSON ``{"shards", "samples", "started_at"}``),
+It names the shards the repair rebuilds, their samples and the ``--root`` it was given (JSON ``{"shards",
+"samples", "root", "started_at"}``),
 is written atomically (distill.labels.atomic) and is removed last, once every sample it names is labelled
 again in an intact shard. While it exists the label set reads as damaged (``manifest verify`` exits 1
 naming the command that finishes the repair); ``manifest repair`` and ``generate`` finish it.
@@ -25,9 +26,9 @@ def journal_path(labels: str | Path) -> Path:
     return Path(labels) / NAME
 
 
-def write_journal(labels: str | Path, shards: Iterable[str], samples: Iterable[str]) -> None:
-    """Record (atomically) that a repair rebuilds ``shards`` and relabels ``samples``."""
-    info = {"shards": sorted(set(shards)), "samples": sorted(set(samples)), "started_at": time.time()}
+def write_journal(labels: str | Path, shards: Iterable[str], samples: Iterable[str], root: str | None = None) -> None:
+    """Record (atomically) that a repair rebuilds ``shards`` and relabels ``samples`` (from ``root``: --root)."""
+    info = {"shards": sorted(set(shards)), "samples": sorted(set(samples)), "root": root, "started_at": time.time()}
     write_text_atomic(journal_path(labels), json.dumps(info, indent=1))
 
 
@@ -38,9 +39,11 @@ def read_journal(labels: str | Path) -> dict | None:
         return None
     try:
         info = json.loads(p.read_text(encoding="utf-8"))
-        return {"shards": [str(x) for x in info["shards"]], "samples": [str(x) for x in info["samples"]]}
-    except (OSError, ValueError, KeyError, TypeError):
-        return {"shards": [], "samples": []}
+        root = info.get("root")
+        return {"shards": [str(x) for x in info["shards"]], "samples": [str(x) for x in info["samples"]],
+                "root": str(root) if root else None}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {"shards": [], "samples": [], "root": None}
 
 
 def clear_journal(labels: str | Path) -> None:
@@ -48,12 +51,13 @@ def clear_journal(labels: str | Path) -> None:
     journal_path(labels).unlink(missing_ok=True)
 
 
-def resume_command(labels: str | Path) -> str:
-    return f"distill manifest repair {labels}"
+def resume_command(labels: str | Path, root: str | None = None) -> str:
+    """The command that finishes a repair (``root``: the --root to give, for a tree that moved)."""
+    return f"distill manifest repair {labels}" + (f" --root {root}" if root else "")
 
 
-def unfinished(labels: str | Path, info: dict) -> str:
+def unfinished(labels: str | Path, info: dict, root: str | None = None) -> str:
     """verify's line for an unfinished repair."""
     n = len(info["samples"])
     return (f"a repair is unfinished ({n} samples of {len(info['shards'])} shards to relabel, "
-            f"{journal_path(labels)}): run `{resume_command(labels)}` to finish it")
+            f"{journal_path(labels)}): run `{resume_command(labels, root)}` to finish it")

@@ -192,3 +192,50 @@ def test_train_says_which_samples_it_skips(cli, deleted):
     assert skipped_line(LabelStore(deleted), "multiview", [1], "x").startswith("x: skipping 0 of 5 samples")
     assert cli("manifest", "repair", deleted).code == 0
     assert skipped_line(LabelStore(deleted), "multiview", [0, 1], "x") is None
+
+
+def test_repair_of_a_moved_tree_names_its_root(cli, mv_reference, tmp_path):
+    """Killed while relabelling from a moved tree: verify names the command with the --root it was given."""
+    tree = _gen.tree(tmp_path / "kitti")
+    out = tmp_path / "labels"
+    assert cli(*_gen.gen_args(tree, out)).code == 0
+    sorted((out / "shards").rglob("*.h5"))[1].unlink()
+    moved = tmp_path / "moved"
+    shutil.move(tree, moved)
+    p = _gen.run(["manifest", "repair", str(out), "--root", str(moved)], DISTILL_FAULT_POINT="teacher@1")
+    assert p.returncode == -9, p.stderr[-2000:]
+    r = cli("manifest", "verify", out)
+    cmd = f"distill manifest repair {out} --root {moved.resolve()}"
+    assert r.code == 1 and f"run `{cmd}` to finish it" in r.stdout, r.stdout
+    assert cli(*cmd.split()[1:]).code == 0
+    _finished_like_reference(cli, out, mv_reference)
+    record("repair_kills")
+
+
+def test_train_dry_run_names_the_skipped_samples(cli, tmp_path):
+    """GT labels whose repair could not relabel (an empty root): train --dry-run says what it skips and why."""
+    from distill.kitti import parse_sequences
+    from distill.labels.store import LabelStore
+    from distill.synth import SynthConfig, generate_tree
+
+    root = generate_tree(tmp_path / "kitti", SynthConfig(sequences=3, width=256, height=128, seed=3, frames=12))
+    gt = tmp_path / "gt"
+    assert cli("generate", "--root", root, "--split", "training", "--teacher", "gt", "--out", gt,
+               "--workers", "0", "--shard-size", "1").code == 0
+    sorted((gt / "shards").rglob("*.h5"))[0].unlink()
+    (tmp_path / "empty").mkdir()
+    assert cli("manifest", "repair", gt, "--root", tmp_path / "empty").code == 3
+    (tmp_path / "cfg.toml").write_text("[train]\nsteps = 2\ngt_steps = 2\n")
+    args = ["train", "--schedule", "gt", "--root", root, "--gt-labels", gt, "--out", tmp_path / "run", "--config",
+            tmp_path / "cfg.toml", "--preset", "smoke", "--variant", "tiny", "--workers", "0", "--dry-run"]
+    js = json.loads(cli(*args, "--json").stdout)
+    train = parse_sequences(js["train_sequences"])
+    store = LabelStore(gt)
+    n = len(store.ids(split="training", sequences=train, status="failed"))
+    m = len(store.ids(split="training", sequences=train, status=None))
+    cmd = f"distill manifest repair {gt}"
+    want = (f"--gt-labels {gt}: skipping {n} of {m} samples of the selection ({n} unlabelled, their damaged shard "
+            f"removed: run `{cmd}`; a repair of {gt} is unfinished: run `{cmd}`)")
+    assert n >= 1 and js["skipped"] == [want], js["skipped"]
+    r = cli(*args)
+    assert r.code == 0 and r.stdout.count(want) == 1, r.stdout
