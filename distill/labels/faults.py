@@ -12,6 +12,9 @@ Points placed in the code (additive one-liners, see docs/reliability.md):
     parquet-write    distill/labels/manifest.py  temporary Parquet file written, before its os.replace
     compact          distill/labels/manifest.py  compacted tables written, before CURRENT is replaced
     compact-current  distill/labels/manifest.py  CURRENT replaced, before the folded fragments are deleted
+    repair-journal   distill/generate/repair.py  the repair's journal written, before any row or shard changes
+    repair-marked    distill/generate/repair.py  the damaged shards' rows committed as failed, before compaction
+    repair-commit    distill/generate/journal.py  every journalled sample relabelled, before the journal is removed
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@
     stages.py  training schedules as data: Stage, Selection, ScheduleConfig, build_schedule, the presets
     lr.py      learning-rate schedules: piecewise-constant LRSchedule and its pure functions of the step
     image_tree.py  before a run: --root holds the images its labels were made from
+    skipped.py  the line a run prints about the samples of its selection it skips, and why
 
 `distill train` (distill/cli/train.py), `distill reproduce` (distill/reproduce/) and the tests call
 ``make_plan`` and ``run``; the augmentation's parameters are ``distill.training.augment.Augment``.
