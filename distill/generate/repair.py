@@ -1,12 +1,14 @@
 """``distill manifest repair LABELS``: bring a damaged label set back to what an undamaged run holds.
 
-A repair is a transaction: before it changes a row or a shard it writes the journal ``LABELS/REPAIR``
-(distill.labels.journal) naming the shards it rebuilds and their samples, and it removes the journal last, once
-every one of those samples is labelled again in an intact shard. Until then ``verify`` fails; a rerun of
-``repair`` or of ``generate`` finishes it (a relabelling that fails, e.g. from a wrong root, leaves the journal).
+A repair is a transaction: before it changes a file it writes the journal ``LABELS/REPAIR``
+(distill.labels.journal); before it changes a row or a shard it names there the shards it rebuilds and their
+samples; it removes the journal last, once every one of those samples is labelled again in an intact shard.
+Until then ``verify`` fails; a rerun of ``repair`` or of ``generate`` finishes it (a relabelling that fails,
+e.g. from a wrong root, leaves the journal). On an intact set the journal names nothing and is removed.
 
-1. A lost or garbage ``manifest/CURRENT`` is pointed again at the newest generation whose tables read; a
-   manifest table that does not read is named, with what to do (remove it, then repair and generate).
+1. A lost or garbage ``manifest/CURRENT`` is pointed again at the newest generation whose tables read, and a
+   shard table that does not read is rebuilt from the shard files (distill.labels.rebuild); a sample table
+   that does not read is named, with the files to remove and what then labels the set again.
 2. Every shard is checked as ``manifest verify`` checks it (presence, size, sha256, chunk checksums, read-back).
    The rows of a damaged shard become ``failed`` rows naming the damage, and the shard file is removed,
    as are orphan shards (files no row refers to).
@@ -146,6 +148,11 @@ def repair(labels: str | Path, root: str | Path | None = None, workers: int = 0,
     with LabelsLock(labels):
         if dry_run:
             return _dry_run(labels, manifest, res)
+        journal = read_journal(labels)
+        res.resumed = journal is not None
+        given = str(Path(root).resolve()) if root is not None else (journal or {}).get("root")
+        # the intent, durable before CURRENT or a table is rewritten; the shards and samples follow once known
+        write_journal(labels, (journal or {}).get("shards", []), (journal or {}).get("samples", []), given)
         res.restored_generation = manifest.restore_current()
         if res.restored_generation is not None:
             log(f"restored manifest/CURRENT: generation {res.restored_generation}")
@@ -159,13 +166,9 @@ def repair(labels: str | Path, root: str | Path | None = None, workers: int = 0,
             log(f"rebuilt {p} from the shard files")
         for why in res.damaged.values():
             log(f"damaged: {why}")
-        journal = read_journal(labels)
-        res.resumed = journal is not None
         waiting = repaired_ids(manifest.read()[0])
-        if rows or waiting or journal is not None:  # the intent, durable before anything changes
-            given = str(Path(root).resolve()) if root is not None else (journal or {}).get("root")
-            write_journal(labels, [*res.damaged, *(journal or {}).get("shards", [])],
-                          [*(r["sample_id"] for r in rows), *waiting, *(journal or {}).get("samples", [])], given)
+        write_journal(labels, [*res.damaged, *(journal or {}).get("shards", [])],
+                      [*(r["sample_id"] for r in rows), *waiting, *(journal or {}).get("samples", [])], given)
         fault_point("repair-journal")
         if rows:
             _mark_failed(manifest, rows, res.damaged)
@@ -203,8 +206,8 @@ def manifest_file_advice(labels: Path, e: DataError) -> str:
         then = (f"; then `distill manifest repair {labels}` removes the shard its rows named, and the original "
                 "`distill generate` command labels those samples again")
     elif name.startswith("samples-"):
-        then = (f"and {path.with_name(name.replace('samples-', 'shards-'))} and manifest/CURRENT; then the original "
+        then = (f" and {path.with_name(name.replace('samples-', 'shards-'))} and manifest/CURRENT; then the original "
                 "`distill generate` command labels the set again (and removes the shards no row names)")
     else:
         return f"{e}: the repair cannot rebuild it"
-    return f"{e}: remove {path} {then}"
+    return f"{e}: remove {path}{then}"
