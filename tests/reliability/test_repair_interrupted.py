@@ -239,3 +239,28 @@ def test_train_dry_run_names_the_skipped_samples(cli, tmp_path):
     assert n >= 1 and js["skipped"] == [want], js["skipped"]
     r = cli(*args)
     assert r.code == 0 and r.stdout.count(want) == 1, r.stdout
+
+
+@pytest.mark.parametrize("kind", ["shards", "samples"])
+def test_garbage_fragment(cli, mv_tree, mv_reference, tmp_path, kind):
+    """A generate killed before its compaction leaves fragments; one of them garbage. A shard fragment is rebuilt
+    from the shard files; a sample fragment is named to remove, and repair then generate bring the set back."""
+    out = tmp_path / "labels"
+    p = _gen.run(_gen.gen_args(mv_tree, out), DISTILL_FAULT_POINT="compact@1")
+    assert p.returncode == -9, p.stderr[-2000:]
+    frag = sorted((out / "manifest" / "fragments").glob(f"*.{kind}.parquet"))[0]
+    frag.write_bytes(b"PAR1 garbage")
+    assert cli("manifest", "verify", out).code == 1
+    r = cli("manifest", "repair", out, "--json")
+    if kind == "shards":
+        assert r.code == 0, (r.stdout, r.stderr)
+        assert json.loads(r.stdout)["rebuilt"] == [str(frag)]
+    else:
+        assert r.code == 1, (r.stdout, r.stderr)
+        assert f"remove {frag}; then `distill manifest repair {out}`" in json.loads(r.stdout)["notes"][0]
+        frag.unlink()
+        assert cli("manifest", "repair", out).code == 0
+        assert cli(*_gen.gen_args(mv_tree, out)).code == 0
+    assert cli(*_gen.gen_args(mv_tree, out)).code == 0  # compacts what the kill left
+    _finished_like_reference(cli, out, mv_reference)
+    record("repairs")
