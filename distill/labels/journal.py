@@ -47,8 +47,10 @@ def read_journal(labels: str | Path) -> dict | None:
 
 
 def clear_journal(labels: str | Path) -> None:
-    """Remove the journal: the repair it names is committed."""
+    """Remove the journal: the repair it names is committed (and any temporary journal a crash left)."""
     journal_path(labels).unlink(missing_ok=True)
+    for p in Path(labels).glob(f".{NAME}.tmp-*"):
+        p.unlink(missing_ok=True)
 
 
 def resume_command(labels: str | Path, root: str | None = None) -> str:

@@ -45,7 +45,7 @@ def _finished_like_reference(cli, out, ref) -> None:
     r = cli("manifest", "verify", out)
     assert r.code == 0, r.stdout
     assert "10 samples (10 labelled, 0 unlabelled, 0 failed), 5 shards, 0 problems" in r.stdout, r.stdout
-    assert not journal_path(out).exists()
+    assert not journal_path(out).exists() and not list(out.glob(".REPAIR.tmp-*"))
     assert not _gen.same_labels(_gen.labels_of(out), ref[1])
     assert not _gen.leftovers(out)
 
