@@ -1,6 +1,14 @@
 """``distill manifest repair LABELS``: bring a damaged label set back to what an undamaged run holds.
 
-1. A lost ``manifest/CURRENT`` is pointed again at the newest generation whose tables read.
+A repair is a transaction: before it changes a file it writes the journal ``LABELS/REPAIR``
+(distill.labels.journal); before it changes a row or a shard it names there the shards it rebuilds and their
+samples; it removes the journal last, once every one of those samples is labelled again in an intact shard.
+Until then ``verify`` fails; a rerun of ``repair`` or of ``generate`` finishes it (a relabelling that fails,
+e.g. from a wrong root, leaves the journal). On an intact set the journal names nothing and is removed.
+
+1. A lost or garbage ``manifest/CURRENT`` is pointed again at the newest generation whose tables read, and a
+   shard table that does not read is rebuilt from the shard files (distill.labels.rebuild); a sample table
+   that does not read is named, with the files to remove and what then labels the set again.
 2. Every shard is checked as ``manifest verify`` checks it (presence, size, sha256, chunk checksums, read-back).
    The rows of a damaged shard become ``failed`` rows naming the damage, and the shard file is removed,
    as are orphan shards (files no row refers to).
@@ -19,12 +27,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from distill.generate.inspect import shard_problems, verify
+from distill.generate.journal import commit_repair, repaired_ids
 from distill.labels.errors import ConfigError, DataError
+from distill.labels.faults import fault_point
+from distill.labels.journal import REPAIRED, read_journal, write_journal
 from distill.labels.lock import LabelsLock
 from distill.labels.manifest import Manifest, inside
+from distill.labels.rebuild import rebuild_shard_tables
 from distill.labels.tree import check_tree
-
-REPAIRED = "damaged shard, relabelled by distill manifest repair"
 
 
 @dataclass
@@ -33,6 +43,7 @@ class RepairResult:
 
     labels: str
     restored_generation: int | None = None
+    rebuilt: list[str] = field(default_factory=list)  # shard tables that did not read, rebuilt from the shard files
     damaged: dict[str, str] = field(default_factory=dict)  # shard -> its first problem
     marked: int = 0  # samples of damaged shards, marked failed for relabelling
     removed: list[str] = field(default_factory=list)  # shard files deleted: the damaged ones and orphans
@@ -40,6 +51,8 @@ class RepairResult:
     pending: list[str] = field(default_factory=list)  # what must still be relabelled, and how
     notes: list[str] = field(default_factory=list)
     ok: bool = False  # verify passes afterwards
+    resumed: bool = False  # an unfinished repair's journal was found and this run finished or continued it
+    committed: bool = False  # the journal is removed: every sample it named is labelled in an intact shard
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -134,27 +147,67 @@ def repair(labels: str | Path, root: str | Path | None = None, workers: int = 0,
     manifest = Manifest(labels)
     with LabelsLock(labels):
         if dry_run:
-            try:
-                res.damaged, rows = _damaged(labels, manifest)
-            except DataError as e:  # a lost CURRENT: the repair restores it before it can look at the shards
-                res.notes.append(f"{e}; the repair restores it first, then checks the shards")
-                return res
-            res.marked = len(rows)
-            res.removed = [str(p.relative_to(labels)) for p in _orphans(labels, manifest)]
-            return res
+            return _dry_run(labels, manifest, res)
+        journal = read_journal(labels)
+        res.resumed = journal is not None
+        given = str(Path(root).resolve()) if root is not None else (journal or {}).get("root")
+        # the intent, durable before CURRENT or a table is rewritten; the shards and samples follow once known
+        write_journal(labels, (journal or {}).get("shards", []), (journal or {}).get("samples", []), given)
         res.restored_generation = manifest.restore_current()
         if res.restored_generation is not None:
             log(f"restored manifest/CURRENT: generation {res.restored_generation}")
-        res.damaged, rows = _damaged(labels, manifest)
+        try:
+            res.rebuilt = rebuild_shard_tables(labels)
+            res.damaged, rows = _damaged(labels, manifest)
+        except DataError as e:
+            res.notes.append(manifest_file_advice(labels, e))
+            return res
+        for p in res.rebuilt:
+            log(f"rebuilt {p} from the shard files")
         for why in res.damaged.values():
             log(f"damaged: {why}")
+        waiting = repaired_ids(manifest.read()[0])
+        write_journal(labels, [*res.damaged, *(journal or {}).get("shards", [])],
+                      [*(r["sample_id"] for r in rows), *waiting, *(journal or {}).get("samples", [])], given)
+        fault_point("repair-journal")
         if rows:
             _mark_failed(manifest, rows, res.damaged)
             res.marked = len(rows)
+        fault_point("repair-marked")
         manifest.compact()
         for p in _orphans(labels, manifest):  # the damaged shards, now unreferenced, and crash leftovers
             res.removed.append(str(p.relative_to(labels)))
             p.unlink(missing_ok=True)
     res.relabelled, res.pending = _relabel(labels, Path(root) if root else None, workers, log)
+    with LabelsLock(labels):
+        res.committed = commit_repair(labels, manifest)
     res.ok = verify(labels)["ok"] and not res.pending
     return res
+
+
+def _dry_run(labels: Path, manifest: Manifest, res: RepairResult) -> RepairResult:
+    if read_journal(labels) is not None:
+        res.notes.append("a repair is unfinished (LABELS/REPAIR); this repair finishes it")
+    try:
+        res.damaged, rows = _damaged(labels, manifest)
+    except DataError as e:  # a lost CURRENT: the repair restores it before it can look at the shards
+        res.notes.append(f"{e}; the repair restores it first, then checks the shards")
+        return res
+    res.marked = len(rows)
+    res.removed = [str(p.relative_to(labels)) for p in _orphans(labels, manifest)]
+    return res
+
+
+def manifest_file_advice(labels: Path, e: DataError) -> str:
+    """What to do about a manifest file that does not read and that the repair cannot rebuild (sample tables)."""
+    path = Path(getattr(e, "path", "") or "")
+    name = path.name
+    if name.endswith(".samples.parquet"):
+        then = (f"; then `distill manifest repair {labels}` removes the shard its rows named, and the original "
+                "`distill generate` command labels those samples again")
+    elif name.startswith("samples-"):
+        then = (f" and {path.with_name(name.replace('samples-', 'shards-'))} and manifest/CURRENT; then the original "
+                "`distill generate` command labels the set again (and removes the shards no row names)")
+    else:
+        return f"{e}: the repair cannot rebuild it"
+    return f"{e}: remove {path}{then}"
