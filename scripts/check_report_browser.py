@@ -3,11 +3,12 @@
     python scripts/check_report_browser.py DIR [--screenshot PNG] [--chromium PATH]
 
 DIR is a report folder (DIR/index.html). Two Chromium runs: one on a copy of the page with a small inline probe
-script (after the load event it records, for every <img>, whether it decoded and its natural size, and every
-link or source that leaves the folder) whose DOM ``--dump-dom`` prints; one on the page itself for the screenshot.
-Both log the console to stderr (``--enable-logging=stderr --v=0``): a console error, a resource that did not load,
-or an uncaught exception fails the check. Prints what it measured, as JSON on the last line; exit 0 when every
-image loaded, no error was logged and nothing left the folder, else 1.
+script first in its <head> (it records console.error calls and error events, resources that did not load among
+them, and after the load event, for every <img>, whether it decoded and its natural size, and every link or source
+that leaves the folder) whose DOM ``--dump-dom`` prints; one on the page itself for the screenshot. Both log the
+console to stderr (``--enable-logging=stderr --v=0``): a console line, a resource that did not load, an uncaught
+exception or an image without a natural size fails the check. Prints what it measured, as JSON on the last line;
+exit 0 when every image loaded, no error was logged and nothing left the folder, else 1.
 """
 
 from __future__ import annotations
@@ -22,25 +23,42 @@ import tempfile
 from pathlib import Path
 
 PROBE_ID = "distill-report-probe"
+# goes first in <head>: records console.error calls and error events (scripts, and resources such as an <img> that
+# did not load: those reach window only in the capture phase), then after the load event writes what it measured
 PROBE = """<script>
+var __probe = {errors: []};
+(function () {
+  var err = console.error;
+  console.error = function () {
+    __probe.errors.push("console.error: " + Array.prototype.join.call(arguments, " "));
+    return err.apply(console, arguments);
+  };
+  window.addEventListener("error", function (e) {
+    var t = e.target || {};
+    __probe.errors.push(t.tagName ? ("load failed: <" + t.tagName.toLowerCase() + "> " + (t.src || t.href))
+                                  : ("error: " + e.message));
+  }, true);
+})();
 window.addEventListener("load", function () {
   var imgs = Array.prototype.slice.call(document.images);
   var out = {images: imgs.map(function (i) {
       return {src: i.getAttribute("src"), complete: i.complete, w: i.naturalWidth, h: i.naturalHeight}; }),
-    external: [], title: document.title, height: document.documentElement.scrollHeight};
+    external: [], errors: __probe.errors, title: document.title, height: document.documentElement.scrollHeight};
   var attrs = document.querySelectorAll("[src], [href]");
   for (var k = 0; k < attrs.length; k++) {
     var v = attrs[k].getAttribute("src") || attrs[k].getAttribute("href") || "";
     if (/^[a-z][a-z0-9+.-]*:/i.test(v) || v.indexOf("//") === 0) { out.external.push(v); }
   }
   var pre = document.createElement("pre");
-  pre.id = "%s";
+  pre.id = "PROBE_ID";
   pre.textContent = JSON.stringify(out);
   document.body.appendChild(pre);
 });
-</script>""" % PROBE_ID
-# console lines of Chromium's log (--enable-logging=stderr): "... CONSOLE(12)] "message", source: file:///... (12)"
-CONSOLE = re.compile(r"CONSOLE\(\d+\)\]|Uncaught|Failed to load resource|ERR_FILE_NOT_FOUND|net::ERR_")
+</script>""".replace("PROBE_ID", PROBE_ID)
+# Chromium's log lines (--enable-logging=stderr) of the page's console ("...:INFO:CONSOLE:12] "message", source:
+# file:///... (12)", older builds "CONSOLE(12)]") and of failed loads. A report page has no script of its own, so
+# any console line is the browser's complaint (the probe itself writes none).
+CONSOLE = re.compile(r"CONSOLE[:(]\d+|Uncaught|Failed to load resource|net::ERR_")
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--no-first-run",
          "--disable-extensions", "--disable-sync", "--hide-scrollbars", "--enable-logging=stderr", "--v=0",
          "--window-size=1280,2000", "--virtual-time-budget=10000")
@@ -79,13 +97,13 @@ def check(folder: Path, screenshot: Path | None = None, chromium: str | None = N
         probed = tmp / "page"
         shutil.copytree(folder, probed)
         page = (probed / "index.html").read_text(encoding="utf-8")
-        (probed / "index.html").write_text(page.replace("</body>", PROBE + "\n</body>", 1), encoding="utf-8")
+        (probed / "index.html").write_text(page.replace("<head>", "<head>\n" + PROBE, 1), encoding="utf-8")
         dump = _run(exe, ["--dump-dom", (probed / "index.html").as_uri()], tmp / "profile1", timeout)
         m = re.search(rf'<pre id="{PROBE_ID}">(.*?)</pre>', dump.stdout, re.S)
         import html as _html
 
         probe = json.loads(_html.unescape(m.group(1))) if m else None
-        errors = console_errors(dump.stderr)
+        errors = console_errors(dump.stderr) + (probe["errors"] if probe else [])
         shot_errors: list[str] = []
         if screenshot is not None:
             screenshot = Path(screenshot).resolve()

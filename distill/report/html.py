@@ -4,6 +4,7 @@ text, every value escaped with ``html.escape``; one inline style sheet, no scrip
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from html import escape as _escape
 from pathlib import Path
@@ -38,6 +39,7 @@ figcaption { font-size: .85rem; color: #55555a; margin-top: .3rem; }
 footer { margin-top: 3rem; font-size: .8rem; color: #8a8a90; }
 """
 
+_NUMBER = re.compile(r"^[-+]?\d[\d.]*( ± \d[\d.]*| \(\d[\d.]*–\d[\d.]*\))?$")  # 6.15, 6.15 ± 0.06, 8.34 (8.33–8.35)
 Cell = object  # str, int, float, bool, None or Raw
 
 
@@ -73,7 +75,8 @@ def verdict(value: bool | None) -> Raw:
 def _cell(value: Cell, decimals: int, tag: str = "td") -> str:
     if isinstance(value, Raw):
         return f"<{tag}>{value}</{tag}>"
-    numeric = isinstance(value, int | float) and not isinstance(value, bool)
+    numeric = (isinstance(value, int | float) and not isinstance(value, bool)) or (
+        isinstance(value, str) and _NUMBER.match(value) is not None)
     cls = ' class="num"' if numeric and tag == "td" else ""
     return f"<{tag}{cls}>{escape(text(value, decimals))}</{tag}>"
 

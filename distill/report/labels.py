@@ -14,6 +14,10 @@ from distill.labels.errors import DataError
 from distill.report.html import Page
 
 PANELS = 3  # sample panels a page draws unless told otherwise
+# the devkit's metric names in distill.metrics.evaluate_sample, in words
+METRIC_WORDS = {"disp_occ_0": "D1, all GT", "disp_noc_0": "D1, non-occluded GT", "disp_occ_1": "D2, all GT",
+                "disp_noc_1": "D2, non-occluded GT", "flow_occ": "Fl, all GT", "flow_noc": "Fl, non-occluded GT",
+                "scene_flow_occ": "SF, all GT", "scene_flow_noc": "SF, non-occluded GT"}
 QUALITY_RATES = (("all", "all GT px"), ("all_est", "estimated px"), ("bg", "background"), ("fg", "foreground"))
 
 
@@ -83,9 +87,13 @@ def _quality(page: Page, path: Path) -> None:
         return
     page.facts([("scored samples", ", ".join(f"{s}: {n}" for s, n in q["scored"].items())),
                 ("skipped (no GT)", q["skipped_without_gt"])])
-    page.table(["source", "devkit metric"] + [f"outliers, {w} (%)" for _, w in QUALITY_RATES] + ["density (%)"],
-               [[r["source"], r["metric"]] + [100.0 * r[k] for k, _ in QUALITY_RATES] + [100.0 * r["density"]]
-                for r in q["results"]])
+    order = list(METRIC_WORDS)
+    results = sorted(q["results"], key=lambda r: (r["source"], order.index(r["metric"]) if r["metric"] in order
+                                                  else len(order), r["metric"]))
+    page.table(["source", "devkit metric", "quantity"] + [f"outliers, {w} (%)" for _, w in QUALITY_RATES]
+               + ["density (%)"],
+               [[r["source"], r["metric"], METRIC_WORDS.get(r["metric"], "")] + [100.0 * r[k] for k, _ in QUALITY_RATES]
+                + [100.0 * r["density"]] for r in results])
     page.p("Pooled over the scored samples as the devkit pools a folder: outliers > 3 px and > 5 %; 'all GT px' "
            "counts pixels without a label as the devkit fills them, 'estimated px' scores the labelled pixels only; "
            "density: the share of GT pixels the labels cover (distill manifest quality).", note=True)

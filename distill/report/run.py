@@ -79,7 +79,10 @@ def run_page(path: Path, out: Path) -> Page:
 
     records = read_val(path / VAL)
     config = (path / CONFIG).read_text(encoding="utf-8")
-    page = Page(out, f"Training run: {path.name}", f"{path}")
+    run_section = _toml(path / CONFIG).get("run", {})
+    lead = " · ".join([str(path)] + [f"{k} {run_section[k]}" for k in ("schedule", "preset", "variant", "seed")
+                                     if k in run_section])
+    page = Page(out, f"Training run: {path.name}", lead)
     page.section("final scores")
     if records:
         last = records[-1]
@@ -108,8 +111,9 @@ def run_page(path: Path, out: Path) -> Page:
         run_config = prov.pop("config", None)
         flat: list[tuple[str, object]] = [("format", f"{blob.get('format')} v{blob.get('version')}"),
                                           ("variant", blob.get("variant") or (blob.get("config") or {}).get("name")),
-                                          ("bytes", ck.stat().st_size)]
-        _flat("", prov, flat)
+                                          ("bytes", f"{ck.stat().st_size} ({ck.stat().st_size / 1e6:.1f} MB)")]
+        shown = {"variant": flat[1][1]}
+        _flat("", {k: v for k, v in prov.items() if not (k in shown and shown[k] == v)}, flat)
         if run_config is not None:
             flat.append(("config", "the run's config (as in config.toml)" if _same_config(run_config, path) else
                          text(run_config)))
@@ -120,13 +124,18 @@ def run_page(path: Path, out: Path) -> Page:
     return page
 
 
-def _same_config(run_config: object, path: Path) -> bool:
+def _toml(path: Path) -> dict:
+    """The TOML file ``path`` as a dict; {} when it does not parse (the page shows its text as it is)."""
     if sys.version_info >= (3, 11):
         import tomllib
     else:
         import tomli as tomllib
 
     try:
-        return tomllib.loads((path / CONFIG).read_text(encoding="utf-8")) == run_config
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError):  # shown as text below; the comparison says no
-        return False
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return {}
+
+
+def _same_config(run_config: object, path: Path) -> bool:
+    return bool(run_config) and _toml(path / CONFIG) == run_config

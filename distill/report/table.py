@@ -70,8 +70,6 @@ def _table2(page: Page, results: dict) -> None:
         scores = q.get("scores", {})
         rows.append([q.get("label")] + [v for c in cols for v in (text(scores.get(c)), "–")] + ["–"])
     page.table(header, rows)
-    page.p("Outlier rates in % (devkit: > 3 px and > 5 %), All = occ GT, on the held-out sequences; ours: mean ± "
-           "std over the seeds.", note=True)
 
 
 def _scarcity(page: Page, sc: dict) -> None:
@@ -89,28 +87,40 @@ def _scarcity(page: Page, sc: dict) -> None:
     page.table(header, rows)
 
 
-def _flat(prefix: str, value: object, out: list[tuple[str, object]]) -> None:
-    if isinstance(value, dict) and value:
-        for k, v in value.items():
-            _flat(f"{prefix} / {k}" if prefix else str(k), v, out)
-    else:
-        out.append((prefix, value))
+def _value(v: object) -> object:
+    return verdict(v) if isinstance(v, bool) else v if isinstance(v, int | float) or v is None else text(v)
 
 
 def _verdict(page: Page, results: dict) -> None:
+    """results.json's conclusions: a scalar is a fact; a dict of scalars a one-row table; a dict of dicts a table
+    with one row per key (e.g. per metric)."""
     conclusions = results.get("conclusions") or {}
-    flat: list[tuple[str, object]] = []
-    _flat("", conclusions, flat)
-    if flat:
-        page.table(["conclusion", "value"],
-                   [[k, verdict(v) if isinstance(v, bool) else (v if isinstance(v, int | float) else text(v))]
-                    for k, v in flat], decimals=3)
-    else:
+    if not conclusions:
         page.p("results.json holds no conclusions.")
+    scalars = [(k, _value(v)) for k, v in conclusions.items() if not isinstance(v, dict)]
+    if scalars:
+        page.facts(scalars, decimals=3)
+    for k, v in conclusions.items():
+        if not isinstance(v, dict):
+            continue
+        page.h3(k)
+        if all(isinstance(x, dict) for x in v.values()):
+            cols = list(dict.fromkeys(c for x in v.values() for c in x))
+            page.table([""] + cols, [[r] + [_value(x.get(c)) for c in cols]
+                                                          for r, x in v.items()], decimals=3)
+        else:
+            page.table(list(v), [[_value(x) for x in v.values()]], decimals=3)
     ranking = results.get("ranking") or {}
     if ranking:
-        page.h3("best schedule per metric")
+        page.h3("best schedule per metric (ranking)")
         page.table(["metric", "ours", "paper"], [[m, r.get("ours"), r.get("paper")] for m, r in ranking.items()])
+
+
+def _stages(stages: list | None) -> Raw | str:
+    """One line per stage: its tail's first step and its verdict."""
+    if not stages:
+        return "–"
+    return Raw("<br>".join(f"{escape(text(st.get('tail_from')))}: {verdict(st.get('converged'))}" for st in stages))
 
 
 def _convergence(page: Page, name: str, data: dict) -> None:
@@ -120,9 +130,10 @@ def _convergence(page: Page, name: str, data: dict) -> None:
         return
     metrics = [c for c in DEFAULT_COLUMNS if any(c in (cell.get("scores") or {}) for cell in cells)]
     slopes = sorted({k for cell in cells for k in (cell.get("convergence") or {}) if k not in
-                     ("tail_from", "converged")})
+                     ("tail_from", "converged", "stages")})
+    staged = any("stages" in (cell.get("convergence") or {}) for cell in cells)
     header = (["cell", "seed", "converged", "tail from step"] + [f"{s} tail gain" for s in slopes]
-              + metrics + ["train s", "reused"])
+              + (["per stage: tail from, converged"] if staged else []) + metrics + ["train s", "reused"])
     rows = []
     for cell in cells:
         conv = cell.get("convergence") or {}
@@ -131,13 +142,15 @@ def _convergence(page: Page, name: str, data: dict) -> None:
         if key.get("gt_count") is not None or cell.get("gt_count") is not None:
             label = f"{label}, {key.get('gt_count', cell.get('gt_count'))} GT seq."
         rows.append([label, cell.get("seed", key.get("seed")), verdict(conv.get("converged")), conv.get("tail_from")]
-                    + [conv.get(s) for s in slopes] + [(cell.get("scores") or {}).get(m) for m in metrics]
+                    + [conv.get(s) for s in slopes] + ([_stages(conv.get("stages"))] if staged else [])
+                    + [(cell.get("scores") or {}).get(m) for m in metrics]
                     + [(cell.get("seconds") or {}).get("train"), verdict(cell.get("skipped"))])
     page.table(header, rows)
     page.p("tail gain: the relative drop of the held-out rate along the least-squares line over the convergence "
-           "window (the last fifth of the steps, from 'tail from step' on; distill.training.curves); converged: "
-           "every gain is below the tolerance; reused: the cell's result came from an earlier invocation on the "
-           "same folder. Scores: held-out outlier rates in %.", note=True)
+           "window (the last fifth of the stage's steps, from 'tail from step' on; of the last stage where there "
+           "are several; distill.training.curves); converged: every gain is below the tolerance, in every stage; "
+           "reused: the cell's result came from an earlier invocation on the same folder. Scores: held-out outlier "
+           "rates in %.", note=True)
 
 
 def table_page(path: Path, out: Path) -> Page:
@@ -157,6 +170,7 @@ def table_page(path: Path, out: Path) -> Page:
                     if ln.strip() and not ln.startswith(("|", "**"))]
             for ln in tail:
                 page.p(ln, note=True)
+        page.p("ours: mean ± std over the seeds.", note=True)
     if sc:
         page.h3(f"GT scarcity ({SCARCITY})")
         _scarcity(page, sc)

@@ -59,7 +59,10 @@ def test_label_set_page(label_set, tmp_path):
     q = quality(labels)
     assert q["results"]
     qt = table_with(p, "devkit metric")
-    assert [row[:3] for row in qt[1:]] == [[x["source"], x["metric"], f"{100 * x['all']:.2f}"] for x in q["results"]]
+    assert qt[0][3] == "outliers, all GT px (%)"
+    assert {(row[0], row[1]): row[3] for row in qt[1:]} == {(x["source"], x["metric"]): f"{100 * x['all']:.2f}"
+                                                          for x in q["results"]}
+    assert len(qt) - 1 == len(q["results"]) and qt[1][1:3] == ["disp_occ_0", "D1, all GT"]
     assert p.facts["skipped (no GT)"] == str(q["skipped_without_gt"])
     problems = table_with(p, "reason")
     assert problems[1] == [failed_id, "opencv", "failed", "1", "RuntimeError: the teacher ran out of memory"]
@@ -108,6 +111,7 @@ def test_run_page(run_folder, tmp_path):
     assert scores[1:] == [[k, f"{v:.2f}"] for k, v in last.items() if "-" in k]
     assert p.facts["global step"] == "3" and p.facts["validations"] == "4"
     assert p.facts["steps"] == "3" and p.facts["variant"] == "tiny" and p.facts["schedule"] == "px"
+    assert p.facts["bytes"].startswith(f"{(run / 'stage0_px.pt').stat().st_size} ")
     assert p.facts["config"] == "the run's config (as in config.toml)"
     assert [v for t, k, v in p.refs if t == "img"] == ["curves.png"]  # drawn from val.jsonl
     assert (out / "curves.png").is_file() and not (run / "curves.png").exists()  # the run folder is only read
@@ -133,10 +137,13 @@ def test_table_page(tmp_path):
             assert got[2 + 2 * i] == (f"{paper:.2f}" if paper is not None else "–")
     for q in results["label_quality"]:
         assert body[q["label"]][1] == f"{q['scores'][cols[0]]:.2f}"
-    verdict = {row[0]: row[1] for row in table_with(p, "conclusion")[1:]}
-    assert verdict["px_over_proxies / F1-All"] == f"{results['conclusions']['px_over_proxies']['F1-All']:.3f}"
-    assert verdict["px_within_1_5x_of_proxies"] == ("yes" if results["conclusions"]["px_within_1_5x_of_proxies"]
-                                                    else "no")
+    conc = results["conclusions"]
+    ratio = next(t for t in p.tables if t and t[0] == list(conc["px_over_proxies"]))
+    assert ratio[1] == [f"{v:.3f}" for v in conc["px_over_proxies"].values()]
+    assert p.facts["px_within_1_5x_of_proxies"] == ("yes" if conc["px_within_1_5x_of_proxies"] else "no")
+    filtering = next(t for t in p.tables if t and t[0][1:] == list(conc["filtering"]["F1-All"]))
+    assert filtering[1][0] == "F1-All"
+    assert filtering[1][1] == f"{conc['filtering']['F1-All']['delta_masked_minus_plain']:.3f}"
     cells, sweep = [t for t in p.tables if t and "tail from step" in t[0]]  # results.json's, scarcity.json's
     assert len(cells) - 1 == len(results["cells"])
     assert len(sweep) - 1 == len(json.loads((TABLE / "scarcity.json").read_text(encoding="utf-8"))["cells"])
