@@ -6,11 +6,10 @@ scarcity_recipe.toml where present)."""
 from __future__ import annotations
 
 import json
-from html import escape
 from pathlib import Path
 
 from distill.labels.errors import DataError
-from distill.report.html import Page, Raw, text, verdict
+from distill.report.html import Page, Raw, escape, text, verdict
 
 RESULTS, SCARCITY, TABLE_MD = "results.json", "scarcity.json", "table.md"
 RECIPES = {"table2_recipe.toml": "table2", "scarcity_recipe.toml": "gt-scarcity"}
@@ -116,6 +115,17 @@ def _verdict(page: Page, results: dict) -> None:
         page.table(["metric", "ours", "paper"], [[m, r.get("ours"), r.get("paper")] for m, r in ranking.items()])
 
 
+def _inline(value: object) -> object:
+    """A dict as "key value · key value" (numbers to one decimal), a list as "a, b, c"; other values as they are."""
+    if isinstance(value, dict):
+        return " · ".join(f"{k} {_inline(v)}" for k, v in value.items())
+    if isinstance(value, list | tuple):
+        return ", ".join(str(_inline(v)) for v in value)
+    if isinstance(value, float):
+        return f"{value:.1f}"
+    return value
+
+
 def _stages(stages: list | None) -> Raw | str:
     """One line per stage: its tail's first step and its verdict."""
     if not stages:
@@ -206,6 +216,5 @@ def table_page(path: Path, out: Path) -> Page:
     facts = [("preset", main.get("preset")), ("variant", main.get("variant")), ("seeds", main.get("seeds")),
              ("teacher", teacher), ("validation", main.get("split_note")), ("cost", main.get("preset_cost")),
              ("seconds", main.get("seconds")), ("machine", main.get("machine"))]
-    page.facts([(k, Raw("<code>" + escape(text(v)) + "</code>") if isinstance(v, dict) else v)
-                for k, v in facts if v is not None], decimals=1)
+    page.facts([(k, _inline(v)) for k, v in facts if v is not None], decimals=1)
     return page
