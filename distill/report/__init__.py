@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from distill.labels.errors import DataError
+from distill.labels.errors import ConfigError, DataError
 
 KINDS = ("labels", "run", "table")
 
@@ -41,6 +41,8 @@ def write_report(path: str | Path, out: str | Path, panels: int | None = None) -
     ``panels``: how many sample panels a label set's page draws (default ``labels.PANELS``)."""
     path, out = Path(path), Path(out)
     kind = kind_of(path)
+    if out.resolve() == path.resolve():
+        raise ConfigError(f"--out {out}: is PATH itself; the page goes to a folder of its own (e.g. {path / 'report'})")
     out.mkdir(parents=True, exist_ok=True)
     if kind == "labels":
         from distill.report.labels import PANELS, labels_page

@@ -48,7 +48,7 @@ def _facts(page: Page, path: Path, rows: list[dict], st: dict) -> None:
         ("teacher version", _distinct(rows, "teacher_version")), ("code version", _distinct(rows, "code_version")),
         ("weights sha256", _distinct(rows, "weights_sha256")), ("manifest schema version", _schema_version(path)),
         ("splits", _distinct(rows, "split")), ("samples", st["samples"]),
-        *((f"status {s}", n) for s, n in sorted(by_status.items())),
+        *((f"status {s}", n) for s, n in sorted(by_status.items(), key=lambda kv: (kv[0] != "ok", kv[0]))),
         ("shards", st["shards"]), ("bytes", f"{st['bytes']} ({st['bytes'] / 1e6:.1f} MB)"),
         ("bytes per ok sample", None if st["bytes_per_sample"] is None else round(st["bytes_per_sample"])),
         ("codecs", ", ".join(st["codecs"]) or "–"),
@@ -174,8 +174,8 @@ def _problems(page: Page, rows: list[dict]) -> None:
                [[r["sample_id"], r["source"], r["status"], r.get("attempt"),
                  r.get("error") or ("labelled again after a failed attempt" if r["status"] == "ok" else "–")]
                 for r in failed + again])
-    page.p("failed: kept in the manifest with the error, labelled again by the next `distill generate` of the same "
-           "config; ok at attempt > 1: labelled again after a failure (e.g. a shard that `distill manifest repair` "
+    page.p("failed: kept in the manifest with the error, labelled again by the next distill generate of the same "
+           "config; ok at attempt > 1: labelled again after a failure (e.g. a shard that distill manifest repair "
            "marked damaged).", note=True)
 
 

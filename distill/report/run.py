@@ -119,7 +119,7 @@ def run_page(path: Path, out: Path) -> Page:
                          text(run_config)))
         page.facts(flat)
     page.section("resolved config")
-    page.p(f"{path / CONFIG}: `distill train --config {path / CONFIG}` takes it back.")
+    page.p(f"{path / CONFIG}, as distill train resolved it; distill train --config {path / CONFIG} takes it back.")
     page.pre(config)
     return page
 

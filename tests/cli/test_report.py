@@ -184,3 +184,13 @@ def test_anything_else_is_one_line_exit_1(tmp_path):
         lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
         assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
     assert not (tmp_path / "page").exists()
+
+
+def test_the_page_goes_to_a_folder_of_its_own(tmp_path):
+    table = tmp_path / "table"
+    shutil.copytree(TABLE, table)
+    r = run_cli("report", table, "--out", table)
+    assert r.code == 2 and r.stderr.startswith("error: --out ") and len(r.stderr.splitlines()) == 1, r.stderr
+    assert not (table / "index.html").exists()
+    r = run_cli("report", table, "--out", table / "report")
+    assert r.code == 0 and (table / "report" / "index.html").is_file(), r.stderr
