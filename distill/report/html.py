@@ -24,6 +24,7 @@ nav { font-size: .9rem; margin: .6rem 0 1rem; }
 nav a { margin-right: 1rem; color: #0a58ca; text-decoration: none; }
 table { border-collapse: collapse; margin: .4rem 0 1rem; font-size: .88rem; }
 th, td { border: 1px solid #d8d8dc; padding: .25rem .55rem; text-align: left; vertical-align: top; }
+td.long { overflow-wrap: anywhere; }
 th { background: #f3f3f5; font-weight: 600; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tr:nth-child(even) td { background: #fafafb; }
@@ -77,8 +78,10 @@ def _cell(value: Cell, decimals: int, tag: str = "td") -> str:
         return f"<{tag}>{value}</{tag}>"
     numeric = (isinstance(value, int | float) and not isinstance(value, bool)) or (
         isinstance(value, str) and _NUMBER.match(value) is not None)
-    cls = ' class="num"' if numeric and tag == "td" else ""
-    return f"<{tag}{cls}>{escape(text(value, decimals))}</{tag}>"
+    shown = text(value, decimals)
+    long_word = max((len(w) for w in shown.split()), default=0) > 40  # a hash, a path: may break anywhere
+    cls = ' class="num"' if numeric and tag == "td" else ' class="long"' if long_word and tag == "td" else ""
+    return f"<{tag}{cls}>{escape(shown)}</{tag}>"
 
 
 class Page:

@@ -75,8 +75,6 @@ def _curves(page: Page, path: Path, records: list[dict]) -> None:
 
 def run_page(path: Path, out: Path) -> Page:
     """The page of the run folder ``path``; its curves go to ``out``."""
-    from distill.student.checkpoint import read_checkpoint
-
     records = read_val(path / VAL)
     config = (path / CONFIG).read_text(encoding="utf-8")
     run_section = _toml(path / CONFIG).get("run", {})
@@ -100,24 +98,12 @@ def run_page(path: Path, out: Path) -> Page:
     ckpts = checkpoints(path)
     if not ckpts:
         page.p(f"{path} holds no stage checkpoints (stage*.pt).")
-    for ck in ckpts:
-        page.h3(ck.name)
-        try:
-            blob = read_checkpoint(ck)
-        except DataError as e:
-            page.p(f"not readable: {e}")
-            continue
-        prov = dict(blob.get("provenance") or {})
-        run_config = prov.pop("config", None)
-        flat: list[tuple[str, object]] = [("format", f"{blob.get('format')} v{blob.get('version')}"),
-                                          ("variant", blob.get("variant") or (blob.get("config") or {}).get("name")),
-                                          ("bytes", f"{ck.stat().st_size} ({ck.stat().st_size / 1e6:.1f} MB)")]
-        shown = {"variant": flat[1][1]}
-        _flat("", {k: v for k, v in prov.items() if not (k in shown and shown[k] == v)}, flat)
-        if run_config is not None:
-            flat.append(("config", "the run's config (as in config.toml)" if _same_config(run_config, path) else
-                         text(run_config)))
-        page.facts(flat)
+    else:
+        columns = [_provenance(ck, path) for ck in ckpts]
+        keys = list(dict.fromkeys(k for col in columns for k in col))
+        page.table(["", *(ck.name for ck in ckpts)], [[k, *(col.get(k, "–") for col in columns)] for k in keys])
+        page.p("One column per checkpoint: its format, variant, size and sha256, then its provenance as "
+               "distill.student.checkpoint stores it (the weights are not loaded into a model).", note=True)
     page.section("resolved config")
     page.p(f"{path / CONFIG}, as distill train resolved it; distill train --config {path / CONFIG} takes it back.")
     page.pre(config)
@@ -135,6 +121,29 @@ def _toml(path: Path) -> dict:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError):
         return {}
+
+
+def _provenance(ck: Path, path: Path) -> dict[str, object]:
+    """The facts of checkpoint ``ck``: format, variant, bytes, sha256, then its provenance (flattened)."""
+    from distill.labels.shard import sha256_file
+    from distill.student.checkpoint import read_checkpoint
+
+    try:
+        blob = read_checkpoint(ck)
+    except DataError as e:
+        return {"format": f"not readable: {e.problem}"}
+    prov = dict(blob.get("provenance") or {})
+    run_config = prov.pop("config", None)
+    variant = blob.get("variant") or (blob.get("config") or {}).get("name")
+    size = ck.stat().st_size
+    out: dict[str, object] = {"format": f"{blob.get('format')} v{blob.get('version')}", "variant": variant,
+                              "bytes": f"{size} ({size / 1e6:.1f} MB)", "sha256": sha256_file(ck)}
+    flat: list[tuple[str, object]] = []
+    _flat("", {k: v for k, v in prov.items() if not (k == "variant" and v == variant)}, flat)
+    out.update((k, text(v) if isinstance(v, list | dict) else v) for k, v in flat)
+    if run_config is not None:
+        out["config"] = "the run's config (as in config.toml)" if _same_config(run_config, path) else text(run_config)
+    return out
 
 
 def _same_config(run_config: object, path: Path) -> bool:

@@ -110,9 +110,13 @@ def test_run_page(run_folder, tmp_path):
     last = recs[-1]
     assert scores[1:] == [[k, f"{v:.2f}"] for k, v in last.items() if "-" in k]
     assert p.facts["global step"] == "3" and p.facts["validations"] == "4"
-    assert p.facts["steps"] == "3" and p.facts["variant"] == "tiny" and p.facts["schedule"] == "px"
-    assert p.facts["bytes"].startswith(f"{(run / 'stage0_px.pt').stat().st_size} ")
-    assert p.facts["config"] == "the run's config (as in config.toml)"
+    from distill.labels.shard import sha256_file
+
+    prov = {row[0]: row[1] for row in table_with(p, "stage0_px.pt")[1:]}
+    assert prov["steps"] == "3" and prov["variant"] == "tiny" and prov["schedule"] == "px" and prov["seed"] == "0"
+    assert prov["bytes"].startswith(f"{(run / 'stage0_px.pt').stat().st_size} ")
+    assert prov["sha256"] == sha256_file(run / "stage0_px.pt")
+    assert prov["config"] == "the run's config (as in config.toml)"
     assert [v for t, k, v in p.refs if t == "img"] == ["curves.png"]  # drawn from val.jsonl
     assert (out / "curves.png").is_file() and not (run / "curves.png").exists()  # the run folder is only read
     assert 'schedule = "px"' in (out / "index.html").read_text(encoding="utf-8")
