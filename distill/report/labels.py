@@ -69,17 +69,25 @@ def coverage(rows: list[dict]) -> list[dict]:
                                                                    else kv[0][1])):
         ok = [r for r in rs if r["status"] == "ok"]
         ts = sorted(r["t"] for r in rs if r["t"] is not None)
-        mean = {c: (sum(r[f"valid_{c}"] for r in ok if r[f"valid_{c}"] is not None) /
-                    max(1, sum(r[f"valid_{c}"] is not None for r in ok))) if ok else None for c in ("d1", "d2", "flow")}
+        mean = {}
+        for c in ("d1", "d2", "flow"):
+            vals = [r[f"valid_{c}"] for r in ok if r[f"valid_{c}"] is not None]
+            mean[c] = sum(vals) / len(vals) if vals else None
         out.append({"split": split, "seq": seq, "samples": len(rs), "ok": len(ok), "failed": len(rs) - len(ok),
                     "frames": f"{ts[0]}–{ts[-1]}" if ts else "–", **{f"valid_{c}": v for c, v in mean.items()}})
     return out
 
 
-def _quality(page: Page, path: Path) -> None:
+def _quality(page: Page, path: Path, rows: list[dict]) -> None:
     from distill.generate.quality import quality
+    from distill.teachers.registry import labels_from_files
 
     q = quality(path)
+    sources = sorted({r["source"] for r in rows})
+    if not q["results"] and sources and all(labels_from_files(s) for s in sources):
+        page.p(f"Nothing scored: the label set holds GT only (source {', '.join(sources)}); quality scores teacher "
+               "labels against GT. The sample panels below draw it against the tree's GT files.")
+        return
     if not q["results"]:
         page.p(f"Nothing scored: no teacher-labelled sample of {path} has GT (GT comes from discovery: KITTI's 10→11 "
                f"pairs of the training split and every pair of a synthetic tree; GT rows are not scored against "
@@ -198,7 +206,7 @@ def labels_page(path: Path, out: Path, panels: int = PANELS) -> Page:
                 + [None if c[k] is None else 100.0 * c[k] for k in ("valid_d1", "valid_d2", "valid_flow")]
                 for c in cov], decimals=1)
     page.section("quality against GT")
-    _quality(page, path)
+    _quality(page, path, rows)
     page.section("sample panels")
     _panels(page, path, rows, panels)
     page.section("failed and relabelled samples")

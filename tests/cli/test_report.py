@@ -33,14 +33,17 @@ def label_set(tmp_path_factory):
     row = {k: v for k, v in samples.to_pylist()[-1].items() if k != "committed_at"}
     row.update(status="failed", error="RuntimeError: the teacher ran out of memory", shard=None, shard_index=None)
     Manifest(labels).commit([row], name="test")
-    return labels, row["sample_id"]
+    gt = base / "gt"
+    assert run_cli("generate", "--root", root, "--split", "training", "--teacher", "gt", "--out", gt,
+                   "--workers", "0").code == 0
+    return labels, row["sample_id"], gt
 
 
 def test_label_set_page(label_set, tmp_path):
     from distill.generate.inspect import stats
     from distill.generate.quality import quality
 
-    labels, failed_id = label_set
+    labels, failed_id, _ = label_set
     out = tmp_path / "page"
     r = run_cli("report", labels, "--out", out, "--panels", "1")
     assert r.code == 0, r.stderr
@@ -70,13 +73,16 @@ def test_label_set_page(label_set, tmp_path):
     assert imgs == ["sample_1.png"]
 
 
-def test_label_set_page_without_panels(label_set, tmp_path):
-    labels, _ = label_set
+def test_a_gt_label_set_page_without_panels(label_set, tmp_path):
+    _, _, gt = label_set
     out = tmp_path / "page"
-    r = run_cli("report", labels, "--out", out, "--panels", "0")
+    r = run_cli("report", gt, "--out", out, "--panels", "0")
     assert r.code == 0, r.stderr
     p = parse(out)
     assert not [v for t, k, v in p.refs if t == "img"] and not list(out.glob("*.png"))
+    assert p.facts["teacher"] == "gt" and p.facts["samples"] == p.facts["status ok"] == "1"
+    html = (out / "index.html").read_text(encoding="utf-8")
+    assert "the label set holds GT only (source gt)" in html and "none failed" in html
 
 
 @pytest.fixture
