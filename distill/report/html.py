@@ -8,8 +8,10 @@ import re
 import shutil
 from html import escape as _escape
 from pathlib import Path
+from urllib.parse import quote
 
 from distill.labels.atomic import write_text_atomic
+from distill.version import __version__
 
 STYLE = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, "Helvetica Neue", Arial, sans-serif;
@@ -60,7 +62,8 @@ def text(value: object, decimals: int = 2) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
-        return f"{value:.{decimals}f}"
+        shown = f"{value:.{decimals}f}"
+        return shown[1:] if shown.startswith("-") and not shown.strip("-0.") else shown  # no "-0.00"
     if isinstance(value, dict | list | tuple):
         return json.dumps(value, ensure_ascii=False)
     return str(value)
@@ -133,7 +136,7 @@ class Page:
         if not (self.out / name).is_file():
             raise FileNotFoundError(self.out / name)
         self.images.append(Path(name).as_posix())
-        src = escape(Path(name).as_posix(), quote=True)
+        src = escape(quote(Path(name).as_posix()), quote=True)
         self.parts.append(f'<figure><a href="{src}"><img src="{src}" alt="{escape(alt or caption, quote=True)}">'
                           f"</a><figcaption>{escape(caption)}</figcaption></figure>")
 
@@ -151,7 +154,7 @@ class Page:
                 '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
                 f"<title>{escape(self.title)}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n"
                 f"<h1>{escape(self.title)}</h1>\n{lead}\n<nav>{nav}</nav>\n" + "\n".join(self.parts)
-                + "\n<footer>written by distill report</footer>\n</body>\n</html>\n")
+                + f"\n<footer>written by distill report (distill {__version__})</footer>\n</body>\n</html>\n")
 
     def write(self) -> Path:
         """Write ``OUT/index.html`` (UTF-8, atomically); returns its path."""

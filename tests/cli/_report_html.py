@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from html.parser import HTMLParser
 from pathlib import Path
+from urllib.parse import unquote
 
 
 class PageParser(HTMLParser):
@@ -80,11 +81,11 @@ def parse(out: Path) -> PageParser:
         if value.startswith("#"):
             assert f'id="{value[1:]}"' in text, value
             continue
-        target = (out / value).resolve()
+        target = (out / unquote(value)).resolve()
         assert target.is_file() and target.is_relative_to(root), (tag, attr, value)
     imgs = [v for t, k, v in p.refs if t == "img"]
     for src in imgs:
-        assert (out / src).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", src
+        assert (out / unquote(src)).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", src
     return p
 
 
