@@ -82,7 +82,11 @@ def _quality(page: Page, path: Path, rows: list[dict]) -> None:
     from distill.generate.quality import quality
     from distill.teachers.registry import labels_from_files
 
-    q = quality(path)
+    try:
+        q = quality(path)
+    except (DataError, OSError) as e:  # e.g. the tree the labels came from is gone: no GT to score against
+        page.p(f"Not scored: {e}")
+        return
     sources = sorted({r["source"] for r in rows})
     if not q["results"] and sources and all(labels_from_files(s) for s in sources):
         page.p(f"Nothing scored: the label set holds GT only (source {', '.join(sources)}); quality scores teacher "
@@ -164,7 +168,11 @@ def _panels(page: Page, path: Path, rows: list[dict], n: int) -> None:
         page.p("No ok sample to draw." if n else "No panels asked for.")
         return
     for i, r in enumerate(picked):
-        sample = _discovered_gt(sample_from_labels(path, r["sample_id"]), r)
+        try:
+            sample = _discovered_gt(sample_from_labels(path, r["sample_id"]), r)
+        except (DataError, OSError, KeyError) as e:
+            page.p(f"{r['sample_id']}: not drawn ({e})")
+            continue
         drawn = sample_figure(sample)
         name = f"sample_{i + 1}.png"
         save_png(drawn.fig, page.out / name, description=drawn.title)

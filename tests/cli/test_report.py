@@ -204,3 +204,20 @@ def test_the_page_goes_to_a_folder_of_its_own(tmp_path):
     assert not (table / "index.html").exists()
     r = run_cli("report", table, "--out", table / "report")
     assert r.code == 0 and (table / "report" / "index.html").is_file(), r.stderr
+
+
+def test_a_label_set_whose_tree_is_gone(tmp_path):
+    """Labels copied away from their tree: the page says why nothing was scored and draws the labels alone."""
+    from distill.synth import SynthConfig, generate_tree
+
+    root = generate_tree(tmp_path / "kitti", SynthConfig(sequences=1, width=128, height=64, seed=2, frames=12))
+    labels = tmp_path / "labels"
+    assert run_cli("generate", "--root", root, "--split", "multiview", "--teacher", "opencv", "--out", labels,
+                   "--sequences", "0", "--workers", "0").code == 0
+    shutil.rmtree(root)
+    out = tmp_path / "page"
+    r = run_cli("report", labels, "--out", out, "--panels", "1")
+    assert r.code == 0, r.stderr
+    p = parse(out)
+    assert f"Not scored: {root}: KITTI root folder does not exist" in (out / "index.html").read_text(encoding="utf-8")
+    assert [v for t, k, v in p.refs if t == "img"] == ["sample_1.png"]
