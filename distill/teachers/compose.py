@@ -1,0 +1,75 @@
+"""``compose``: a scene-flow label set with a chosen teacher per component (``d1=``, ``d2=``, ``flow=``).
+
+    distill generate --teacher compose --teacher-option d1=flow-stereo --teacher-option flow=opencv-flow ...
+
+Each component's values, validity, confidence and extras named ``*_<component>`` come unchanged from its
+teacher's Labels (D2 is on the L1 grid through that teacher's own flow). A teacher chosen for several components
+runs once. The manifest records each component's teacher: ``teacher_version`` reads
+``1[d1=NAME@VERSION,d2=NAME@VERSION,flow=NAME@VERSION]`` and the config hash digests each component's name,
+version and config hash, so changing one component's teacher changes the run key.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from distill.labels.errors import ConfigError
+from distill.labels.schema import COMPONENTS, Labels
+from distill.teachers.base import TeacherInfo, check_batch, config_digest, reads_files
+
+
+class ComposeTeacher:
+    """D1, D2 and F1 each from its own teacher; ``predict`` takes N×H×W×3 uint8 RGB batches, returns N Labels."""
+
+    name = "compose"
+    version = "1"
+    components = COMPONENTS
+
+    def __init__(self, d1: str = "opencv", d2: str = "opencv", flow: str = "opencv", device: str = "cpu") -> None:
+        from distill.teachers.registry import get_teacher
+
+        self.choice = {"d1": str(d1), "d2": str(d2), "flow": str(flow)}
+        self.teachers = {}
+        for name in dict.fromkeys(self.choice.values()):
+            teacher = get_teacher(name, device)
+            if reads_files(teacher):
+                raise ConfigError(f"--teacher compose: {name} reads files; compose takes teachers that predict")
+            self.teachers[name] = teacher
+        for c, name in self.choice.items():
+            if c not in self.teachers[name].components:
+                raise ConfigError(f"--teacher-option {c}={name}: teacher {name} does not label {c}")
+
+    def _info(self, c: str) -> TeacherInfo:
+        return self.teachers[self.choice[c]].info()
+
+    def info(self) -> TeacherInfo:
+        infos = [self._info(c) for c in COMPONENTS]
+        version = f"{self.version}[" + ",".join(f"{c}={i.name}@{i.version}" for c, i in zip(COMPONENTS, infos,
+                                                                                             strict=True)) + "]"
+        shas = {c: i.weights_sha256 for c, i in zip(COMPONENTS, infos, strict=True) if i.weights_sha256}
+        return TeacherInfo(self.name, version, self.components, ("valid", "confidence"),
+                           sum(t.info().parameters for t in self.teachers.values()),
+                           all(i.weights_loaded for i in infos), all(i.weights_available for i in infos),
+                           config_digest(shas) if shas else None, infos[0].device)
+
+    def config_hash(self) -> str:
+        return config_digest({c: [self._info(c).name, self._info(c).version, self.teachers[n].config_hash()]
+                              for c, n in self.choice.items()})
+
+    def to(self, device: str) -> ComposeTeacher:
+        for t in self.teachers.values():
+            t.to(device)
+        return self
+
+    def predict(self, l1: np.ndarray, r1: np.ndarray, l2: np.ndarray, r2: np.ndarray) -> list[Labels]:
+        """Label a batch: each input N×H×W×3 uint8 RGB; N Labels of d1, d2, flow from their chosen teachers."""
+        n, _, _ = check_batch(l1, r1, l2, r2)
+        got = {name: t.predict(l1, r1, l2, r2) for name, t in self.teachers.items()}
+        return [self._pick({c: got[name][i] for c, name in self.choice.items()}) for i in range(n)]
+
+    def _pick(self, by: dict[str, Labels]) -> Labels:
+        kw = {c: by[c].get(c) for c in COMPONENTS}
+        conf = {c: by[c].confidence[c] for c in COMPONENTS if c in by[c].confidence}
+        extras = {k: v for c in COMPONENTS for k, v in by[c].extras.items() if k.endswith(f"_{c}")}
+        return Labels(**kw, valid={c: by[c].valid[c] for c in COMPONENTS}, confidence=conf,
+                      extras=extras).validate(self.name)
