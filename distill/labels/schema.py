@@ -5,7 +5,8 @@ Shapes and units (one sample, input resolution, L1 grid):
     d2    H×W float32, positive px: disparity of (L2, R2) of the same 3D point (KITTI disp_1), absolute.
     flow  H×W×2 float32 px: L1 → L2, (u right, v down).
     valid[c]       H×W bool per component c present.
-    confidence[c]  H×W float32 in [0, 1], optional per component.
+    confidence[c]  H×W float32 in [0, 1], optional per component: how much the label of a pixel is trusted
+                   (0 where invalid); a component without one is trusted 1 where valid (:meth:`Labels.confidence_of`).
     extras         named H×W arrays: GT ``noc_<c>`` masks (bool), ``obj_map`` (uint8), teacher
                    ``occlusion_<c>`` probabilities (float32 in [0, 1]).
 """
@@ -45,6 +46,12 @@ class Labels:
         if name not in COMPONENTS or value is None:
             raise KeyError(name)
         return value
+
+    def confidence_of(self, name: str) -> np.ndarray:
+        """H×W float32 in [0, 1]: the stored confidence of component ``name``, else 1 where valid and 0 elsewhere."""
+        if name in self.confidence:
+            return self.confidence[name]
+        return self.valid[name].astype(np.float32)
 
     @property
     def shape(self) -> tuple[int, int]:
