@@ -203,7 +203,8 @@ def zoom_window(crop: tuple[int, int], s: float | None) -> tuple[int, int, int, 
 
 
 def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_flow, cfg: Augment,
-                   rng: np.random.Generator, out: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+                   rng: np.random.Generator, out: Mapping[str, np.ndarray] | None = None,
+                   conf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """The chain of :func:`augment` (same rng draws, same parameters), computed on the kept window only.
 
     In: H×W×3 uint8 images, H×W float32 d1/d2 (px), H×W×2 flow (px), H×W bool masks. Out (C×h×w, (w, h) =
@@ -218,6 +219,8 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
     flow are multiplied by the window's actual ratios, so labels and images stay consistent). Masks are
     valid where the AREA-zoomed mask is > 0, as the official code. ``out`` (the same keys and shapes, e.g. one
     sample's slot of a batch) is written in place instead of allocating (:meth:`TrainDataset.__getitems__`).
+    ``conf`` (H×W float32 confidences of d1, d2, flow in [0, 1], 0 where invalid) adds conf_d1, conf_d2, conf_flow
+    1×h×w float32: the same window, AREA-zoomed as the masks. Drawing no random number, it leaves the rest as is.
     """
     h, w = images["l1"].shape[:2]
     ph, pw = max(cfg.pad_to[1] - h, 0), max(cfg.pad_to[0] - w, 0)
@@ -232,7 +235,7 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
     zw = zoom_window(cfg.crop, s)
     wy, wx, wh, ww = zw if zw is not None else (0, 0, ch, cw)
     win = (y0 + wy - ph // 2, wh, x0 + wx - pw // 2, ww)  # the kept window in unpadded coordinates
-    dst = dict(out) if out is not None else empty_sample(cfg.crop)
+    dst = dict(out) if out is not None else empty_sample(cfg.crop, conf is not None)
     for k, lut in zip(IMAGE_KEYS, luts, strict=True):
         img = _take(images[k], *win)
         if lut is not None:
@@ -261,6 +264,10 @@ def augment_sample(images: dict[str, np.ndarray], d1, d2, flow, m_d1, m_d2, m_fl
         lab[3] *= np.float32(ch / wh)
     for c, m in zip(("d1", "d2", "flow"), valid, strict=True):
         dst[f"valid_{c}"][0] = m
+    if conf is not None:
+        for c, p in zip(("d1", "d2", "flow"), conf, strict=True):
+            win_p = np.ascontiguousarray(_take(np.asarray(p, np.float32), *win))
+            dst[f"conf_{c}"][0] = win_p if zw is None else cv2.resize(win_p, (cw, ch), interpolation=cv2.INTER_AREA)
     return dst
 
 
@@ -273,11 +280,14 @@ def _split_into(img: np.ndarray, out: np.ndarray) -> None:
             np.copyto(p, g)
 
 
-def empty_sample(crop: tuple[int, int]) -> dict[str, np.ndarray]:
-    """Uninitialised outputs of :func:`augment_sample` for a (W, H) crop (C×H×W each)."""
+def empty_sample(crop: tuple[int, int], confidence: bool = False) -> dict[str, np.ndarray]:
+    """Uninitialised outputs of :func:`augment_sample` for a (W, H) crop (C×H×W each); ``confidence``: with
+    conf_d1, conf_d2, conf_flow."""
     cw, ch = crop
     out = {k: np.empty((3, ch, cw), np.uint8) for k in IMAGE_KEYS}
     out.update(d1=np.empty((1, ch, cw), np.float32), d2=np.empty((1, ch, cw), np.float32),
                flow=np.empty((2, ch, cw), np.float32))
     out.update({f"valid_{c}": np.empty((1, ch, cw), np.bool_) for c in ("d1", "d2", "flow")})
+    if confidence:
+        out.update({f"conf_{c}": np.empty((1, ch, cw), np.float32) for c in ("d1", "d2", "flow")})
     return out

@@ -3,8 +3,8 @@ writes to RUN/config.toml.
 
     [run]    schedule, preset, variant, seed, root, labels, gt_labels, ft3d, init,
              train_sequences, val_sequences, gt_sequences            (TrainRequest fields; command-line options win)
-    [train]  steps, gt_steps, batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema,
-             ema_warmup, halvings                                                            (ScheduleConfig)
+    [train]  steps, gt_steps, batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, proxy_weight, color_p,
+             zoom_p, ema, ema_warmup, halvings                                               (ScheduleConfig)
     [loop]   seed, workers, ckpt_every, val_every, stage_val_points, log_every, stop_at,
              precision                                                                            (LoopConfig)
 
@@ -34,6 +34,7 @@ from distill.machine import PRECISIONS
 from distill.training.loop import LoopConfig
 from distill.training.stages import (
     PRESETS,
+    PROXY_WEIGHTS,
     SCHEDULES,
     SMALLEST_CROP,
     ScheduleConfig,
@@ -68,11 +69,12 @@ _SECTIONS = {"run": (RunSection, {f.name for f in fields(RunSection)} | set(SEQU
 
 
 def _check_choices(path, data: dict) -> None:
-    """ConfigError naming the key for a [run] schedule, preset or variant or a [loop] precision not known."""
+    """ConfigError naming the key for a [run] schedule, preset or variant, a [train] proxy_weight or a [loop]
+    precision not known."""
     from distill.student.variants import VARIANTS
 
     known = {("run", "schedule"): SCHEDULES, ("run", "preset"): PRESETS, ("run", "variant"): tuple(VARIANTS),
-             ("loop", "precision"): PRECISIONS}
+             ("loop", "precision"): PRECISIONS, ("train", "proxy_weight"): PROXY_WEIGHTS}
     for (section, key), choices in known.items():
         value = data.get(section, {}).get(key)
         if value is not None and value not in choices:

@@ -51,16 +51,20 @@ class StoreSource:
     (``Plan.label_transform``, e.g. experiments/lr_check's probes): it enters no run key or config, so the caller's
     run folder must say what it changed. DataLoader workers receive it with the source: under a start method
     other than fork it must pickle (a module-level function or a functools.partial of one).
+
+    confidence: read the "proxy" rows' confidences too (``[train] proxy_weight = "confidence"``); False: values,
+    masks and the masking extras only. The other rows' confidence is 1 where valid (``Labels.confidence_of``).
     """
 
     def __init__(self, stores: Mapping[str, object], items: Sequence[StoreItem], root: Path | None = None,
                  images: str = "kitti", valid_with: str | None = None,
-                 transform: Callable[[StoreItem, Labels], Labels] | None = None) -> None:
+                 transform: Callable[[StoreItem, Labels], Labels] | None = None, confidence: bool = False) -> None:
         if images not in ("kitti", "shard", "auto"):
             raise ValueError(f"images must be 'kitti', 'shard' or 'auto', got {images!r}")
         self.stores, self.items, self.root, self.images = dict(stores), list(items), root, images
         self.valid_with = valid_with  # prefix of boolean extras ANDed into "proxy" rows' validity
         self.transform = transform
+        self.confidence = confidence  # TrainDataset then ships conf_d1, conf_d2, conf_flow
 
     def __len__(self) -> int:
         return len(self.items)
@@ -76,11 +80,12 @@ class StoreSource:
         item = self.items[i]
         store = self.stores[item.store]
         masked = bool(self.valid_with) and item.store == "proxy"
-        # only what the loss needs: values and masks (+ the extras that mask them); no confidences
+        conf = self.confidence and item.store == "proxy"
+        # only what the loss needs: values and masks (+ the extras that mask them, the confidences that weigh them)
         if self.images == "kitti":
-            labels, imgs = store.read(item.sample_id, confidence=False, extras=masked), None
+            labels, imgs = store.read(item.sample_id, confidence=conf, extras=masked), None
         else:  # labels and stored images through one lookup
-            labels, imgs = store.read_sample(item.sample_id, confidence=False, extras=masked)
+            labels, imgs = store.read_sample(item.sample_id, confidence=conf, extras=masked)
             if imgs is None and self.images == "shard":
                 raise KeyError(f"{item.sample_id}: its shard holds no images (generate without --store-images)")
         if masked:
@@ -146,17 +151,25 @@ def _component(labels: Labels, name: str, shape: tuple[int, int]) -> tuple[np.nd
     return value, labels.valid[name]
 
 
+def _confidences(labels: Labels, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
+    """H×W float32 confidence of d1, d2, flow (``Labels.confidence_of``; 0 for an absent component)."""
+    return tuple(labels.confidence_of(c) if getattr(labels, c) is not None else np.zeros(shape, np.float32)
+                 for c in ("d1", "d2", "flow"))
+
+
 class TrainDataset(Dataset):
     """Augmented samples; index with the (index, epoch, q) keys of :class:`StepSampler`.
 
     Returns a dict of tensors: l1, r1, l2, r2 3×H×W **uint8** (0–255; :func:`images_to_float` turns a batch
     into float32 [0, 1] in the main process, so workers ship 4× less); d1, d2 1×H×W and flow 2×H×W float32
-    in positive px; valid_d1, valid_d2, valid_flow 1×H×W bool; H×W = the stage's crop.
+    in positive px; valid_d1, valid_d2, valid_flow 1×H×W bool; H×W = the stage's crop. With a source whose
+    ``confidence`` is set, also conf_d1, conf_d2, conf_flow 1×H×W float32 in [0, 1] (the loss weights).
     """
 
     def __init__(self, source, augment_cfg: Augment, seed: int = 0, salt: int = 0, train: bool = True) -> None:
         self.source, self.cfg, self.seed, self.salt, self.train = source, augment_cfg, int(seed), int(salt), train
         self.pool: torch.Tensor | None = None  # shared batch-slot flags (distill.training.batch_pool); set by batches()
+        self.confidence = bool(getattr(source, "confidence", False))
 
     def __len__(self) -> int:
         return len(self.source)
@@ -172,7 +185,7 @@ class TrainDataset(Dataset):
         per-sample arrays and no collate copy (measured: docs/training.md).
         Values are exactly those of stacking :meth:`__getitem__` over ``keys`` (a test).
         """
-        slot = empty_sample(self.cfg.crop)
+        slot = empty_sample(self.cfg.crop, self.confidence)
         layout = [(k, (len(keys), *v.shape), torch.from_numpy(v[:0]).dtype) for k, v in slot.items()]
         batch = new_batch(layout, self.pool)
         arrays = {k: batch[k].numpy() for k in slot}
@@ -188,7 +201,8 @@ class TrainDataset(Dataset):
         d2, m2 = _component(labels, "d2", shape)
         fl, mf = _component(labels, "flow", shape)
         rng = np.random.default_rng([self.seed, self.salt, int(epoch), int(q)])
-        return augment_sample(imgs, d1, d2, fl, m1, m2, mf, self.cfg, rng, out)  # C×H×W arrays of the crop
+        conf = _confidences(labels, shape) if self.confidence else None
+        return augment_sample(imgs, d1, d2, fl, m1, m2, mf, self.cfg, rng, out, conf)  # C×H×W arrays of the crop
 
 
 def collate(batch):

@@ -32,7 +32,7 @@ from distill.labels.errors import DataError
 from distill.labels.faults import fault_point
 from distill.student.checkpoint import read_checkpoint, save_checkpoint
 from distill.training.data import StepSampler, TrainDataset, batches, images_to_float
-from distill.training.losses import LossConfig, masks4, targets, total_loss
+from distill.training.losses import LossConfig, masks4, targets, total_loss, weights4
 from distill.training.lr import lr_at
 from distill.training.stages import MAX_STEPS, Stage
 
@@ -134,7 +134,8 @@ def _average(model: torch.nn.Module, stage: Stage, saved: Mapping | None) -> Ave
 def forward_loss(net, model: torch.nn.Module, b: dict, loss_cfg: LossConfig, precision: str = "fp32"
                  ) -> tuple[torch.Tensor, dict[str, float], list[torch.Tensor]]:
     """(loss, logged parts, predictions) of one batch ``b`` (float images l1, r1, l2, r2 B×3×H×W in [0, 1]; labels
-    d1, d2 B×1×H×W and flow B×2×H×W in px, their valid_* masks). ``net``: ``model`` or its DDP wrapper. Under bf16
+    d1, d2 B×1×H×W and flow B×2×H×W in px, their valid_* masks, and conf_* B×1×H×W weights where the stage's
+    proxy_weight is "confidence"). ``net``: ``model`` or its DDP wrapper. Under bf16
     only the forward runs in autocast; the pyramid comes back to fp32 before the loss, whose per-pixel sums would
     lose digits in bf16."""
     device_type = b["l1"].device.type
@@ -143,6 +144,8 @@ def forward_loss(net, model: torch.nn.Module, b: dict, loss_cfg: LossConfig, pre
     preds = [p.float() for p in preds]
     target = targets(b["d1"], b["d2"], b["flow"])
     mask = masks4(b["valid_d1"], b["valid_d2"], b["valid_flow"])
+    if "conf_d1" in b:  # [train] proxy_weight = "confidence"
+        mask = weights4(mask, b["conf_d1"], b["conf_d2"], b["conf_flow"])
     loss, logs = total_loss(model, preds, target, mask, loss_cfg)
     return loss, logs, preds
 

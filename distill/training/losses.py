@@ -1,7 +1,8 @@
 """DWARF's training loss, as the official code builds it (docs/training.md).
 
 Per pixel: ε1·|ΔD1| + ε2·|ΔD2| + ε3·(|Δu| + |Δv|), in model units (/20, negative disparities,
-``distill.student.to_model_units``), masked by label validity, **summed over pixels**, averaged over
+``distill.student.to_model_units``), masked by label validity (``[train] proxy_weight = "confidence"``: times
+each pixel's confidence in [0, 1], :func:`weights4`), **summed over pixels**, averaged over
 the batch, times α_k per pyramid level; plus γ·Σθ² over every trainable tensor (biases included).
 
 KITTI form: every level's prediction bilinearly upsampled to the crop, only α2 = 0.001 non-zero.
@@ -97,3 +98,9 @@ def total_loss(model, preds, target, mask, cfg: LossConfig) -> tuple[torch.Tenso
 def masks4(valid_d1: torch.Tensor, valid_d2: torch.Tensor, valid_flow: torch.Tensor) -> torch.Tensor:
     """B×4×H×W float mask [d1, d2, flow, flow] from B×1×H×W masks (bool or fractional)."""
     return torch.cat([valid_d1, valid_d2, valid_flow, valid_flow], dim=1).to(torch.float32).gt(0).float()
+
+
+def weights4(mask: torch.Tensor, conf_d1: torch.Tensor, conf_d2: torch.Tensor, conf_flow: torch.Tensor) -> torch.Tensor:
+    """B×4×H×W per-pixel loss weights: the :func:`masks4` mask times the B×1×H×W confidences in [0, 1]
+    [d1, d2, flow, flow]; all-ones confidences give the mask exactly."""
+    return mask * torch.cat([conf_d1, conf_d2, conf_flow, conf_flow], dim=1).to(mask.dtype)

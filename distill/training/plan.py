@@ -134,6 +134,20 @@ def _check_valid_with(stages: tuple[Stage, ...], stores: dict, items: tuple[tupl
                               "consistent_*); drop proxy_valid_with or label with that teacher")
 
 
+def _check_weight(stages: tuple[Stage, ...], stores: dict, items: tuple[tuple[StoreItem, ...], ...],
+                  req: TrainRequest) -> None:
+    """[train] proxy_weight = "confidence": the proxy labels must carry a confidence (checked on the first proxy
+    row before any step); without one every weight would be the mask."""
+    for stage, chosen in zip(stages, items, strict=True):
+        first = next((i for i in chosen if i.store == "proxy"), None)
+        if stage.selection.weight != "confidence" or first is None:
+            continue
+        if not stores["proxy"].read(first.sample_id, extras=False).confidence:
+            raise ConfigError(f"--labels {req.labels}: the labels carry no confidence, which [train] proxy_weight = "
+                              "'confidence' needs (teachers opencv, opencv-raw, flow-stereo write one); drop "
+                              "proxy_weight or label with such a teacher")
+
+
 def _select(stage: Stage, stores: dict, train: tuple[int, ...], req: TrainRequest) -> tuple[StoreItem, ...]:
     sel = stage.selection
     gt_seqs = req.gt_sequences if req.gt_sequences is not None else train
@@ -215,6 +229,7 @@ def make_plan(req: TrainRequest) -> Plan:
         _check_gt_source(stores["gt"], req.gt_labels)
     items = tuple(_select(st, stores, train, req) for st in stages)
     _check_valid_with(stages, stores, items, req)
+    _check_weight(stages, stores, items, req)
     if req.images == "shard":
         _check_stored_images(stores, items, req)
     return Plan(req, stages, items, train, val, note, loop, stores, why)

@@ -60,7 +60,7 @@ def _datasets(plan: Plan):
 
     def make(si, stage):
         src = StoreSource(plan.stores, plan.items[si], req.root, req.images, valid_with=stage.selection.valid_with,
-                          transform=plan.label_transform)
+                          transform=plan.label_transform, confidence=stage.selection.weight == "confidence")
         return TrainDataset(src, stage.augment, req.seed, si)
 
     return make

@@ -19,6 +19,7 @@ from distill.training.augment import Augment
 from distill.training.lr import LRSchedule, halvings, lr_at, scaled, shifted
 
 SCHEDULES = ("gt", "px", "px+gt", "px-then-gt", "ft3d")
+PROXY_WEIGHTS = ("mask", "confidence")  # Selection.weight
 PRESETS = ("ablation", "paper", "smoke")
 KITTI_LR0 = 3e-5
 KITTI_HALVINGS = (25_000, 35_000, 45_000)
@@ -42,12 +43,19 @@ class Selection:
     replace_pair_with_gt: the px+gt mix: rows with this t are taken from the GT store instead.
     valid_with: prefix of boolean ``Labels.extras`` ANDed into the proxies' validity (``"consistent"``:
         extras consistent_d1/_d2/_flow, the teacher's consistency checks), so unreliable pixels are ignored.
+    weight: each proxy pixel's loss weight: "mask" (1 where valid) or "confidence" (its ``Labels.confidence_of``,
+        in [0, 1], 0 where invalid); GT rows weigh 1 where valid either way.
     """
 
     labels: str
     split: str
     replace_pair_with_gt: int | None = None
     valid_with: str | None = None
+    weight: str = "mask"
+
+    def __post_init__(self) -> None:
+        if self.weight not in PROXY_WEIGHTS:
+            raise ConfigError(f"proxy_weight must be one of {', '.join(PROXY_WEIGHTS)}, got {self.weight!r}")
 
 
 @dataclass(frozen=True)
@@ -88,6 +96,8 @@ class ScheduleConfig:
     stage2_lr: str | float | None = ranged(None, 0, 100, open_low=True)
     # proxy stages only: AND these boolean extras into label validity (Selection.valid_with), e.g. "consistent"
     proxy_valid_with: str | None = None
+    # proxy stages only: each proxy pixel's loss weight, "mask" or "confidence" (Selection.weight); None: "mask"
+    proxy_weight: str | None = None
     # probabilities of the colour and zoom augmentations (0 turns each off; the crop is then the only randomness)
     color_p: float | None = ranged(None, 0, 1)
     zoom_p: float | None = ranged(None, 0, 1)
@@ -162,10 +172,11 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
     aug = Augment(pad_to=pad_to, crop=crop)
     aug = replace(aug, color_p=aug.color_p if cfg.color_p is None else cfg.color_p,
                   zoom_p=aug.zoom_p if cfg.zoom_p is None else cfg.zoom_p)
-    px_sel = replace(PX, valid_with=cfg.proxy_valid_with)
+    weight = cfg.proxy_weight or "mask"
+    px_sel = replace(PX, valid_with=cfg.proxy_valid_with, weight=weight)
     ema = {"ema": cfg.ema or 0.0, "ema_warmup": bool(cfg.ema_warmup)}
     if name != "px-then-gt":
-        sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with)}[name]
+        sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with, weight=weight)}[name]
         steps = cfg.steps or one
         return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset, cfg.halvings), augment=aug, **ema),)
     steps, gt_steps = cfg.steps or two[0], cfg.gt_steps or two[1]
