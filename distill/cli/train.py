@@ -39,8 +39,8 @@ def train_cmd(
                                        "minutes on a CPU; --print-config shows it)."),
     config: Path = typer.Option(None, "--config", help="TOML file (a run's RUN/config.toml, or a part of one): "
                                 "[run] any of the options above and below by name; [train] steps, gt_steps, "
-                                "batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, color_p, zoom_p, ema, "
-                                "ema_warmup over the preset; [loop] seed, workers, ckpt_every, val_every, "
+                                "batch, crop, pad_to, lr0, stage2_lr, proxy_valid_with, proxy_weight, color_p, "
+                                "zoom_p, ema, ema_warmup over the preset; [loop] seed, workers, ckpt_every, val_every, "
                                 "stage_val_points, log_every, stop_at, precision. "
                                 "Options given on the command line win."),
     sets: list[str] = typer.Option([], "--set", help="SECTION.KEY=VALUE over the config, e.g. train.lr0=1e-4 or "
