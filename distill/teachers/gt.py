@@ -1,7 +1,8 @@
 """``gt``: KITTI 2015's ground truth as a label source (``distill generate --teacher gt``), a FileSource.
 
 Reads each sample's GT PNGs (distill.labels.gt: d1 = disp_occ_0, d2 = disp_occ_1, flow = flow_occ, their occ masks
-as validity, the noc masks and obj_map as extras). Only the training split's pair 10 → 11 has them on real
+as validity, the noc masks and obj_map as extras; no confidence: ``Labels.confidence_of`` reads it as
+1 where valid). Only the training split's pair 10 → 11 has them on real
 KITTI; the dense GT of a synthetic tree's multiview pairs is scored by ``distill manifest quality`` instead.
 """
 

@@ -3,13 +3,14 @@
     distill generate --teacher distill.teachers.student:StudentTeacher --teacher-weights RUN/stage1_gt.pt ...
     distill generate --teacher distill.teachers.student:StudentTeacher --teacher-option weights=tiny-synth320-long
 
-The paper's teachers learned on FlyingThings3D and label KITTI; a student pre-trained on a synthetic tree of its
-own (distill/student/pretrained/) labels another tree the same way. Its labels are dense: valid wherever the network's
-value is finite and its disparities are not negative, without confidence (the network gives none). It labels at
-the student's trained scale (``--teacher-option scale=auto``, the default: the images resized to the size the
-student learned at, its outputs resized back and rescaled, distill.student.inference.predict_pair) or at the
-tree's size (``scale=native``); a student that records no scale labels at the tree's size either way. It lives
-here, above distill/teachers/ and distill/training/, because it is both: a Teacher built from a student.
+The paper's teachers learned on FlyingThings3D and label KITTI; a student pre-trained on a synthetic tree of its own
+(distill/student/pretrained/) labels another tree the same way. Its labels are dense: valid wherever the network's
+value is finite and its disparities are not negative, without confidence (the network gives none;
+``Labels.confidence_of`` reads it as 1 where valid). It labels at the student's trained scale (``--teacher-option
+scale=auto``, the default: the images resized to the size the student learned at, its outputs resized back and
+rescaled, distill.student.inference.predict_pair) or at the tree's size (``scale=native``); a student that records no
+scale labels at the tree's size either way. It lives here, above distill/teachers/ and distill/training/, because it
+is both: a Teacher built from a student.
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@ confidences only when asked, and the key enters a run's config only when set."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -117,3 +118,20 @@ def test_config_round_trips_and_a_tiny_run_trains_with_it(tree, one_thread, monk
     assert done.code == 0, done.stderr[-3000:]
     assert len(calls) == 2  # both steps weighed their proxies
     assert 'proxy_weight = "confidence"' in (out / "config.toml").read_text()
+
+
+def test_a_label_set_without_confidence_is_refused_before_any_step():
+    from types import SimpleNamespace
+
+    from distill.labels.schema import Labels
+    from distill.training.plan import _check_weight
+
+    class Store:
+        def read(self, sample_id, extras=True):
+            return Labels(d1=np.zeros((2, 2), np.float32), valid={"d1": np.ones((2, 2), bool)})
+
+    stages = build_schedule("px", "smoke", ScheduleConfig(proxy_weight="confidence"))
+    items = ((StoreItem("proxy", "a"),),)
+    with pytest.raises(ConfigError, match="carry no confidence"):
+        _check_weight(stages, {"proxy": Store()}, items, SimpleNamespace(labels="L"))
+    _check_weight(build_schedule("px", "smoke"), {"proxy": Store()}, items, SimpleNamespace(labels="L"))
