@@ -25,6 +25,8 @@ TEACHERS: dict[str, str] = {
     "netdef-flownet-css": "distill.teachers.netdef.adapters:FlowNetCSSTeacher",
     "netdef-occ-fill": "distill.teachers.netdef.adapters:OccFillTeacher",
     "netdef-sceneflow": "distill.teachers.netdef.adapters:SceneFlowTeacher",
+    "raft": "distill.teachers.raft.teacher:RaftTeacher",
+    "raft-small": "distill.teachers.raft.teacher:RaftSmallTeacher",
     "student": "distill.teachers.student:StudentTeacher",
 }
 # Names by the module a class lived in, as committed Table 2 presets and their label sets record them.
