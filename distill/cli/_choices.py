@@ -81,6 +81,16 @@ class NetdefTeacher(Choice):
     OCC_FILL = "netdef-occ-fill"
 
 
+class ImportTeacher(Choice):
+    """The teachers whose released checkpoints ``distill teachers import`` converts."""
+
+    DISPNET_CSS = "netdef-dispnet-css"
+    FLOWNET_CSS = "netdef-flownet-css"
+    OCC_FILL = "netdef-occ-fill"
+    RAFT = "raft"
+    RAFT_SMALL = "raft-small"
+
+
 class Status(Choice):
     OK = "ok"
     FAILED = "failed"

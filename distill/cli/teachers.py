@@ -13,9 +13,10 @@ from dataclasses import asdict
 
 import typer
 
-from distill.cli._choices import NetdefTeacher
+from distill.cli._choices import ImportTeacher
 
-teachers_app = typer.Typer(help="List the teachers; import the released netdef checkpoints.", no_args_is_help=True)
+teachers_app = typer.Typer(help="List the teachers; import the released netdef and RAFT checkpoints.",
+                           no_args_is_help=True)
 
 
 def teacher_rows() -> list[dict]:
@@ -65,19 +66,34 @@ def list_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON inst
 
 @teachers_app.command("import")
 def import_cmd(
-    name: NetdefTeacher = typer.Argument(..., help="The netdef net the checkpoint holds."),
-    checkpoint: str = typer.Argument(..., help="TF checkpoint prefix, e.g. .../checkpoints/snapshot-200000."),
+    name: ImportTeacher = typer.Argument(..., help="The net the checkpoint holds."),
+    checkpoint: str = typer.Argument(..., help="netdef: TF checkpoint prefix, e.g. .../checkpoints/snapshot-200000; "
+                                     "raft, raft-small: the .pth file (princeton-vl's or torchvision's)."),
     out: str = typer.Option(..., "--out", help="Safetensors file to write (atomically)."),
     as_json: bool = typer.Option(False, "--json", help="Print the import report as JSON."),
 ) -> None:
-    """Convert a released netdef checkpoint into a weights file the netdef teachers load.
+    """Convert a released netdef or RAFT checkpoint into a weights file the teachers load (for --teacher-weights).
 
-    Reads the TF1 checkpoint (.index + .data-*) without TensorFlow and writes safetensors (for --teacher-weights).
+    netdef: reads the TF1 checkpoint (.index + .data-*) without TensorFlow. raft, raft-small: reads princeton-vl's
+    state dict (keys module.*) or torchvision's raft_large / raft_small one and maps its names.
     """
     from distill.checks import out_file
-    from distill.teachers.netdef.importer import import_checkpoint
 
     out_file(out, "--out")
+    if name.value.startswith("raft"):
+        from distill.teachers.raft.weights import import_checkpoint as import_raft
+
+        rep = import_raft(name.value, checkpoint, out)
+        row = {"teacher": rep.teacher, "out": str(rep.out), "format": rep.source_format, "tensors": rep.tensors,
+               "parameters": rep.parameters, "sha256": rep.sha256, "dropped_duplicates": list(rep.dropped)}
+        if as_json:
+            typer.echo(json.dumps(row, indent=2))
+        else:
+            typer.echo(f"{rep.teacher}: {rep.tensors} tensors ({rep.source_format}), {rep.parameters:,} parameters "
+                       f"-> {rep.out} (sha256 {rep.sha256[:16]}…, {len(rep.dropped)} duplicate copies dropped)")
+        return
+    from distill.teachers.netdef.importer import import_checkpoint
+
     report = import_checkpoint(name.value, checkpoint, out)
     for key in report.extras:  # listed before they are ignored (global_step, Adam slots, other nets)
         typer.echo(f"ignored extra variable: {key}", err=True)

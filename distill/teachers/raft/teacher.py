@@ -3,10 +3,11 @@
 Options: ``weights`` (a safetensors file from ``distill teachers import raft|raft-small``, or the released ``.pth``
 itself: princeton-vl's or torchvision's), ``iters`` (update iterations; 12 by default as the model's, KITTI
 evaluation uses 24), ``padding`` (``kitti``: height padding at the bottom, the KITTI evaluation's; ``sintel``:
-split), ``precision`` (``fp32``, or ``bf16`` autocast of the encoders and update blocks with the correlation in fp32).
+split), ``precision`` (``fp32``, or ``bf16`` autocast of the encoders and update blocks; the correlation stays
+fp32).
 Without ``weights``, ``$DISTILL_RAFT_WEIGHTS`` (a folder holding ``raft.safetensors`` / ``raft-small.safetensors``)
-is tried; with none, ``predict`` refuses. Labels: flow in px on the L1 grid (u right, v down), valid where finite; no
-confidence.
+is tried; with none, the teacher refuses to be built (one line saying where the checkpoints are).
+Labels: flow in px on the L1 grid (u right, v down), valid where finite; no confidence.
 """
 
 from __future__ import annotations
@@ -60,10 +61,10 @@ class RaftTeacher:
         self.padding, self.precision = padding, precision
         self.model = build(self.name).eval()
         self.weights_path = _resolve(weights, self.name)
-        self.weights_sha256: str | None = None
-        if self.weights_path is not None:
-            load_weights(self.model, self.weights_path, self.name)
-            self.weights_sha256 = sha256_file(self.weights_path)
+        if self.weights_path is None:
+            raise ConfigError(f"{self.name}: no weights; {WHERE}")
+        load_weights(self.model, self.weights_path, self.name)
+        self.weights_sha256 = sha256_file(self.weights_path)
         self.device = torch.device("cpu")
         self.to(device)
 
@@ -74,14 +75,10 @@ class RaftTeacher:
         avail = _resolve(None, cls.name) is not None
         return TeacherInfo(cls.name, cls.version, cls.components, cls.extras, n, False, avail, None, "cpu")
 
-    @property
-    def weights_loaded(self) -> bool:
-        return self.weights_sha256 is not None
-
     def info(self) -> TeacherInfo:
         n = sum(p.numel() for p in self.model.parameters())
-        return TeacherInfo(self.name, self.version, self.components, self.extras, n, self.weights_loaded,
-                           self.weights_loaded, self.weights_sha256, str(self.device))
+        return TeacherInfo(self.name, self.version, self.components, self.extras, n, True, True, self.weights_sha256,
+                           str(self.device))
 
     def config_hash(self) -> str:
         return config_digest({"name": self.name, "version": self.version, "weights": self.weights_sha256,
@@ -111,8 +108,6 @@ class RaftTeacher:
     def predict(self, l1: np.ndarray, r1: np.ndarray, l2: np.ndarray, r2: np.ndarray) -> list[Labels]:
         """Label a batch: F1 of (L1[i], L2[i]); each input N×H×W×3 uint8 RGB."""
         n = check_batch(l1, r1, l2, r2)[0]
-        if not self.weights_loaded:
-            raise ConfigError(f"{self.name}: no weights loaded; {WHERE}")
         flow = self.optical_flow(l1, l2).permute(0, 2, 3, 1).cpu().numpy()
         out = []
         for i in range(n):
