@@ -3,7 +3,8 @@
 ``teachers_app`` is the sub-group; other commands of the group (``import``) attach to it with
 ``@teachers_app.command(...)``. Listing never imports torch for the opencv teacher and never fails
 because one teacher's module is missing: that row says ``unavailable: <reason>``. The status column says
-``ok``, ``cannot label: <why>`` (a registered building block, refused by ``generate``) or ``unavailable``.
+``ok``, ``cannot label: <why>`` (a registered building block, refused by ``generate``) or ``unavailable``. A source
+class's optional ``without_weights`` is what the weights column says when no weights are found.
 """
 
 from __future__ import annotations
@@ -30,8 +31,10 @@ def teacher_rows() -> list[dict]:
         if isinstance(info, str):
             rows.append({"name": name, "available": False, "reason": info, "status": info})
         else:
+            cls = teacher_class(name)
             rows.append({**asdict(info), "available": True, "reason": None, "status": teacher_status(name),
-                         "input": "label files" if reads_files(teacher_class(name)) else "images"})
+                         "input": "label files" if reads_files(cls) else "images",
+                         "without_weights": getattr(cls, "without_weights", None)})
     return rows
 
 
@@ -42,7 +45,9 @@ def _weights(row: dict) -> str:
         return "none needed"
     if row["weights_loaded"]:
         return "loaded"
-    return "available" if row["weights_available"] else "not loaded (random init)"
+    if row["weights_available"]:
+        return "available"
+    return row.get("without_weights") or "not loaded (random init)"
 
 
 @teachers_app.command("list")

@@ -148,7 +148,9 @@ def test_teachers_list_shows_raft(cli, tmp_path, monkeypatch):
     rows = {r["name"]: r for r in json.loads(cli("teachers", "list", "--json").stdout)}
     assert rows["raft-small"]["weights_available"] and not rows["raft"]["weights_available"]
     table = cli("teachers", "list").stdout
-    assert any("raft-small" in x and "990,162" in x and "available" in x for x in table.splitlines())
+    lines = table.splitlines()
+    assert any("raft-small" in x and "990,162" in x and "available" in x for x in lines)
+    assert any(x.startswith("│ raft ") and "none found" in x for x in lines)
 
 
 def test_small_images_and_bf16(tmp_path):
