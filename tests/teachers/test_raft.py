@@ -150,7 +150,7 @@ def test_teachers_list_shows_raft(cli, tmp_path, monkeypatch):
     table = cli("teachers", "list").stdout
     lines = table.splitlines()
     assert any("raft-small" in x and "990,162" in x and "available" in x for x in lines)
-    assert any(x.startswith("│ raft ") and "none found" in x for x in lines)
+    assert any(x.startswith("│ raft ") and "none: docs/teachers_raft.md" in x for x in lines)
 
 
 def test_small_images_and_bf16(tmp_path):

@@ -48,7 +48,7 @@ class RaftTeacher:
     version = "princeton-vl-raft/1"
     components = ("flow",)
     extras = ("valid",)
-    without_weights = "none found (docs/teachers_raft.md)"  # `distill teachers list`
+    without_weights = "none: docs/teachers_raft.md"  # `distill teachers list`
 
     def __init__(self, weights: str | Path | None = None, device: str = "cpu", iters: int | str = 12,
                  padding: str = "kitti", precision: str = "fp32") -> None:
