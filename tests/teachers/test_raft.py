@@ -193,6 +193,18 @@ def test_flow_stereo_with_raft(tmp_path, cli, monkeypatch):
     assert lab.components() == ("d1", "d2", "flow") and lab.flow.shape == (121, 121, 2)
 
 
+def test_padding_modes():
+    from distill.teachers.raft.model import pad, padding, unpad
+
+    assert padding(375, 1242, "kitti") == (3, 3, 0, 1) and padding(375, 1242, "sintel") == (3, 3, 0, 1)
+    assert padding(436, 1024, "kitti") == (0, 0, 0, 4) and padding(436, 1024, "sintel") == (0, 0, 2, 2)
+    assert padding(121, 121, "kitti") == (3, 4, 0, 7) and padding(128, 128, "kitti") == (0, 0, 0, 0)
+    x = torch.arange(2 * 5 * 7, dtype=torch.float32).view(1, 2, 5, 7)
+    pads = padding(5, 7, "sintel")
+    y = pad(x, pads)
+    assert y.shape == (1, 2, 8, 8) and torch.equal(unpad(y, pads), x) and torch.equal(y[..., 0, 0], x[..., 0, 0])
+
+
 def test_import_choices_are_the_importable_teachers():
     from distill.cli._choices import ImportTeacher
     from distill.teachers.netdef.names import NETS
