@@ -185,6 +185,7 @@ def test_flow_stereo_with_raft(tmp_path, cli, monkeypatch):
     res = cli("teachers", "import", "raft", upstream_pth(tmp_path, "raft"), "--out", weights)
     assert res.code == 0, res.stderr
     monkeypatch.setenv("DISTILL_RAFT_WEIGHTS", str(tmp_path / "w"))
+    assert get_teacher("raft", weights=str(tmp_path / "w")).info().weights_sha256 is not None  # a folder
     t = get_teacher("flow-stereo", flow="raft")
     assert t.info().parameters == COUNTS["raft"] and t.info().weights_loaded
     f = ref.inputs()

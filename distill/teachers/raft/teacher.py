@@ -1,12 +1,14 @@
 """``raft`` and ``raft-small``: F1 = RAFT(L1 → L2) as a flow teacher (R1, R2 are not read).
 
-Options: ``weights`` (a safetensors file from ``distill teachers import raft|raft-small``, or the released ``.pth``
-itself: princeton-vl's or torchvision's), ``iters`` (update iterations; 12 by default as the model's, KITTI
-evaluation uses 24), ``padding`` (``kitti``: height padding at the bottom, the KITTI evaluation's; ``sintel``:
-split), ``precision`` (``fp32``, or ``bf16`` autocast of the encoders and update blocks; the correlation stays
-fp32).
-Without ``weights``, ``$DISTILL_RAFT_WEIGHTS`` (a folder holding ``raft.safetensors`` / ``raft-small.safetensors``)
-is tried; with none, the teacher refuses to be built (one line saying where the checkpoints are).
+Options:
+- ``weights``: a safetensors file from ``distill teachers import raft|raft-small``, or the released ``.pth`` itself
+  (princeton-vl's or torchvision's); a folder stands for its ``raft.safetensors`` / ``raft-small.safetensors``.
+  Without it ``$DISTILL_RAFT_WEIGHTS`` (such a folder) is tried; with neither the teacher refuses to be built, in
+  one line saying where the checkpoints are.
+- ``iters``: update iterations, 12 by default as the model's (the KITTI evaluation uses 24).
+- ``padding``: ``kitti`` (all height padding at the bottom, the KITTI evaluation's) or ``sintel`` (split).
+- ``precision``: ``fp32``, or ``bf16`` autocast of the encoders and update blocks (the correlation stays fp32).
+
 Labels: flow in px on the L1 grid (u right, v down), valid where finite; no confidence.
 """
 
@@ -34,7 +36,8 @@ PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}
 
 def _resolve(weights: str | Path | None, name: str) -> Path | None:
     if weights is not None:
-        return Path(weights)
+        p = Path(weights)
+        return p / f"{name}.safetensors" if p.is_dir() else p
     env = os.environ.get(ENV_DIR)
     if env and (Path(env) / f"{name}.safetensors").is_file():
         return Path(env) / f"{name}.safetensors"
