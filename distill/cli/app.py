@@ -6,8 +6,12 @@ dependencies (torch, dask, cv2) inside the command, so ``distill --help`` stays 
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import importlib
+import os
 import pkgutil
+import signal
 import sys
 from pathlib import Path
 
@@ -61,11 +65,22 @@ def err(message: str) -> None:
     typer.echo(f"error: {message}", err=True)
 
 
+def os_error_line(e: OSError) -> str:
+    """``PATH: reason (ECODE)`` for an OSError that escaped a command (its own text when it names no errno)."""
+    if not isinstance(e.errno, int) or e.errno not in errno.errorcode:
+        return str(e)
+    where = f"{e.filename}: " if e.filename is not None else ""
+    return f"{where}{e.strerror or os.strerror(e.errno)} ({errno.errorcode[e.errno]})"
+
+
 def main() -> None:
     """Console entry point: run the app, turning known errors into messages and exit codes."""
     from distill.labels.errors import DataError
     from distill.labels.schema import LabelError
 
+    if hasattr(signal, "SIGXFSZ"):  # past a file-size limit a write fails with EFBIG instead of killing the process
+        with contextlib.suppress(ValueError):  # main() called off the main thread (tests) keeps the default
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
         # standalone_mode=False makes click *return* a typer.Exit's code instead of exiting with it.
         rc = app(standalone_mode=False)
@@ -78,6 +93,9 @@ def main() -> None:
         sys.exit(EXIT_USAGE)
     except (DataError, LabelError, FileNotFoundError) as e:
         err(str(e))
+        sys.exit(EXIT_FAILURE)
+    except OSError as e:  # the OS refused something outside the atomic writes (a folder, the lock file)
+        err(os_error_line(e))
         sys.exit(EXIT_FAILURE)
     except KeyboardInterrupt:
         err("interrupted")

@@ -14,7 +14,7 @@ from contextlib import contextmanager
 
 from distill.generate.plan import GenerateConfig, ShardTask
 from distill.generate.worker import TaskResult, run_shard
-from distill.labels.errors import ConfigError, DataError
+from distill.labels.errors import ConfigError, DataError, WriteError
 
 WAIT_WORKERS_S = 60
 
@@ -128,10 +128,18 @@ def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable
         for t in tasks:
             on_result(_guarded(t))
         return
+    refused = _run_distributed(tasks, cfg, on_result)
+    if refused is not None:
+        raise refused
+
+
+def _run_distributed(tasks: Sequence[ShardTask], cfg: GenerateConfig,
+                     on_result: Callable[[TaskResult], None]) -> WriteError | None:
     from distributed import as_completed
 
     resources = {"GPU": 1} if cfg.device.startswith("cuda") else None
     lost = 0
+    refused: WriteError | None = None
     with _client(cfg) as client:
         futures = {client.submit(run_shard, t, key=f"distill-{t.name}", retries=cfg.retries, pure=False,
                                  resources=resources): t for t in tasks}
@@ -141,6 +149,8 @@ def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable
                 on_result(fut.result())
             elif fut.status == "cancelled":  # nothing here cancels a future: the scheduler is gone
                 lost += len(task.samples)
+            elif isinstance(fut.exception(), WriteError):  # the disk, not the samples: stop after the others
+                refused = refused or fut.exception()
             else:
                 on_result(failed_result(task, fut.exception()))
             fut.release()
@@ -150,11 +160,14 @@ def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable
         raise DataError(cfg.out, f"lost the dask scheduler {cfg.scheduler or '(LocalCluster)'} mid-run: {lost} "
                                  "samples were not labelled (the finished shards are committed); run the same "
                                  "command again")
+    return refused
 
 
 def _guarded(task: ShardTask) -> TaskResult:
     try:
         return run_shard(task)
+    except WriteError:  # a refused write ends the run: no sample failed
+        raise
     except Exception as e:  # noqa: BLE001  (a whole-task failure: every sample recorded as failed)
         return failed_result(task, e)
 

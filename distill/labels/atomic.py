@@ -5,6 +5,10 @@ the target is either the old file or the complete new one, never a partial file.
 hidden ``.<name>.tmp-<hex>`` beside the target; an exception removes it. The temporary name ends in
 ``.tmp-<hex>``, not the target's suffix, so nothing that lists ``*.h5`` or ``*.parquet`` takes it for data
 (``keep_suffix`` is for writers that pick a format by extension, as cv2.imwrite does).
+
+A write the OS refuses (disk full, file-size limit, name too long, read-only folder), whether raised as an
+OSError or inside h5py's or pyarrow's own exceptions, leaves as a :class:`~distill.labels.errors.WriteError`
+naming the target and the reason; the old file stays as it was.
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from distill.labels.errors import write_error
 
 
 def temporary_name(path: Path, keep_suffix: bool = False) -> Path:
@@ -56,11 +62,23 @@ def atomic_path(path: str | Path, fsync: bool = True, keep_suffix: bool = False)
         os.replace(tmp, path)
         if fsync:
             _fsync_folder(path.parent)
+    except Exception as e:
+        refused = write_error(path, e)
+        if refused is None or refused is e:
+            raise
+        raise refused from e
     finally:
+        _remove(tmp)
+
+
+def _remove(tmp: Path) -> None:
+    try:
         tmp.unlink(missing_ok=True)
+    except OSError:  # the name is too long or the folder is gone: nothing was created there
+        pass
 
 
-def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+def write_bytes_atomic(path: str | Path, data: bytes | memoryview) -> None:
     """Write ``data`` to ``path`` atomically."""
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)

@@ -18,6 +18,7 @@ damaged shard is a DataError naming it, never a wrong value or a crash.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ import numpy as np
 
 from distill.labels.atomic import atomic_path
 from distill.labels.codec import DEFAULT_FILTERS, Filters
-from distill.labels.errors import DataError
+from distill.labels.errors import DataError, WriteError
 from distill.labels.faults import fault_point
 from distill.labels.layout import check_metas, decode_arrays, encode_labels, wanted
 from distill.labels.schema import COMPONENTS, Labels
@@ -85,7 +86,10 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
     clipped: list[dict[str, int]] = []
     try:
         with atomic_path(path) as tmp:
-            with h5py.File(tmp, "w", libver=LIBVER) as f:
+            # built in memory, then written by Python: HDF5 writing to disk itself reports a refused write late,
+            # from object deallocation, as ignored exceptions with tracebacks
+            buf = io.BytesIO()
+            with h5py.File(buf, "w", libver=LIBVER) as f:
                 f.attrs.update(format=np.bytes_(SHARD_FORMAT), shard_version=SHARD_VERSION, samples=len(entries))
                 root = f.create_group("s")
                 for k, entry in enumerate(entries):
@@ -96,8 +100,11 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
                         g.create_dataset(f"img_{key}", data=np.ascontiguousarray(img, dtype=np.uint8),
                                          chunks=img.shape, **image_kw)
                     fault_point("shard-write")
+            tmp.write_bytes(buf.getbuffer())
         fault_point("shard-renamed")
-    except OSError as e:  # e.g. ENOSPC: atomic_path removes the temporary file, nothing lands at ``path``
+    except WriteError:
+        raise
+    except OSError as e:
         raise DataError(path, f"could not write the shard ({e})") from e
     return ShardInfo(path, sha256_file(path), path.stat().st_size, len(entries), filters.name, tuple(clipped))
 

@@ -21,13 +21,14 @@ An export (a stage's weights, a shipped student) has optimizer and trainer_state
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from distill.labels.atomic import atomic_path, write_text_atomic
+from distill.labels.atomic import write_bytes_atomic, write_text_atomic
 from distill.labels.errors import ConfigError, DataError
 
 FORMAT = "distill-dwarf-checkpoint"
@@ -86,25 +87,25 @@ def save_checkpoint(
     for key in ("config", "provenance", "optimizer", "trainer_state"):
         _check_plain(blob[key], key)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        torch.save(blob, tmp)
+    buf = io.BytesIO()  # torch.save to a path reports a failed write without its errno
+    torch.save(blob, buf)
+    write_bytes_atomic(path, buf.getbuffer())
     return path
 
 
 def save_safetensors(path: str | Path, model: torch.nn.Module, *, provenance: dict) -> Path:
     """Write ``model``'s weights to ``path`` (``.safetensors``) and its format, variant, config and provenance to
     ``path`` with suffix ``.json``: the export for tools outside torch.load. Returns ``path``."""
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
     path = Path(path)
     config = _config_of(path, model)
     meta = {"format": FORMAT, "version": VERSION, "variant": config.name, "config": config.to_dict(),
             "provenance": dict(provenance)}
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        # one metadata key: safetensors writes its metadata map in a per-map random order, so two keys would give
-        # two identical runs different bytes; the config is the .json beside the file, by name
-        save_file(_weights(model), str(tmp), metadata={"format": FORMAT})
+    # one metadata key: safetensors writes its metadata map in a per-map random order, so two keys would give
+    # two identical runs different bytes; the config is the .json beside the file, by name
+    write_bytes_atomic(path, save(_weights(model), metadata={"format": FORMAT}))
     write_text_atomic(path.with_suffix(".json"), json.dumps(meta, indent=1))
     return path
 

@@ -82,7 +82,8 @@ def write_sequence(out: Path, cfg: SynthConfig, seq: int, pool: ThreadPoolExecut
     """Render sequence ``seq`` and write all its files under ``out`` (PNG encoding on ``pool``)."""
     d = _dirs(out)
     s = Sequence.build(cfg, seq)
-    (d["train"] / "calib_cam_to_cam" / f"{seq:06d}.txt").write_text(format_calib_cam_to_cam(s.rig.calib()))
+    with atomic_path(d["train"] / "calib_cam_to_cam" / f"{seq:06d}.txt", fsync=False) as tmp:
+        tmp.write_text(format_calib_cam_to_cam(s.rig.calib()), encoding="utf-8")
     jobs = []
     for fr in s.frames():
         name = f"{seq:06d}_{fr.t:02d}.png"

@@ -22,24 +22,41 @@ the switch to GT, which more steps would not remove.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Sequence
 from pathlib import Path
+
+from distill.labels.errors import write_error
 
 CURVE = "val.jsonl"
 CONVERGENCE_METRICS = ("D1-all", "Fl-all")
 
 
 def append_curve(path: Path, record: dict) -> None:
-    """Append one validation record as a JSON line (flushed and fsynced: a killed run keeps what it measured)."""
+    """Append one validation record as a JSON line (flushed and fsynced: a killed run keeps what it measured).
+
+    A write the OS refuses cuts the file back to its previous lines and raises a WriteError naming it."""
     import os
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a", encoding="utf-8") as f:
-        f.write(json.dumps(record) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
+    data = (json.dumps(record) + "\n").encode("utf-8")
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    size = os.fstat(fd).st_size
+    try:
+        while data:
+            data = data[os.write(fd, data):]
+        os.fsync(fd)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, size)
+        refused = write_error(path, e)
+        if refused is None:
+            raise
+        raise refused from e
+    finally:
+        os.close(fd)
 
 
 def read_curve(path: Path) -> list[dict]:
