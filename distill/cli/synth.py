@@ -39,7 +39,7 @@ def synth(
 
     from distill.checks import check_fields, out_dir
     from distill.errors import ConfigError
-    from distill.synth import PRESETS, SynthConfig, generate_tree, read_meta
+    from distill.synth import PRESETS, SynthConfig, generate_tree, pending_config, read_meta
 
     over = {"sequences": sequences, "width": width, "height": height, "seed": seed, "frames": frames,
             "noise_sigma": noise, "illumination": illumination}
@@ -51,7 +51,8 @@ def synth(
     if meta is not None and meta.get("config") == dataclasses.asdict(cfg):
         typer.echo(f"{out}: already complete for this configuration (nothing to do)", err=True)
     else:
-        if out.is_dir() and any(out.iterdir()) and not overwrite:
+        resumed = out.is_dir() and pending_config(out) == dataclasses.asdict(cfg)  # stopped part-way
+        if out.is_dir() and any(out.iterdir()) and not overwrite and not resumed:
             raise ConfigError(f"{out}: not empty (written with another configuration?); pass --overwrite")
         t0 = time.perf_counter()
 

@@ -10,7 +10,7 @@ obj_map), sequence (a sequence's frames as a stream), writer (the KITTI-layout t
 
 from distill.synth.config import DEFAULT, PRESETS, SynthConfig
 from distill.synth.sequence import Frame, Sequence
-from distill.synth.writer import GT_FOLDERS, SIDE_DIR, generate_tree, read_meta
+from distill.synth.writer import GT_FOLDERS, SIDE_DIR, generate_tree, pending_config, read_meta
 
 __all__ = ["DEFAULT", "GT_FOLDERS", "PRESETS", "SIDE_DIR", "Frame", "Sequence", "SynthConfig", "generate_tree",
-           "read_meta"]
+           "pending_config", "read_meta"]

@@ -32,6 +32,7 @@ from distill.synth.sequence import Sequence
 
 SIDE_DIR = "synthetic_gt_multiview"
 DONE_FILE = "SYNTH.json"
+PENDING_FILE = ".SYNTH.pending.json"  # the configuration of a tree being written (gone once SYNTH.json is)
 FORMAT = 1
 
 
@@ -110,13 +111,15 @@ def generate_tree(out: Path, cfg: SynthConfig, progress=None, threads: int = 2) 
     """Write the synthetic KITTI tree for ``cfg`` under ``out`` and return ``out``.
 
     ``progress(seq_index, n_sequences)`` is called after each sequence. SYNTH.json (config, format)
-    is written last, so a tree without it is incomplete.
+    is written last, so a tree without it is incomplete; until then .SYNTH.pending.json holds the configuration
+    being written, so that a run stopped part-way (killed, disk full) is finished by the same command.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     done = out / DONE_FILE
     if done.exists():
         done.unlink()  # being rewritten: no longer complete
+    write_text_atomic(out / PENDING_FILE, json.dumps({"config": asdict(cfg)}))
     with ThreadPoolExecutor(max(1, threads)) as pool:
         for i in range(cfg.sequences):
             write_sequence(out, cfg, i, pool)
@@ -125,6 +128,7 @@ def generate_tree(out: Path, cfg: SynthConfig, progress=None, threads: int = 2) 
     meta = {"format": FORMAT, "generator": "distill.synth", "config": asdict(cfg), "gt_pair": GT_PAIR,
             "side_gt": f"{SIDE_DIR}/training"}
     write_text_atomic(done, json.dumps(meta, indent=2) + "\n")
+    (out / PENDING_FILE).unlink(missing_ok=True)
     return out
 
 
@@ -132,3 +136,12 @@ def read_meta(out: Path) -> dict | None:
     """The SYNTH.json of a finished tree, or None."""
     p = Path(out) / DONE_FILE
     return json.loads(p.read_text()) if p.is_file() else None
+
+
+def pending_config(out: Path) -> dict | None:
+    """The configuration of a tree whose writing stopped part-way, or None."""
+    p = Path(out) / PENDING_FILE
+    try:
+        return json.loads(p.read_text())["config"] if p.is_file() else None
+    except (ValueError, KeyError, TypeError):
+        return None
