@@ -33,6 +33,7 @@ LABELS = {
     "flips_detected": "  detected by manifest verify",
     "flips_detected_read": "  detected by the reader alone (fletcher32)",
     "security": "security checks passed",
+    "os_faults": "OS refusals answered in one error line (exit 1, state kept)",
 }
 
 

@@ -144,17 +144,19 @@ def test_nan_or_inf_from_a_teacher(cli, mv):
 
 
 def test_disk_full_during_shard_write(cli, mv, monkeypatch):
-    """ENOSPC in the middle of a shard write: no partial shard is kept or referenced, the failed samples name the
-    shard file, the earlier labels are untouched, and the next run labels them."""
+    """ENOSPC in the middle of a shard write: the run ends with one line naming the shard (exit 1), no partial
+    shard is kept or referenced, no sample is marked failed, the earlier labels are untouched, and the next run
+    labels the rest."""
     root, out, before = mv
     monkeypatch.setattr(faults, "_hits", {})
     monkeypatch.setenv(faults.ENV, "shard-write@2=enospc")
     r = _gen(cli, root, out)
-    assert r.code == 3, r.stderr
-    assert "No space left on device" in r.stderr and "shards/multiview/" in r.stderr, r.stderr
+    assert r.code == 1, r.stderr
+    assert r.stderr.count("error:") == 1 and "No space left on device (ENOSPC)" in r.stderr, r.stderr
+    assert "shards/multiview/" in r.stderr, r.stderr
     assert not [p for p in (out / "shards").rglob("*") if ".tmp-" in p.name]
     store = LabelStore(out)
-    assert set(store.ids(status="failed")) == {"kitti15/multiview/000001_00", "kitti15/multiview/000001_01"}
+    assert not store.ids(status="failed")
     assert_kept(before, out)
     assert verify(out)["ok"]
     monkeypatch.delenv(faults.ENV)
