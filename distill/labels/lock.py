@@ -15,7 +15,7 @@ import socket
 import time
 from pathlib import Path
 
-from distill.labels.errors import DataError
+from distill.labels.errors import DataError, write_error
 
 
 class LockedError(DataError):
@@ -73,8 +73,12 @@ class LabelsLock:
                 os.close(fd)
                 continue
             me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, json.dumps(me).encode(), 0)
+            try:
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, json.dumps(me).encode(), 0)
+            except OSError as e:  # a full disk: name the lock file (an fd's error names no file)
+                os.close(fd)
+                raise write_error(self.path, e) or e from e
             self._fd, self.held = fd, True
             return self
         raise LockedError(self.path, "could not take the lock (the lock file keeps changing)")

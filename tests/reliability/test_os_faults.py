@@ -30,11 +30,11 @@ def _rows(out) -> tuple[int, int]:
         store.close()
 
 
-def _finished_like(out, reference) -> None:
-    """``out`` verifies and holds the labels of the clean run ``reference`` (rows and arrays)."""
+def _finished_like(out, reference, shards: bool = True) -> None:
+    """``out`` verifies and holds the labels of the clean run ``reference`` (rows, shard rows, arrays)."""
     ref_dir, ref_labels = reference
     assert run(["manifest", "verify", out]).returncode == 0
-    assert _rows(out) == _rows(ref_dir)
+    assert _rows(out)[:1 + shards] == _rows(ref_dir)[:1 + shards]
     assert not _gen.same_labels(_gen.labels_of(out), ref_labels)
     assert not _gen.leftovers(out)
 
@@ -101,7 +101,7 @@ def test_generate_an_existing_label_set_turned_read_only(mv_tree, mv_reference, 
         assert r.returncode in (1, 2) and "Traceback" not in r.stderr, r.stderr[-3000:]
         assert r.stderr.count("error:") == 1 and str(fs) in r.stderr, r.stderr
         assert run(["manifest", "verify", out]).returncode == 0
-        _counted("", "EROFS", "lock file")
+        _counted("", "EROFS (pre-check, exit 2)", "label set on a read-only mount")
 
 
 def test_generate_into_sys(mv_tree):
@@ -117,3 +117,23 @@ def test_main_names_an_escaped_os_error():
 
     e = OSError(errno.EACCES, "Permission denied", "/x/y")
     assert os_error_line(e) == "/x/y: Permission denied (EACCES)"
+
+
+def test_generate_with_an_immutable_lock_file(mv_tree, mv_reference, tmp_path):
+    """A lock file the OS will not open for writing (chattr +i): one line naming it; writable again, the run ends."""
+    import subprocess
+
+    out = tmp_path / "labels"
+    assert run(_gen.gen_args(mv_tree, out, "--sequences", "0")).returncode == 0
+    lock = out / ".lock"
+    lock.touch()
+    if subprocess.run(["chattr", "+i", str(lock)], capture_output=True).returncode != 0:
+        pytest.skip("chattr +i is not permitted here")
+    try:
+        line = one_error(run(_gen.gen_args(mv_tree, out)), lock, "EPERM")
+    finally:
+        subprocess.run(["chattr", "-i", str(lock)], capture_output=True)
+    assert run(["manifest", "verify", out]).returncode == 0
+    assert run(_gen.gen_args(mv_tree, out)).returncode == 0
+    _finished_like(out, mv_reference, shards=False)  # two runs: sequence 0's shards, then the rest's
+    _counted(line, "EPERM (chattr +i)", "lock file")
