@@ -137,3 +137,14 @@ def test_generate_with_an_immutable_lock_file(mv_tree, mv_reference, tmp_path):
     assert run(_gen.gen_args(mv_tree, out)).returncode == 0
     _finished_like(out, mv_reference, shards=False)  # two runs: sequence 0's shards, then the rest's
     _counted(line, "EPERM (chattr +i)", "lock file")
+
+
+def test_report_disk_full_then_rerun(mv_reference, tmp_path):
+    with tmpfs(tmp_path / "fs", "8k") as fs:
+        out = fs / "rep"
+        line = one_error(run(["report", mv_reference[0], "--out", out]), out, "ENOSPC")
+        assert not (out / "index.html").exists() and not list(out.rglob(".*.tmp-*"))
+        resize(fs, "16m")
+        r = run(["report", mv_reference[0], "--out", out])
+        assert r.returncode == 0 and (out / "index.html").is_file(), r.stderr[-3000:]
+        _counted(line, "ENOSPC", "report")
