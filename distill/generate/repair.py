@@ -28,7 +28,7 @@ from pathlib import Path
 
 from distill.generate.inspect import shard_problems, verify
 from distill.generate.journal import commit_repair, repaired_ids
-from distill.labels.errors import ConfigError, DataError
+from distill.labels.errors import ConfigError, DataError, WriteError
 from distill.labels.faults import fault_point
 from distill.labels.journal import REPAIRED, read_journal, write_journal
 from distill.labels.lock import LabelsLock
@@ -159,6 +159,8 @@ def repair(labels: str | Path, root: str | Path | None = None, workers: int = 0,
         try:
             res.rebuilt = rebuild_shard_tables(labels)
             res.damaged, rows = _damaged(labels, manifest)
+        except WriteError:
+            raise
         except DataError as e:
             res.notes.append(manifest_file_advice(labels, e))
             return res

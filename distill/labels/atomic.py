@@ -63,6 +63,9 @@ def atomic_path(path: str | Path, fsync: bool = True, keep_suffix: bool = False)
         if fsync:
             _fsync_folder(path.parent)
     except Exception as e:
+        about = getattr(e, "filename", None)
+        if isinstance(e, OSError) and about is not None and str(about) not in (str(tmp), str(path)):
+            raise  # another file (a source the block reads): its own error names it
         refused = write_error(path, e)
         if refused is None or refused is e:
             raise

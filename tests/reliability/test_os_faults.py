@@ -148,3 +148,27 @@ def test_report_disk_full_then_rerun(mv_reference, tmp_path):
         r = run(["report", mv_reference[0], "--out", out])
         assert r.returncode == 0 and (out / "index.html").is_file(), r.stderr[-3000:]
         _counted(line, "ENOSPC", "report")
+
+
+def _fill(fs) -> None:
+    """Fill the tmpfs at ``fs`` to the last byte with a ballast file."""
+    with open(fs / "ballast", "wb", buffering=0) as f:
+        try:
+            while True:
+                f.write(b"\0" * 4096)
+        except OSError as e:
+            assert e.errno == errno.ENOSPC
+
+
+def test_repair_on_a_full_disk_then_rerun(mv_tree, mv_reference, tmp_path):
+    with tmpfs(tmp_path / "fs", "16m") as fs:
+        out = fs / "labels"
+        assert run(_gen.gen_args(mv_tree, out)).returncode == 0
+        (out / "manifest" / "CURRENT").unlink()
+        _fill(fs)
+        line = one_error(run(["manifest", "repair", out, "--root", mv_tree]), out, "ENOSPC")
+        (fs / "ballast").unlink()
+        r = run(["manifest", "repair", out, "--root", mv_tree])
+        assert r.returncode == 0, r.stderr[-3000:]
+        _finished_like(out, mv_reference)
+        _counted(line, "ENOSPC", "repair")
