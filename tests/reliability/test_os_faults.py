@@ -172,3 +172,18 @@ def test_repair_on_a_full_disk_then_rerun(mv_tree, mv_reference, tmp_path):
         assert r.returncode == 0, r.stderr[-3000:]
         _finished_like(out, mv_reference)
         _counted(line, "ENOSPC", "repair")
+
+
+def test_refused_curve_append_keeps_the_earlier_lines(tmp_path):
+    from distill.training.curves import append_curve, read_curve
+
+    with tmpfs(tmp_path / "fs", "8k") as fs:
+        curve = fs / "val.jsonl"
+        append_curve(curve, {"global_step": 1, "loss": 1.0})
+        before = curve.read_bytes()
+        _fill(fs)
+        with pytest.raises(WriteError) as e:
+            append_curve(curve, {"global_step": 2, "loss": 0.5, "pad": "x" * 20_000})
+        assert e.value.path == curve and "(ENOSPC)" in e.value.reason
+        assert curve.read_bytes() == before and [r["global_step"] for r in read_curve(curve)] == [1]
+        _counted(f"error: {e.value}", "ENOSPC")
