@@ -141,16 +141,16 @@ def _run_distributed(tasks: Sequence[ShardTask], cfg: GenerateConfig,
     lost = 0
     refused: WriteError | None = None
     with _client(cfg) as client:
-        futures = {client.submit(run_shard, t, key=f"distill-{t.name}", retries=cfg.retries, pure=False,
+        futures = {client.submit(_run_remote, t, key=f"distill-{t.name}", retries=cfg.retries, pure=False,
                                  resources=resources): t for t in tasks}
         for fut in as_completed(futures):
             task = futures[fut]
-            if fut.status == "finished":
+            if fut.status == "finished" and isinstance(fut.result(), WriteError):  # the disk, not the samples
+                refused = refused or fut.result()
+            elif fut.status == "finished":
                 on_result(fut.result())
             elif fut.status == "cancelled":  # nothing here cancels a future: the scheduler is gone
                 lost += len(task.samples)
-            elif isinstance(fut.exception(), WriteError):  # the disk, not the samples: stop after the others
-                refused = refused or fut.exception()
             else:
                 on_result(failed_result(task, fut.exception()))
             fut.release()
@@ -161,6 +161,15 @@ def _run_distributed(tasks: Sequence[ShardTask], cfg: GenerateConfig,
                                  "samples were not labelled (the finished shards are committed); run the same "
                                  "command again")
     return refused
+
+
+def _run_remote(task: ShardTask) -> TaskResult | WriteError:
+    """run_shard on a dask worker; a refused write is returned, not raised (dask logs a raised one with its
+    traceback), and ends the run once the other tasks' results are committed."""
+    try:
+        return run_shard(task)
+    except WriteError as e:
+        return e
 
 
 def _guarded(task: ShardTask) -> TaskResult:

@@ -187,3 +187,16 @@ def test_refused_curve_append_keeps_the_earlier_lines(tmp_path):
         assert e.value.path == curve and "(ENOSPC)" in e.value.reason
         assert curve.read_bytes() == before and [r["global_step"] for r in read_curve(curve)] == [1]
         _counted(f"error: {e.value}", "ENOSPC")
+
+
+def test_generate_two_dask_workers_disk_full_then_resume(mv_tree, mv_reference, tmp_path):
+    """A refused shard write on a dask worker: the same one line (no worker traceback), then the resume."""
+    with tmpfs(tmp_path / "fs", "16k") as fs:
+        out = fs / "labels"
+        args = [*_gen.gen_args(mv_tree, out), "--workers", "2"]
+        line = one_error(run(args), out, "ENOSPC")
+        resize(fs, "16m")
+        r = run(args)
+        assert r.returncode == 0, r.stderr[-3000:]
+        _finished_like(out, mv_reference)
+        _counted(line, "ENOSPC (2 dask workers)")
