@@ -14,7 +14,7 @@ from contextlib import contextmanager
 
 from distill.generate.plan import GenerateConfig, ShardTask
 from distill.generate.worker import TaskResult, run_shard
-from distill.labels.errors import ConfigError, DataError
+from distill.labels.errors import ConfigError, DataError, WriteError
 
 WAIT_WORKERS_S = 60
 
@@ -128,16 +128,26 @@ def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable
         for t in tasks:
             on_result(_guarded(t))
         return
+    refused = _run_distributed(tasks, cfg, on_result)
+    if refused is not None:
+        raise refused
+
+
+def _run_distributed(tasks: Sequence[ShardTask], cfg: GenerateConfig,
+                     on_result: Callable[[TaskResult], None]) -> WriteError | None:
     from distributed import as_completed
 
     resources = {"GPU": 1} if cfg.device.startswith("cuda") else None
     lost = 0
+    refused: WriteError | None = None
     with _client(cfg) as client:
-        futures = {client.submit(run_shard, t, key=f"distill-{t.name}", retries=cfg.retries, pure=False,
+        futures = {client.submit(_run_remote, t, key=f"distill-{t.name}", retries=cfg.retries, pure=False,
                                  resources=resources): t for t in tasks}
         for fut in as_completed(futures):
             task = futures[fut]
-            if fut.status == "finished":
+            if fut.status == "finished" and isinstance(fut.result(), WriteError):  # the disk, not the samples
+                refused = refused or fut.result()
+            elif fut.status == "finished":
                 on_result(fut.result())
             elif fut.status == "cancelled":  # nothing here cancels a future: the scheduler is gone
                 lost += len(task.samples)
@@ -150,11 +160,23 @@ def execute(tasks: Sequence[ShardTask], cfg: GenerateConfig, on_result: Callable
         raise DataError(cfg.out, f"lost the dask scheduler {cfg.scheduler or '(LocalCluster)'} mid-run: {lost} "
                                  "samples were not labelled (the finished shards are committed); run the same "
                                  "command again")
+    return refused
+
+
+def _run_remote(task: ShardTask) -> TaskResult | WriteError:
+    """run_shard on a dask worker; a refused write is returned, not raised (dask logs a raised one with its
+    traceback), and ends the run once the other tasks' results are committed."""
+    try:
+        return run_shard(task)
+    except WriteError as e:
+        return e
 
 
 def _guarded(task: ShardTask) -> TaskResult:
     try:
         return run_shard(task)
+    except WriteError:  # a refused write ends the run: no sample failed
+        raise
     except Exception as e:  # noqa: BLE001  (a whole-task failure: every sample recorded as failed)
         return failed_result(task, e)
 
