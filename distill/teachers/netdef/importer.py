@@ -79,20 +79,12 @@ def import_checkpoint(teacher: str, prefix: str | Path, out: str | Path) -> Impo
 
 def load_weights(model: torch.nn.Module, path: str | Path, teacher: str) -> None:
     """Load an imported safetensors file into ``model``; DataError naming the file on any mismatch."""
-    from safetensors import safe_open
-    from safetensors.torch import load_file
+    from distill.teachers.weights_file import read_teacher_safetensors
 
     path = Path(path)
     if not path.is_file():
         raise DataError(path, f"{teacher} weights not found (import them with `distill teachers import`)")
-    try:
-        with safe_open(str(path), "pt") as f:
-            meta = f.metadata() or {}
-        state = load_file(str(path))
-    except Exception as e:  # safetensors raises its own error types for truncated/garbled files
-        raise DataError(path, f"not a readable safetensors file: {e}") from e
-    if meta.get("teacher") not in (None, teacher):
-        raise DataError(path, f"holds weights for {meta['teacher']}, not {teacher}")
+    state = read_teacher_safetensors(path, teacher)
     own = dict(model.state_dict())
     missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
     if missing or extra:

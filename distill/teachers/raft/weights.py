@@ -147,18 +147,9 @@ def load_weights(model: RAFT, path: str | Path, name: str) -> None:
     if not path.is_file():
         raise DataError(path, f"{name} weights not found")
     if path.suffix == ".safetensors":
-        from safetensors import safe_open
-        from safetensors.torch import load_file
+        from distill.teachers.weights_file import read_teacher_safetensors
 
-        try:
-            with safe_open(str(path), "pt") as f:
-                meta = f.metadata() or {}
-            raw = load_file(str(path))
-        except Exception as e:  # safetensors raises its own error types for truncated/garbled files
-            raise DataError(path, f"not a readable safetensors file: {e}") from None
-        if meta.get("teacher") not in (None, name):
-            raise DataError(path, f"holds weights for {meta['teacher']}, not {name}")
-        state, _, _ = convert(raw, name, path)
+        state, _, _ = convert(read_teacher_safetensors(path, name), name, path)
     else:
         state, _, _ = convert(read_checkpoint(path), name, path)
     model.load_state_dict(state, strict=False)
