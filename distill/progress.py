@@ -20,12 +20,8 @@ def shown(quiet: bool = False, total: int = 1) -> bool:
     return not quiet and total > 0 and sys.stderr.isatty()
 
 
-@contextmanager
-def progress(label: str, total: int, unit: str = "samples", quiet: bool = False) -> Iterator[Callable[[int], None]]:
-    """Yields ``advance(n)``: call it with the number of units just finished (a no-op when no bar is shown)."""
-    if not shown(quiet, total):
-        yield lambda n: None
-        return
+def _bar(label: str, unit: str):
+    """The rich progress bar on stderr: label, bar, done/total, units/s since the start, ETA."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
     from rich.text import Text
@@ -35,30 +31,37 @@ def progress(label: str, total: int, unit: str = "samples", quiet: bool = False)
             speed = task.completed / task.elapsed if task.elapsed else 0.0
             return Text(f"{speed:.2f} {unit}/s")
 
-    bar = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), Rate(""), TextColumn("ETA"),
-                   TimeRemainingColumn(), console=Console(stderr=True), transient=False)
-    with bar:
+    return Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), Rate(""), TextColumn("ETA"),
+                    TimeRemainingColumn(), console=Console(stderr=True), transient=False)
+
+
+@contextmanager
+def progress(label: str, total: int, unit: str = "samples", quiet: bool = False) -> Iterator[Callable[[int], None]]:
+    """Yields ``advance(n)``: call it with the number of units just finished (a no-op when no bar is shown)."""
+    if not shown(quiet, total):
+        yield lambda n: None
+        return
+    with _bar(label, unit) as bar:
         task = bar.add_task(label, total=total)
         yield lambda n: bar.advance(task, n)
 
 
 @contextmanager
 def counter(label: str, unit: str = "samples", quiet: bool = False) -> Iterator[Callable[[int, int], None]]:
-    """Yields ``update(done, total)`` for work whose total is known only once it starts (a callback's arguments);
-    the bar is the one of :func:`progress`, opened at the first call."""
+    """Yields ``update(done, total)`` for work whose total is known only once it starts (a callback's arguments).
+    The bar is drawn from the first call on, so a refusal before any work stays one line."""
     if not shown(quiet):
         yield lambda done, total: None
         return
-    state: dict = {}
-    try:
-        def update(done: int, total: int) -> None:
-            if "advance" not in state:
-                state["cm"] = progress(label, total, unit)
-                state["advance"] = state["cm"].__enter__()
-            state["advance"](done - state.get("done", 0))
-            state["done"] = done
+    bar = _bar(label, unit)
+    task = bar.add_task(label, total=None, start=False)
 
+    def update(done: int, total: int) -> None:
+        bar.start()  # a no-op after the first call
+        bar.start_task(task)
+        bar.update(task, completed=done, total=total)
+
+    try:
         yield update
     finally:
-        if "cm" in state:
-            state["cm"].__exit__(None, None, None)
+        bar.stop()

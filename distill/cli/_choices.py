@@ -75,12 +75,6 @@ class Images(Choice):
     SHARD = "shard"
 
 
-class NetdefTeacher(Choice):
-    DISPNET_CSS = "netdef-dispnet-css"
-    FLOWNET_CSS = "netdef-flownet-css"
-    OCC_FILL = "netdef-occ-fill"
-
-
 class ImportTeacher(Choice):
     """The teachers whose released checkpoints ``distill teachers import`` converts."""
 

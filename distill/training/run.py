@@ -152,6 +152,7 @@ def run(plan: Plan, log=None, on_progress=None) -> dict:
     writer = _summary_writer(out / "tb", log) if rank == 0 else None
     vals, cache = val_samples(plan), {}
     offsets = [sum(s.steps for s in plan.stages[:i]) for i in range(len(plan.stages))]
+    total_steps = sum(s.steps for s in plan.stages)
 
     def on_step(si, step, logs):
         g = offsets[si] + step
@@ -161,7 +162,7 @@ def run(plan: Plan, log=None, on_progress=None) -> dict:
         log(f"stage {si} {plan.stages[si].name} step {step}/{plan.stages[si].steps} "
             f"loss {logs['loss']:.4g} lr {logs['lr']:.3g}")
         if on_progress is not None:
-            on_progress(g, sum(s.steps for s in plan.stages))
+            on_progress(g, total_steps)
 
     def validate(model_, si, step):
         if not vals:

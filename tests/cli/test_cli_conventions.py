@@ -82,7 +82,7 @@ def test_enums_match_the_library():
     assert values(ch.Schedule) == set(SCHEDULES) and values(ch.TrainPreset) == set(PRESETS)
     assert values(ch.Variant) == set(VARIANTS) and values(ch.Split) == set(SPLITS)
     assert values(ch.Precision) == set(PRECISIONS) and values(ch.Scale) == set(SCALES)
-    assert values(ch.SynthPreset) == set(SYNTH) and values(ch.NetdefTeacher) == set(NETS)
+    assert values(ch.SynthPreset) == set(SYNTH) and set(NETS) < values(ch.ImportTeacher)
     assert set(TRAIN_PRECISIONS) < values(ch.Precision)  # one enum: train takes all but fp16
     assert f"{ch.Schedule.PX_THEN_GT}" == str(ch.Schedule.PX_THEN_GT) == "px-then-gt"
 

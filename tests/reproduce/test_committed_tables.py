@@ -10,10 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from distill.recipes import preset_names
 from distill.reproduce.cells import ROWS
-from distill.reproduce.presets import get_preset
 from distill.student.pretrained import pretrained_path
+from experiments.recipes import table_recipe
 
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / "docs" / "results"
@@ -35,7 +34,7 @@ ROW = {r.key: r for r in ROWS}
 
 def preset(name: str):
     """A shipped recipe by name, else the study's recipe file experiments/tables/<name>.toml."""
-    return get_preset(name if name in preset_names() else str(REPO / "experiments" / "tables" / f"{name}.toml"))
+    return table_recipe(name)
 
 
 def _cells(folder: str) -> list[dict]:
