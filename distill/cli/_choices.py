@@ -83,6 +83,8 @@ class ImportTeacher(Choice):
     OCC_FILL = "netdef-occ-fill"
     RAFT = "raft"
     RAFT_SMALL = "raft-small"
+    RAFT_STEREO = "raft-stereo"
+    RAFT_STEREO_REALTIME = "raft-stereo-realtime"
 
 
 class Status(Choice):

@@ -50,7 +50,8 @@ def generate_cmd(
     batch_size: int = typer.Option(1, "--batch-size", help="Samples per teacher call."),
     shard_size: int = typer.Option(20, "--shard-size", help="Samples per shard (= per dask task)."),
     weights: Path = typer.Option(None, "--teacher-weights", help="Teacher weights file (netdef teachers: from "
-                                 "`distill teachers import`; raft, raft-small: that file or the released .pth)."),
+                                 "`distill teachers import`; raft, raft-small, raft-stereo, raft-stereo-realtime: that "
+                                 "file or the released .pth)."),
     teacher_option: list[str] = typer.Option([], "--teacher-option", help="KEY=VALUE passed to the teacher "
                                              "(repeatable)."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan; write nothing."),

@@ -73,14 +73,16 @@ def list_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON inst
 def import_cmd(
     name: ImportTeacher = typer.Argument(..., help="The net the checkpoint holds."),
     checkpoint: str = typer.Argument(..., help="netdef: TF checkpoint prefix, e.g. .../checkpoints/snapshot-200000; "
-                                     "raft, raft-small: the .pth file (princeton-vl's or torchvision's)."),
+                                     "raft, raft-small: the .pth file (princeton-vl's or torchvision's); "
+                                     "raft-stereo, raft-stereo-realtime: princeton-vl's .pth."),
     out: str = typer.Option(..., "--out", help="Safetensors file to write (atomically)."),
     as_json: bool = typer.Option(False, "--json", help="Print the import report as JSON."),
 ) -> None:
     """Convert a released netdef or RAFT checkpoint into a weights file the teachers load (for --teacher-weights).
 
     netdef: reads the TF1 checkpoint (.index + .data-*) without TensorFlow. raft, raft-small: reads princeton-vl's
-    state dict (keys module.*) or torchvision's raft_large / raft_small one and maps its names.
+    state dict (keys module.*) or torchvision's raft_large / raft_small one and maps its names. raft-stereo,
+    raft-stereo-realtime: reads princeton-vl/RAFT-Stereo's state dict (keys module.*).
     """
     from distill.checks import out_file
 

@@ -89,16 +89,24 @@ class FlowStereoTeacher:
         return [self._labels(lr1[i], rl1[i], lr2[i], rl2[i], f1[i]) for i in range(n)]
 
     def _labels(self, lr1: Labels, rl1: Labels, lr2: Labels, rl2: Labels, f1: Labels) -> Labels:
-        d1, v1, c1 = self.stereo(lr1, rl1)
-        d2_t2, v2_t2, c2_t2 = self.stereo(lr2, rl2)
-        flow, vf = f1.flow, f1.valid["flow"]
-        cf = f1.confidence.get("flow", vf.astype(np.float32))
-        d2, ok2 = backward_warp(d2_t2, flow, valid=v2_t2, min_weight=self.d2_min_weight)
-        c2_w, _ = backward_warp(c2_t2, flow)
-        v2 = ok2 & vf
-        c2 = np.where(v2, np.clip(c2_w, 0.0, 1.0) * cf, 0.0).astype(np.float32)
-        return Labels(d1=d1, d2=np.where(v2, d2, 0.0).astype(np.float32),
-                      flow=np.where(vf[..., None], flow, 0.0).astype(np.float32),
-                      valid={"d1": v1, "d2": v2, "flow": vf},
-                      confidence={"d1": c1, "d2": c2, "flow": np.where(vf, cf, 0.0).astype(np.float32)},
-                      ).validate(self.name)
+        return scene_labels(self.stereo(lr1, rl1), self.stereo(lr2, rl2), f1, self.d2_min_weight, self.name)
+
+
+def scene_labels(stereo1: tuple[np.ndarray, np.ndarray, np.ndarray], stereo2: tuple[np.ndarray, np.ndarray, np.ndarray],
+                 f1: Labels, d2_min_weight: float, teacher: str) -> Labels:
+    """Labels of one sample from (D, valid, confidence) of each stereo pair (H×W, on its own left grid) and F1's
+    Labels: D2 is the second pair's D backward-warped through F1 over its valid taps (kept where their weight is
+    ≥ ``d2_min_weight`` and F1 is valid), its confidence the warped D confidence times F1's."""
+    d1, v1, c1 = stereo1
+    d2_t2, v2_t2, c2_t2 = stereo2
+    flow, vf = f1.flow, f1.valid["flow"]
+    cf = f1.confidence.get("flow", vf.astype(np.float32))
+    d2, ok2 = backward_warp(d2_t2, flow, valid=v2_t2, min_weight=d2_min_weight)
+    c2_w, _ = backward_warp(c2_t2, flow)
+    v2 = ok2 & vf
+    c2 = np.where(v2, np.clip(c2_w, 0.0, 1.0) * cf, 0.0).astype(np.float32)
+    return Labels(d1=d1, d2=np.where(v2, d2, 0.0).astype(np.float32),
+                  flow=np.where(vf[..., None], flow, 0.0).astype(np.float32),
+                  valid={"d1": v1, "d2": v2, "flow": vf},
+                  confidence={"d1": c1, "d2": c2, "flow": np.where(vf, cf, 0.0).astype(np.float32)},
+                  ).validate(teacher)

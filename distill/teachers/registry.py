@@ -27,6 +27,8 @@ TEACHERS: dict[str, str] = {
     "netdef-sceneflow": "distill.teachers.netdef.adapters:SceneFlowTeacher",
     "raft": "distill.teachers.raft.teacher:RaftTeacher",
     "raft-small": "distill.teachers.raft.teacher:RaftSmallTeacher",
+    "raft-stereo": "distill.teachers.raft.stereo_teacher:RaftStereoTeacher",
+    "raft-stereo-realtime": "distill.teachers.raft.stereo_teacher:RaftStereoRealtimeTeacher",
     "student": "distill.teachers.student:StudentTeacher",
 }
 # Names by the module a class lived in, as committed Table 2 presets and their label sets record them.

@@ -10,14 +10,17 @@ from pathlib import Path
 import numpy as np
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "raft"
+STEREO_DATA = DATA.parent / "raft_stereo"  # the RAFT-Stereo fixture (tests/data/raft_stereo/README.md)
 SEED = 20200
 ITERS = 4
+STEREO_ITERS = {"raft-stereo": 4, "raft-stereo-realtime": 7}
 
 
 def key_shapes(name: str) -> list[tuple[str, tuple[int, ...], str]]:
     """(key, shape, dtype) of every tensor of princeton-vl's ``name`` state dict (``module.`` keys), file order."""
     rows = []
-    for line in (DATA / f"{name}_keys.tsv").read_text().splitlines()[1:]:
+    data = STEREO_DATA if name.startswith("raft-stereo") else DATA
+    for line in (data / f"{name}_keys.tsv").read_text().splitlines()[1:]:
         key, shape, dtype = line.split("\t")
         rows.append((key, tuple(int(s) for s in shape.split("x")) if shape else (), dtype))
     return rows
@@ -54,6 +57,21 @@ def seeded_state(rows: list[tuple[str, tuple[int, ...], str]], seed: int = SEED)
         if m and f"{m[1]}downsample.1{m[2]}" in out:
             out[key] = out[f"{m[1]}downsample.1{m[2]}"].clone()
     return {k: out[k] for k, _, _ in rows}  # in the file's order
+
+
+def stereo_pair() -> np.ndarray:
+    """2×60×130×3 uint8: the left and right views of the RAFT-Stereo fixture."""
+    return np.load(STEREO_DATA / "pair.npy")
+
+
+def make_stereo_pair(h: int = 60, w: int = 130, d: int = 3, seed: int = 11) -> np.ndarray:
+    """A random texture and the same texture 3 px further left, plus noise: right(x) = left(x + 3), disparity 3
+    (how pair.npy was made)."""
+    rng = np.random.default_rng(seed)
+    base = rng.integers(0, 256, (h, w + 8, 3)).astype(np.int16)
+    noise = rng.integers(-8, 9, (h, w, 3))
+    left, right = base[:, :w], base[:, d : d + w] + noise
+    return np.clip(np.stack([left, right]), 0, 255).astype(np.uint8)
 
 
 def inputs() -> np.ndarray:

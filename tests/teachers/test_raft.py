@@ -210,4 +210,4 @@ def test_import_choices_are_the_importable_teachers():
     from distill.cli._choices import ImportTeacher
     from distill.teachers.netdef.names import NETS
 
-    assert {c.value for c in ImportTeacher} == set(NETS) | set(NAMES)
+    assert {c.value for c in ImportTeacher} == set(NETS) | set(NAMES) | {"raft-stereo", "raft-stereo-realtime"}

@@ -2,7 +2,8 @@
 
 RAFT uses residual blocks (two 3×3 convs) with widths 64/96/128; RAFT-small uses bottleneck blocks (1×1, 3×3, 1×1)
 with widths 32/64/96. The second and third stages start with a stride-2 block whose shortcut is a 1×1 stride-2 conv
-followed by the block's norm (``downsample.0``, ``downsample.1``). Norms: ``instance`` (no parameters), ``batch``
+followed by the block's norm (``downsample.0``, ``downsample.1``); so does any block that changes the width (a 1×1
+stride-1 conv: RAFT-Stereo's second stage at 1/4 resolution). Norms: ``instance`` (no parameters), ``batch``
 (eval-mode BatchNorm) or ``none`` (identity).
 """
 
@@ -23,7 +24,7 @@ def make_norm(kind: str, channels: int) -> nn.Module:
 
 
 def _shortcut(cin: int, cout: int, stride: int, norm: str) -> nn.Sequential | None:
-    if stride == 1:
+    if stride == 1 and cin == cout:
         return None
     return nn.Sequential(nn.Conv2d(cin, cout, 1, stride=stride), make_norm(norm, cout))
 
@@ -67,17 +68,24 @@ class BottleneckBlock(nn.Module):
         return torch.relu(x + y)
 
 
-class Encoder(nn.Module):
-    """conv1 7×7/2 → norm1 → relu → layer1..3 (widths[1:], strides 1, 2, 2) → conv2 1×1 → ``out`` channels."""
+def strides(downsample: int) -> tuple[int, int, int, int]:
+    """Strides of conv1, layer1, layer2, layer3 for output at 1/2^downsample (3: RAFT's 1/8; RAFT-Stereo 2 or 3)."""
+    return 1 + (downsample > 2), 1, 1 + (downsample > 1), 1 + (downsample > 0)
 
-    def __init__(self, out: int, norm: str, small: bool) -> None:
+
+class Encoder(nn.Module):
+    """conv1 7×7 → norm1 → relu → layer1..3 (widths[1:]) → conv2 1×1 → ``out`` channels, at 1/2^``downsample``
+    (:func:`strides`; RAFT's 3 gives strides 2, 1, 2, 2)."""
+
+    def __init__(self, out: int, norm: str, small: bool, downsample: int = 3) -> None:
         super().__init__()
         block = BottleneckBlock if small else ResidualBlock
         widths = (32, 32, 64, 96) if small else (64, 64, 96, 128)
-        self.conv1 = nn.Conv2d(3, widths[0], 7, stride=2, padding=3)
+        stem, *stage_strides = strides(downsample)
+        self.conv1 = nn.Conv2d(3, widths[0], 7, stride=stem, padding=3)
         self.norm1 = make_norm(norm, widths[0])
         stages, cin = [], widths[0]
-        for width, stride in zip(widths[1:], (1, 2, 2), strict=True):
+        for width, stride in zip(widths[1:], stage_strides, strict=True):
             stages.append(nn.Sequential(block(cin, width, norm, stride), block(width, width, norm, 1)))
             cin = width
         self.layer1, self.layer2, self.layer3 = stages

@@ -42,9 +42,11 @@ class SepConvGRU(nn.Module):
 class MotionEncoder(nn.Module):
     """corr → convc1 (→ convc2), flow → convf1 → convf2; conv over both; output [features, flow]."""
 
-    def __init__(self, corr_channels: int, small: bool) -> None:
+    def __init__(self, corr_channels: int, small: bool,
+                 widths: tuple[int, int | None, int, int, int] | None = None) -> None:
+        """``widths`` = (convc1, convc2 or None, convf1, convf2, conv) outputs; RAFT's or RAFT-small's by default."""
         super().__init__()
-        c1, c2, f1, f2, out = (96, None, 64, 32, 80) if small else (256, 192, 128, 64, 126)
+        c1, c2, f1, f2, out = widths or ((96, None, 64, 32, 80) if small else (256, 192, 128, 64, 126))
         self.convc1 = nn.Conv2d(corr_channels, c1, 1)
         self.convc2 = None if c2 is None else nn.Conv2d(c1, c2, 3, padding=1)
         self.convf1 = nn.Conv2d(2, f1, 7, padding=3)

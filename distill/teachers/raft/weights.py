@@ -1,7 +1,9 @@
 """Checkpoints → the model's parameters: princeton-vl's released ``.pth`` files, torchvision's, or an imported file.
 
-princeton-vl's files are ``torch.save`` of a ``DataParallel`` state dict: every key starts with ``module.``, and the
-shortcut norm of each stride-2 block is stored twice (``layerL.0.norm3`` in RAFT, ``norm4`` in RAFT-small, beside
+Names: ``raft``, ``raft-small`` (princeton-vl/RAFT or torchvision) and ``raft-stereo``, ``raft-stereo-realtime``
+(princeton-vl/RAFT-Stereo, whose keys are this model's but for the duplicates below). princeton-vl's files are
+``torch.save`` of a ``DataParallel`` state dict: every key starts with ``module.``, and the norm of each block's
+shortcut is stored twice (``layerL.0.norm3`` in RAFT and RAFT-Stereo's ``cnet``, ``norm4`` in RAFT-small, beside
 ``layerL.0.downsample.1``); the copy under ``downsample.1`` is the one kept. torchvision's ``raft_large`` /
 ``raft_small`` state dicts name the same tensors differently (``feature_encoder.convnormrelu.0`` for ``fnet.conv1``,
 ...; :data:`TV_RULES`). ``import_checkpoint`` checks every tensor against the model (a missing, unexpected or
@@ -20,6 +22,7 @@ from distill.labels.atomic import atomic_path
 from distill.labels.errors import DataError
 from distill.labels.shard import sha256_file
 from distill.teachers.raft.model import ARCHS, RAFT
+from distill.teachers.raft.stereo_model import STEREO_ARCHS, RAFTStereo
 
 FORMAT = "distill-raft-torch/1"
 OPTIONAL = ".num_batches_tracked"  # BatchNorm's step counter: not read in eval mode, absent from some files
@@ -53,14 +56,17 @@ class ImportReport:
     dropped: tuple[str, ...]  # duplicate copies left out
 
 
-def build(name: str, device: str | torch.device = "cpu") -> RAFT:
-    """The model of ``name`` (``raft`` or ``raft-small``); ``device="meta"`` allocates nothing."""
+def build(name: str, device: str | torch.device = "cpu") -> RAFT | RAFTStereo:
+    """The model of ``name`` (``raft``, ``raft-small``, ``raft-stereo``, ``raft-stereo-realtime``);
+    ``device="meta"`` allocates nothing."""
     with torch.device(device):
-        return RAFT(name)
+        return RAFTStereo(name) if name in STEREO_ARCHS else RAFT(name)
 
 
 def from_upstream(key: str, name: str) -> str | None:
     """A princeton-vl key (``module.`` stripped) → this model's key; None for a duplicate norm copy."""
+    if name in STEREO_ARCHS:
+        return None if re.match(r"^cnet\.layer\d\.0\.norm3\.", key) else key
     if re.match(r"^(fnet|cnet)\.layer\d\.0\.norm" + ("4" if ARCHS[name].small else "3") + r"\.", key):
         return None
     if ARCHS[name].small:
@@ -98,7 +104,7 @@ def convert(state: dict[str, torch.Tensor], name: str, path: str | Path) -> tupl
     """Checkpoint tensors → (this model's state dict, source format, dropped duplicate keys); DataError on any
     missing, unexpected, mis-shaped or non-finite tensor, in one line."""
     keys = [k[len("module."):] if k.startswith("module.") else k for k in state]
-    torchvision = any(k.startswith(("feature_encoder.", "context_encoder.")) for k in keys)
+    torchvision = name in ARCHS and any(k.startswith(("feature_encoder.", "context_encoder.")) for k in keys)
     ours, dropped = {}, []
     for raw, key in zip(state, keys, strict=True):
         up = from_torchvision(key, name) if torchvision else key
@@ -140,7 +146,7 @@ def import_checkpoint(name: str, checkpoint: str | Path, out: str | Path) -> Imp
     return ImportReport(name, out, fmt, len(state), params, sha256_file(out), dropped)
 
 
-def load_weights(model: RAFT, path: str | Path, name: str) -> None:
+def load_weights(model: RAFT | RAFTStereo, path: str | Path, name: str) -> None:
     """Load ``path`` into ``model``: a safetensors file from :func:`import_checkpoint`, or a princeton-vl /
     torchvision ``.pth`` converted on the fly. DataError naming the file on any mismatch."""
     path = Path(path)
