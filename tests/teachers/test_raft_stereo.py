@@ -122,6 +122,11 @@ def test_padding_sign_size_and_options(tmp_path):
         get_teacher("raft-stereo", weights=weights, iters="0")
     with pytest.raises(ConfigError, match="precision"):
         get_teacher("raft-stereo-realtime", weights=weights, precision="fp16")
+    fp32 = t.disparity(ref.stereo_pair()[:1], ref.stereo_pair()[1:])
+    t16 = get_teacher("raft-stereo-realtime", weights=weights, iters="1", precision="bf16")
+    bf16 = t16.disparity(ref.stereo_pair()[:1], ref.stereo_pair()[1:])
+    assert np.isfinite(bf16).all() and np.abs(bf16 - fp32).max() < 0.1 * np.abs(fp32).max() + 0.5
+    assert t16.config_hash() != t.config_hash()
     # the sign: the teacher's disparity is minus the model's x-flow, on the unpadded grid
     pair = ref.stereo_pair()
     _, up = t.model(*(torch.nn.functional.pad(torch.from_numpy(a[None]).permute(0, 3, 1, 2).float(),
