@@ -115,6 +115,7 @@ def test_padding_sign_size_and_options(tmp_path):
     weights = str(upstream_pth(tmp_path, "raft-stereo-realtime"))
     t = get_teacher("raft-stereo-realtime", weights=weights, iters="1")
     assert t.iters == 1 and get_teacher("raft-stereo-realtime", weights=weights).iters == 7
+    assert get_teacher("raft-stereo", weights=str(upstream_pth(tmp_path, "raft-stereo"))).iters == 32
     narrow = np.zeros((1, 64, 96, 3), np.uint8)
     with pytest.raises(ConfigError, match="too narrow; it needs at least 97 px"):
         t.disparity(narrow, narrow)
