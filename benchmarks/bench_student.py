@@ -1,4 +1,4 @@
-"""DWARF forward latency, FLOPs and achieved FLOP/s vs this machine's matmul throughput; bf16 error vs fp32.
+"""DWARF forward latency, FLOPs and achieved FLOP/s vs this machine's measured peak; bf16 error vs fp32.
 
     .venv/bin/python benchmarks/bench_student.py [--variants full,baseline] [--size 384x1280] [--reps 5]
         [--threads N] [--no-channels-last] [--compare-layouts] [--compare-impl] [--precisions fp32,bf16]
@@ -6,8 +6,9 @@
 
 Per variant: batch 1, torch.inference_mode, fp32 and bf16 autocast (fp16 too on CUDA), min/median latency (all
 variants and precisions, and the matmul reference, timed in turns rep by rep),
-FLOPs (distill.student.info: FlopCounterMode convs + analytic correlations), achieved FLOP/s and its ratio to a
-large torch.matmul measured here in the same dtype, and the relative error ||bf16 − fp32|| / ||fp32|| of the
+FLOPs (distill.student.info: FlopCounterMode convs + analytic correlations), achieved FLOP/s and its ratio to the
+peak in the same dtype (on a CPU benchmarks/peak.measured_peak, the best of GEMMs and oneDNN convolutions; on CUDA
+a large matmul, timed in turns with the variants), and the relative error ||bf16 − fp32|| / ||fp32|| of the
 refined level-2 output. Prints one JSON object with distill.machine.machine().
 
 ``--compare-impl``: per variant, the reference backend (``shift`` correlation, unfused estimator) and the
@@ -28,6 +29,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.peak import measured_peak  # noqa: E402
 from distill.machine import machine  # noqa: E402
 from distill.student import build_student  # noqa: E402
 from distill.student.info import student_info  # noqa: E402
@@ -131,7 +133,8 @@ def time_once(run, device: str) -> float:
 
 
 def summarise(prep: dict, times: dict[str, list[float]], mm: dict[str, float]) -> dict:
-    """The JSON row of one variant: latency per precision, achieved FLOP/s vs matmul, bf16 error and speed-up."""
+    """The JSON row of one variant: latency per precision, achieved FLOP/s vs the peak ``mm`` (FLOP/s per
+    precision), bf16 error and speed-up."""
     info = prep["info"]
     flops = info["flops_total"]
     row = {"params": info["params"], "flops": flops, "flops_counted": info["flops_counted"]}
@@ -141,7 +144,8 @@ def summarise(prep: dict, times: dict[str, list[float]], mm: dict[str, float]) -
     for prec, ts in times.items():
         best, med = min(ts), sorted(ts)[len(ts) // 2]
         r = {"latency_s_min": round(best, 5), "latency_s_median": round(med, 5), "warmup_s": prep["setup"][prec],
-             "achieved_flops": round(flops / best), "fraction_of_matmul": round(flops / best / mm[prec], 3)}
+             "achieved_flops": round(flops / best),
+             "fraction_of_peak": round(flops / best / mm[prec], 3) if mm.get(prec) else None}
         if "fp32" in row:
             out = prep["outs"][prec]
             r["rel_err_vs_fp32"] = float((out - ref).norm() / ref.norm())
@@ -155,9 +159,14 @@ def bench_variants(variants, size, precisions, reps, device, channels_last, comp
     10-40 % over minutes, so timing one variant after the other compared different machines."""
     preps = {v: prepare(v, size, precisions, device, channels_last, compile_, graphs) for v in variants}
     times = {v: {p: [] for p in precisions} for v in variants}
-    mm_best = {p: 0.0 for p in precisions}
+    cuda = device.startswith("cuda")
+    if cuda:
+        mm_best = {p: 0.0 for p in precisions}
+    else:
+        peak = measured_peak()
+        mm_best = {p: peak[p]["gflops"] * 1e9 for p in precisions if p in peak}
     for _ in range(reps):
-        for p in precisions:
+        for p in precisions if cuda else ():
             mm_best[p] = max(mm_best[p], matmul_flops(DTYPES[p], device, reps=2))
         for v in variants:
             for p in precisions:
@@ -237,7 +246,7 @@ def main() -> None:
                    "other_layout": other[variants[0]]}
     print(json.dumps({"benchmark": "student", "size": [h, w], "batch": 1, "device": args.device,
                       "channels_last": not args.no_channels_last, "compile": args.compile,
-                      "cuda_graphs": args.cuda_graphs, "matmul_flops": {k: round(v) for k, v in mm.items()},
+                      "cuda_graphs": args.cuda_graphs, "peak_flops": {k: round(v) for k, v in mm.items()},
                       "threads": torch.get_num_threads(), "loadavg_start": load0, "loadavg_end": os.getloadavg(),
                       "results": res, "impl_comparison": impl_cmp or None, "layout_comparison": layouts,
                       "machine": machine()}, indent=2))

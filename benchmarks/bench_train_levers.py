@@ -1,26 +1,29 @@
 """What makes a CPU training step faster: interleaved A/B of the levers on one machine, in one run.
 
-    .venv/bin/python benchmarks/bench_train_levers.py [--variant tiny] [--size 256x64] [--batch 4] [--rounds 3]
-        [--steps 5] [--arms baseline,threads1,reference,batch8,compile,bf16] [--no-processes]
+    .venv/bin/python benchmarks/bench_train_levers.py [--variant tiny] [--size 320x128] [--batch 2] [--rounds 5]
+        [--steps 4] [--arms baseline,auto,bf16,adam_loop,threads1,reference,batch2x] [--no-processes]
 
-Every arm is the trainer's step (benchmarks/bench_train.training_step: forward, KITTI loss + weight decay,
-backward, Adam) on a fixed random batch at the crop the cpu presets use. Arms are timed in rounds, each round
-running every arm for ``--steps`` steps in turn, so drift of a shared VM hits all arms alike; an arm's figure is
-its median over rounds of the per-round mean, in seconds per *sample* (batch 8 is compared per sample).
+Every arm is the trainer's step (benchmarks/bench_train.training_step: distill.training.loop.train_step) on a
+fixed random batch, by default at the cpu recipe's crop and batch. Arms are timed in rounds, each round running
+every arm for ``--steps`` steps in turn, so drift of a shared VM hits all arms alike; an arm's figure is its
+median over rounds of the per-round mean, in seconds per *sample* (batch2x is compared per sample).
 
-  baseline   fp32, the fused backend (the default), torch's threads (all cores)
-  threads1   the same on one thread
+  baseline   fp32, the fused backend (channels_last), the fused Adam, torch's threads (all cores)
+  auto       what `distill train` runs here: the precision distill.machine.train_precision picks
+  bf16       bf16 autocast of the forward (the encoder in fp32; weights, Adam and the loss in fp32)
+  adam_loop  torch's per-tensor Adam instead of the fused one
+  threads1   the baseline on one thread
   reference  the unfused NCHW backend
-  batch8     batch 8 instead of 4
-  compile    torch.compile of the model (inductor); compile time reported apart, not in the steps
-  bf16       bf16 autocast of the forward, as [loop] precision = "bf16" trains (on CPUs without AMX expected
-             slower: measured, with fewer steps)
+  batch2x    twice the batch
+  compile    torch.compile of the model (inductor; compile time reported apart): not in the default arms,
+             because where inductor's code corrupts the heap the process aborts (benchmarks/compile_repro.py)
 
+bf16 on a CPU without native bf16 (distill.machine.native_bf16) runs one step per round: it is 6-10x slower.
 Unless ``--no-processes``, it then measures throughput of two training processes at one thread each against one
 process at all threads (the way `distill reproduce` on one --out uses two cores), and the step of one batch split
 over two DistributedDataParallel ranks (gloo) at one thread each against the same batch in one process at all
-threads (`torchrun --nproc_per_node 2 -m distill train` on a CPU). Prints one JSON object with
-the machine (distill.machine: CPU model, AVX-512/AMX flags).
+threads (`torchrun --nproc_per_node 2 -m distill train` on a CPU). Prints one JSON object with the measured peak
+(benchmarks/peak.measured_peak) and the machine (distill.machine: CPU model, AVX-512/AMX flags).
 """
 
 from __future__ import annotations
@@ -37,24 +40,28 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks.bench_train import training_step  # noqa: E402
-from distill.machine import free_port, machine  # noqa: E402
+from benchmarks.bench_train import step_flops, training_step  # noqa: E402
+from benchmarks.peak import measured_peak  # noqa: E402
+from distill.machine import free_port, machine, native_bf16, train_precision  # noqa: E402
 
-ARMS = ("baseline", "threads1", "reference", "batch8", "compile", "bf16")
+ARMS = ("baseline", "auto", "bf16", "adam_loop", "threads1", "reference", "batch2x", "compile")
+DEFAULT_ARMS = ARMS[:-1]
 
 
 def build_arm(name: str, variant: str, w: int, h: int, batch: int) -> tuple[callable, int, int | None, float]:
     """(step, batch, threads or None for torch's default, seconds spent building: compile included)."""
     t0 = time.perf_counter()
-    kw = {"reference": {"backend": "reference"}, "compile": {"compile_model": True},
-          "bf16": {"precision": "bf16"}}.get(name, {})
-    b = 2 * batch if name == "batch8" else batch
+    kw = {"precision": "fp32", **{"reference": {"backend": "reference"}, "compile": {"compile_model": True},
+                                  "bf16": {"precision": "bf16"}, "auto": {"precision": "auto"},
+                                  "adam_loop": {"adam": "loop"}}.get(name, {})}
+    b = 2 * batch if name == "batch2x" else batch
     step, _ = training_step(variant, w, h, b, **kw)
     step()  # warm-up (and for compile: the compilation)
     return step, b, (1 if name == "threads1" else None), time.perf_counter() - t0
 
 
-def interleaved(arms: list[str], variant: str, w: int, h: int, batch: int, rounds: int, steps: int) -> dict:
+def interleaved(arms: list[str], variant: str, w: int, h: int, batch: int, rounds: int, steps: int,
+                peak: dict) -> dict:
     default_threads = torch.get_num_threads()
     built, out = {}, {}
     for a in arms:
@@ -66,17 +73,24 @@ def interleaved(arms: list[str], variant: str, w: int, h: int, batch: int, round
     for _ in range(rounds):
         for a, (step, b, threads, _) in built.items():
             torch.set_num_threads(threads or default_threads)
-            n = 1 if a == "bf16" else steps
+            n = 1 if a == "bf16" and not native_bf16() else steps
             t0 = time.perf_counter()
             for _ in range(n):
                 step()
             out[a]["s_per_sample"].append((time.perf_counter() - t0) / (n * b))
         torch.set_num_threads(default_threads)
     base = statistics.median(out["baseline"]["s_per_sample"]) if "baseline" in built else None
+    flops = {}
     for a in built:
         med = statistics.median(out[a]["s_per_sample"])
-        out[a].update(median_s_per_sample=round(med, 4), s_per_step_at_batch=round(med * built[a][1], 3),
-                      speedup_vs_baseline=round(base / med, 2) if base else None,
+        b = built[a][1]
+        if b not in flops:
+            flops[b] = sum(step_flops(variant, w, h, b).values())
+        prec = {"bf16": "bf16", "auto": train_precision("auto", "cpu")[0]}.get(a, "fp32")
+        rate = flops[b] / (med * b) / 1e9
+        out[a].update(median_s_per_sample=round(med, 4), s_per_step_at_batch=round(med * b, 3),
+                      speedup_vs_baseline=round(base / med, 2) if base else None, precision=prec,
+                      achieved_gflops=round(rate, 1), fraction_of_peak=round(rate / peak[prec]["gflops"], 3),
                       s_per_sample=[round(v, 4) for v in out[a]["s_per_sample"]])
     return out
 
@@ -122,11 +136,11 @@ def processes(variant: str, w: int, h: int, batch: int, steps: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variant", default="tiny")
-    ap.add_argument("--size", default="256x64", help="W x H, multiples of 64")
-    ap.add_argument("--batch", type=int, default=4)
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=5, help="steps per arm per round")
-    ap.add_argument("--arms", default=",".join(ARMS))
+    ap.add_argument("--size", default="320x128", help="W x H, multiples of 64")
+    ap.add_argument("--batch", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=4, help="steps per arm per round")
+    ap.add_argument("--arms", default=",".join(DEFAULT_ARMS))
     ap.add_argument("--no-processes", action="store_true")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--ddp", action="store_true", help=argparse.SUPPRESS)
@@ -140,9 +154,10 @@ def main() -> None:
     if bad:
         ap.error(f"--arms: unknown {', '.join(bad)}; choose from {', '.join(ARMS)}")
     w, h = args.wh
+    peak = measured_peak()
     res = {"benchmark": "train_step_levers", "variant": args.variant, "size": [w, h], "batch": args.batch,
-           "rounds": args.rounds, "steps_per_round": args.steps,
-           "arms": interleaved(arms, args.variant, w, h, args.batch, args.rounds, args.steps)}
+           "rounds": args.rounds, "steps_per_round": args.steps, "peak": peak,
+           "arms": interleaved(arms, args.variant, w, h, args.batch, args.rounds, args.steps, peak)}
     if not args.no_processes:
         res["processes"] = processes(args.variant, w, h, args.batch, 4 * args.steps)
     res["machine"] = machine()

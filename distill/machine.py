@@ -66,7 +66,8 @@ def _mem_gib() -> float | None:
         return None
 
 
-# the instruction sets a CPU figure depends on: bf16 autocast pays only with AMX (10x slower than fp32 on AVX2-only)
+# the instruction sets a CPU figure depends on: bf16 arithmetic pays only where the CPU has it natively
+# (avx512_bf16, AMX); on AVX2-only CPUs bf16 autocast runs 6-10x slower than fp32
 FEATURES = ("avx2", "fma", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16")
 
 
@@ -83,12 +84,20 @@ def cpu_features() -> list[str]:
     return []
 
 
+def native_bf16(features: list[str] | None = None) -> bool:
+    """True where the CPU multiplies bf16 natively: AVX-512 bf16 dot products (``avx512_bf16``) or AMX tiles
+    (``amx_bf16``). ``features``: :func:`cpu_features` unless given."""
+    has = features if features is not None else cpu_features()
+    return "avx512_bf16" in has or "amx_bf16" in has
+
+
 PRECISIONS = ("auto", "fp32", "bf16")  # a training run's arithmetic ([loop] precision, distill train --precision)
 
 
 def train_precision(requested: str, device: str, features: list[str] | None = None) -> tuple[str, str]:
-    """(precision, why) for a training run: ``auto`` is bf16 autocast on a CPU with AMX (``amx_bf16``), where it
-    pays, and fp32 everywhere else: 6-8x slower than fp32 on AVX2-only CPUs (docs/training.md), and not measured
+    """(precision, why) for a training run: ``auto`` is bf16 autocast on a CPU with native bf16
+    (:func:`native_bf16`), where a step is faster and its loss and gradients stay within the tolerance
+    docs/speed.md states, and fp32 everywhere else: 6-10x slower than fp32 on AVX2-only CPUs, and not measured
     on GPUs, where fp32 is what the official code trains in. ``features``: :func:`cpu_features` unless given."""
     if requested not in PRECISIONS:
         raise ConfigError(f"precision must be one of {', '.join(PRECISIONS)}, got {requested!r}")
@@ -96,7 +105,6 @@ def train_precision(requested: str, device: str, features: list[str] | None = No
         return requested, "as asked"
     if not device.startswith("cpu"):
         return "fp32", f"auto: fp32 on {device} (bf16 training is not measured there)"
-    has = features if features is not None else cpu_features()
-    if "amx_bf16" in has:
-        return "bf16", "auto: this CPU has AMX, where bf16 autocast pays"
-    return "fp32", "auto: this CPU has no AMX, where bf16 autocast is slower than fp32"
+    if native_bf16(features):
+        return "bf16", "auto: this CPU has native bf16 (avx512_bf16 or AMX), where bf16 autocast pays"
+    return "fp32", "auto: this CPU has no native bf16 (avx512_bf16 or AMX), where bf16 autocast is slower than fp32"

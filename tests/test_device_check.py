@@ -34,7 +34,7 @@ for path in {paths!r}:
 
 def _steps() -> list[tuple[str, int, str]]:
     """(name, limit seconds, benchmark path) of every ``step`` line."""
-    steps = re.findall(r"^step (\S+) (\d+) \S+ (benchmarks/\S+\.py)", SCRIPT.read_text(), re.M)
+    steps = re.findall(r"^step (\S+) (\d+) [^\n]*?(benchmarks/\S+\.py)", SCRIPT.read_text(), re.M)
     return [(n, int(s), p) for n, s, p in steps]
 
 

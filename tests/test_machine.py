@@ -5,17 +5,19 @@ import socket
 import pytest
 
 from distill.labels.errors import ConfigError
-from distill.machine import cpu_features, free_port, machine, train_precision
+from distill.machine import cpu_features, free_port, machine, native_bf16, train_precision
 
 
-def test_auto_trains_bf16_only_on_a_cpu_with_amx():
-    assert train_precision("auto", "cpu", ["avx2", "fma"]) == ("fp32", "auto: this CPU has no AMX, where bf16 "
-                                                               "autocast is slower than fp32")
-    assert train_precision("auto", "cpu", ["avx512f", "avx512_bf16"])[0] == "fp32"  # AVX-512 bf16 is not AMX
+def test_auto_trains_bf16_only_on_a_cpu_with_native_bf16():
+    assert train_precision("auto", "cpu", ["avx2", "fma"]) == (
+        "fp32", "auto: this CPU has no native bf16 (avx512_bf16 or AMX), where bf16 autocast is slower than fp32")
+    assert train_precision("auto", "cpu", ["avx512f"])[0] == "fp32"  # AVX-512 without its bf16 dot products
+    assert train_precision("auto", "cpu", ["avx512f", "avx512_bf16"])[0] == "bf16"
     assert train_precision("auto", "cpu", ["avx512f", "amx_tile", "amx_bf16"])[0] == "bf16"
     assert train_precision("auto", "cuda:0", ["amx_bf16"])[0] == "fp32"  # not measured on GPUs
     assert train_precision("bf16", "cpu", ["avx2"]) == ("bf16", "as asked")
-    assert train_precision("auto", "cpu")[0] == ("bf16" if "amx_bf16" in cpu_features() else "fp32")
+    assert train_precision("auto", "cpu")[0] == ("bf16" if native_bf16() else "fp32")
+    assert native_bf16(["avx512_bf16"]) and native_bf16(["amx_bf16"]) and not native_bf16(["avx512f", "avx2"])
 
 
 def test_a_precision_that_is_not_one_is_refused():

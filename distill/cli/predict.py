@@ -20,8 +20,9 @@ def predict(
     sequences: str = typer.Option(None, "--sequences", help="Only these sequences, e.g. 160-199 or 0,4,7-9 "
                                   "(default: all)."),
     device: Device = typer.Option(Device.AUTO, "--device", help=f"Where the network runs. {DEVICE_HELP}"),
-    precision: Precision = typer.Option(Precision.AUTO, "--precision", help="Arithmetic: auto (fp32: bf16 moves "
-                                        "the tiny variant's outputs by 3.4 %), fp32, or bf16 / fp16 autocast."),
+    precision: Precision = typer.Option(Precision.AUTO, "--precision", help="Arithmetic: auto (bf16 on a CPU with "
+                                        "native bf16, avx512_bf16 or AMX; fp32 elsewhere), fp32, or bf16 / fp16 "
+                                        "autocast."),
     scale: Scale = typer.Option(Scale.AUTO, "--scale", help="auto: run the student at the image size it was "
                                 "trained at (the trained width, the input's aspect) and resize its outputs back "
                                 "(disparities and u × the width ratio, v × the height ratio); native: at the "

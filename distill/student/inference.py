@@ -32,22 +32,32 @@ def to_tensor(image: np.ndarray, device: str | torch.device) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float().div_(255).to(device)
 
 
-def inference_precision(precision: str) -> str:
-    """The arithmetic ``precision`` names: ``auto`` is fp32, because bf16 moves the tiny variant's outputs by
-    3.4 % relative (the full variant's by 0.8 %); bf16 / fp16 are autocast when asked for."""
+def inference_precision(precision: str, device: torch.device | str = "cpu", features: list[str] | None = None) -> str:
+    """The arithmetic ``precision`` names on ``device``: ``auto`` is bf16 autocast on a CPU with native bf16
+    (distill.machine.native_bf16), where it runs the forward faster and, with the encoder kept in fp32
+    (distill.student.model.DWARF.forward), moves the outputs by under 1 % relative (docs/speed.md), and fp32
+    elsewhere (AVX2-only CPUs, where bf16 is slower; GPUs, not measured). bf16 / fp16 are autocast when asked for.
+    ``features``: distill.machine.cpu_features unless given."""
+    from distill.machine import native_bf16
+
     if precision not in PRECISIONS:
         raise ConfigError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    return "fp32" if precision == "auto" else precision
+    if precision != "auto":
+        return precision
+    return "bf16" if _device_type(device) == "cpu" and native_bf16(features) else "fp32"
+
+
+def _device_type(device: torch.device | str) -> str:
+    return device.type if isinstance(device, torch.device) else ("cuda" if str(device).startswith("cuda") else "cpu")
 
 
 def autocast(device: torch.device | str, precision: str):
-    """The autocast context of ``precision`` on ``device`` (a null context for fp32 and auto)."""
-    precision = inference_precision(precision)
+    """The autocast context of ``precision`` (auto resolved for ``device``) on ``device``; a null context for fp32."""
+    precision = inference_precision(precision, device)
     if precision == "fp32":
         return contextlib.nullcontext()
     dtype = torch.bfloat16 if precision == "bf16" else torch.float16
-    kind = device.type if isinstance(device, torch.device) else ("cuda" if str(device).startswith("cuda") else "cpu")
-    return torch.autocast(device_type=kind, dtype=dtype)
+    return torch.autocast(device_type=_device_type(device), dtype=dtype)
 
 
 def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: ImageLike, r2: ImageLike, *,
@@ -57,8 +67,8 @@ def predict_pair(model: torch.nn.Module, l1: ImageLike, r1: ImageLike, l2: Image
     Args:
         l1, r1, l2, r2: left/right at t and left/right at t+1, each a file path or an H×W×3 uint8 RGB array;
             all four of one size, any size (``DWARF.predict`` pads to multiples of 64 and crops back).
-        precision: "auto" (fp32), "fp32", or "bf16" / "fp16" autocast (bf16 ran the forward 1.8–3.5× faster than
-            fp32 on the AMX CPU of docs/results.md, within 1e-2 relative error).
+        precision: "auto" (:func:`inference_precision`: bf16 on a CPU with native bf16, fp32 elsewhere), "fp32",
+            or "bf16" / "fp16" autocast.
         scale: "auto" runs the network at the student's trained scale (``model.trained_scale``, set by
             ``load_checkpoint``; distill.student.scale.run_size: the trained width, the input's aspect): the
             images are resized there (AREA when shrinking, bilinear when enlarging), the outputs resized back

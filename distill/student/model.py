@@ -120,7 +120,11 @@ class DWARF(nn.Module):
             raise ValueError(f"DWARF needs H and W divisible by 64, got {h}×{w} (use predict(), which pads)")
         # step 1, features φ: one encoder, one set of weights, the four images in one batch
         images = network_layout(torch.cat((l1, r1, l2, r2), 0), self.backend)
-        feats = self.encoder(images)
+        # the encoder runs in fp32 even under autocast: bf16 features moved the trained tiny student's outputs
+        # by 5 % relative (the normalised correlations amplify their rounding), fp32 ones by 0.4 %, for 6 % of
+        # the forward's FLOPs (docs/speed.md)
+        with torch.autocast(images.device.type, enabled=False):
+            feats = self.encoder(images)
         pyramid = {k: feats[k].split(b, 0) for k in LEVELS}
         estimates: list[torch.Tensor] = []
         prior = None

@@ -54,7 +54,7 @@ def _check_options(device: str, precision: str) -> None:
 
     from distill.student.inference import inference_precision
 
-    inference_precision(precision)
+    inference_precision(precision, device)
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError("--device cuda requested but no CUDA device is available")
     if not (device == "cpu" or device.startswith("cuda")):
@@ -150,6 +150,6 @@ def predict_split(
             on_progress(i + 1, len(samples), s.sample_id)
     written = len(samples) - len(failed)
     trained = meta.get("scale")
-    return PredictSummary(written, out, meta["variant"], device, inference_precision(precision),
+    return PredictSummary(written, out, meta["variant"], device, inference_precision(precision, device),
                           model_s / max(written, 1), tuple(failed), scale, trained.text() if trained else None,
                           ran_at, far_from_scale(trained, ran_at) if ran_at else None)

@@ -150,6 +150,23 @@ def forward_loss(net, model: torch.nn.Module, b: dict, loss_cfg: LossConfig, pre
     return loss, logs, preds
 
 
+def make_optimizer(model: torch.nn.Module, lr: float) -> torch.optim.Adam:
+    """Adam (0.9, 0.999, 1e-8), the official optimiser, as one fused kernel over all parameters: the per-tensor
+    loop ran ~10 small ops for each of tiny's 246 tensors (docs/speed.md). Same state_dict as the loop's."""
+    return torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.999), eps=1e-8, fused=True)
+
+
+def train_step(net, model: torch.nn.Module, optim: torch.optim.Optimizer, b: dict, loss_cfg: LossConfig,
+               precision: str = "fp32") -> tuple[torch.Tensor, dict[str, float], list[torch.Tensor]]:
+    """One optimisation step on batch ``b`` (:func:`forward_loss`'s arguments): forward and loss, backward, Adam.
+    Returns what :func:`forward_loss` returns; benchmarks/bench_train.py times exactly this."""
+    loss, logs, preds = forward_loss(net, model, b, loss_cfg, precision)
+    optim.zero_grad(set_to_none=True)
+    loss.backward()
+    optim.step()
+    return loss, logs, preds
+
+
 def _to(batch: dict, device) -> dict:
     return images_to_float({k: v.to(device, non_blocking=True) for k, v in batch.items()})  # uint8 images -> [0, 1]
 
@@ -183,7 +200,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
         stage = stages[si]
         val_every = max(1, stage.steps // cfg.stage_val_points) if cfg.stage_val_points else cfg.val_every
         loss_cfg = LossConfig(form=stage.loss)
-        optim = torch.optim.Adam(model.parameters(), lr=lr_at(stage.lr, 0), betas=(0.9, 0.999), eps=1e-8)
+        optim = make_optimizer(model, lr_at(stage.lr, 0))
         step, saved_ema = 0, None
         if state and state["stage"] == si:
             if blob["optimizer"] is not None:
@@ -201,10 +218,7 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
             for g in optim.param_groups:
                 g["lr"] = lr
             b = _to(batch, device)
-            loss, logs, preds = forward_loss(net, model, b, loss_cfg, cfg.precision)
-            optim.zero_grad(set_to_none=True)
-            loss.backward()
-            optim.step()
+            loss, logs, preds = train_step(net, model, optim, b, loss_cfg, cfg.precision)
             if ema is not None:
                 ema.update_parameters(model)
             step += 1

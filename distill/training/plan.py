@@ -66,7 +66,7 @@ class Plan:
     val_note: str
     loop: LoopConfig = field(default_factory=LoopConfig)
     stores: Mapping[str, LabelStore] = field(default_factory=dict)  # "proxy" / "gt": the stores the items are of
-    precision_note: str = ""  # why loop.precision is what it is ("auto: this CPU has no AMX, ...")
+    precision_note: str = ""  # why loop.precision is what it is ("auto: this CPU has no native bf16, ...")
     skip_notes: tuple[str, ...] = ()  # per label set read: the samples of the selection without labels, and why
     # an experiment's change of the labels every stage reads (StoreSource's transform; see with_label_transform):
     # not part of the request, so it enters no run key or RUN/config.toml

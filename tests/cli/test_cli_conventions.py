@@ -173,4 +173,6 @@ def test_one_precision_enum_and_training_refuses_fp16(cli, tmp_path):
     assert not (tmp_path / "run").exists()
     from distill.student.inference import inference_precision
 
-    assert inference_precision("auto") == "fp32" and inference_precision("bf16") == "bf16"
+    assert inference_precision("bf16") == "bf16" and inference_precision("auto", "cuda:0") == "fp32"
+    assert inference_precision("auto", "cpu", ["avx2", "fma"]) == "fp32"
+    assert inference_precision("auto", "cpu", ["avx512f", "avx512_bf16"]) == "bf16"

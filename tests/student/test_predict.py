@@ -43,7 +43,8 @@ def ckpt(tmp_path_factory) -> Path:
 def test_predict_training_writes_readable_pngs(tmp_path, ckpt, cli):
     root = _tree(tmp_path / "kitti", "data_scene_flow/training", (10, 11), gt=True)
     out = tmp_path / "pred"
-    r = cli("predict", "--checkpoint", ckpt, "--root", root, "--split", "training", "--out", out, "--json")
+    r = cli("predict", "--checkpoint", ckpt, "--root", root, "--split", "training", "--out", out, "--json",
+            "--precision", "fp32")  # fp32: the values are compared with the fp32 forward below
     assert r.code == 0, r.stderr
     assert '"written": 2' in r.stdout
     for s in (0, 1):
@@ -154,3 +155,21 @@ def test_predict_real_kitti_then_eval(kitti_a, ckpt, tmp_path, cli):
     assert by_root.code == 0 and by_root.stdout == r.stdout, by_root.stderr
     assert r.code == 0, r.stderr
     assert json.loads(r.stdout)  # an untrained net: the numbers are not checked, only that eval accepts the files
+
+
+def test_bf16_prediction_of_the_shipped_student_stays_within_1_percent_of_fp32(kitti_a):
+    """What --precision auto runs on a CPU with native bf16: the trained student on a real KITTI pair, at its
+    trained scale and at the full frame (the encoder in fp32; all in bf16 the full frame moved by 5 %)."""
+    from distill.labels.kitti_png import read_image
+    from distill.student.inference import predict_pair
+    from distill.student.pretrained import load_student
+
+    model = load_student()
+    folder = kitti_a / "training"
+    images = [read_image(folder / cam / f"000002_{t}.png") for t in ("10", "11") for cam in ("image_2", "image_3")]
+    for scale in ("auto", "native"):
+        ref = predict_pair(model, *images, precision="fp32", scale=scale)
+        out = predict_pair(model, *images, precision="bf16", scale=scale)
+        for key in ("d1", "d2", "flow"):
+            rel = np.linalg.norm(out[key] - ref[key]) / np.linalg.norm(ref[key])
+            assert 0 < rel < 0.01, (scale, key, rel)
