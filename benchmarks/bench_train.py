@@ -51,18 +51,19 @@ def fixed_batch(w: int, h: int, batch: int, device: str = "cpu") -> dict:
 
 
 def training_step(variant: str, w: int, h: int, batch: int, device: str = "cpu", backend: str = "fused",
-                  compile_model: bool = False, precision: str = "auto", ddp: bool = False, adam: str = "fused"):
+                  compile_model: bool = False, precision: str = "auto", ddp: bool = False, adam: str = "trainer"):
     """One seeded student, its optimiser and a fixed random batch; returns (step(), params): step() runs
     distill.training.loop.train_step once in ``precision`` (``auto``: what `distill train` picks on this machine)
     and returns nothing. ``ddp``: the model wrapped in DistributedDataParallel of the process group already
-    joined (the trainer's torchrun path). ``adam``: "fused" (the trainer's, make_optimizer) or "loop" (torch's
-    per-tensor Adam, the trainer's before)."""
+    joined (the trainer's torchrun path). ``adam``: "trainer" (distill.training.loop.make_optimizer), "loop"
+    (torch's per-tensor Adam) or "fused" (torch's fused kernel)."""
     precision = train_precision(precision, device)[0]
     torch.manual_seed(0)
     model = build_student(variant).to(device).train()
     model.backend = backend
-    optim = (make_optimizer(model, 3e-5) if adam == "fused" else
-             torch.optim.Adam(model.parameters(), lr=3e-5, betas=(0.9, 0.999), eps=1e-8, foreach=False))
+    optim = (make_optimizer(model, 3e-5) if adam == "trainer" else
+             torch.optim.Adam(model.parameters(), lr=3e-5, betas=(0.9, 0.999), eps=1e-8,
+                              **({"fused": True} if adam == "fused" else {"foreach": False})))
     net = torch.compile(model) if compile_model else model
     if ddp:
         net = torch.nn.parallel.DistributedDataParallel(net)

@@ -1,17 +1,18 @@
 """What makes a CPU training step faster: interleaved A/B of the levers on one machine, in one run.
 
     .venv/bin/python benchmarks/bench_train_levers.py [--variant tiny] [--size 320x128] [--batch 2] [--rounds 5]
-        [--steps 4] [--arms baseline,auto,bf16,adam_loop,threads1,reference,batch2x] [--no-processes]
+        [--steps 4] [--arms baseline,auto,bf16,adam_loop,adam_fused,threads1,reference,batch2x] [--no-processes]
 
 Every arm is the trainer's step (benchmarks/bench_train.training_step: distill.training.loop.train_step) on a
 fixed random batch, by default at the cpu recipe's crop and batch. Arms are timed in rounds, each round running
 every arm for ``--steps`` steps in turn, so drift of a shared VM hits all arms alike; an arm's figure is its
 median over rounds of the per-round mean, in seconds per *sample* (batch2x is compared per sample).
 
-  baseline   fp32, the fused backend (channels_last), the fused Adam, torch's threads (all cores)
+  baseline   fp32, the fused backend (channels_last), the trainer's foreach Adam, torch's threads (all cores)
   auto       what `distill train` runs here: the precision distill.machine.train_precision picks
   bf16       bf16 autocast of the forward (the encoder in fp32; weights, Adam and the loss in fp32)
-  adam_loop  torch's per-tensor Adam instead of the fused one
+  adam_loop  torch's per-tensor Adam (the same numbers as foreach)
+  adam_fused torch's fused Adam kernel (other rounding)
   threads1   the baseline on one thread
   reference  the unfused NCHW backend
   batch2x    twice the batch
@@ -44,7 +45,7 @@ from benchmarks.bench_train import step_flops, training_step  # noqa: E402
 from benchmarks.peak import measured_peak  # noqa: E402
 from distill.machine import free_port, machine, native_bf16, train_precision  # noqa: E402
 
-ARMS = ("baseline", "auto", "bf16", "adam_loop", "threads1", "reference", "batch2x", "compile")
+ARMS = ("baseline", "auto", "bf16", "adam_loop", "adam_fused", "threads1", "reference", "batch2x", "compile")
 DEFAULT_ARMS = ARMS[:-1]
 
 
@@ -53,7 +54,7 @@ def build_arm(name: str, variant: str, w: int, h: int, batch: int) -> tuple[call
     t0 = time.perf_counter()
     kw = {"precision": "fp32", **{"reference": {"backend": "reference"}, "compile": {"compile_model": True},
                                   "bf16": {"precision": "bf16"}, "auto": {"precision": "auto"},
-                                  "adam_loop": {"adam": "loop"}}.get(name, {})}
+                                  "adam_loop": {"adam": "loop"}, "adam_fused": {"adam": "fused"}}.get(name, {})}
     b = 2 * batch if name == "batch2x" else batch
     step, _ = training_step(variant, w, h, b, **kw)
     step()  # warm-up (and for compile: the compilation)

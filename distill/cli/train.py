@@ -62,7 +62,8 @@ def train_cmd(
                                   "shards only)."),
     workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
     precision: Precision = typer.Option(None, "--precision", help="The forward's arithmetic: auto (the "
-                                        "default: bf16 autocast on a CPU with AMX, fp32 elsewhere), fp32 "
+                                        "default: bf16 autocast on a CPU with native bf16, avx512_bf16 or AMX; "
+                                        "fp32 elsewhere), fp32 "
                                         "or bf16 (fp16 is for inference: training it needs loss scaling). Weights, "
                                         "Adam and the loss stay fp32; validation runs in fp32."),
     as_json: bool = typer.Option(False, "--json", help="With --dry-run: print the plan as JSON."),

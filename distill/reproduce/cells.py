@@ -76,9 +76,9 @@ def cell_key(ctx: CellContext, row: Row, seed: int, gt_sequences: tuple[int, ...
 
 
 def cell_precisions(cells: list[dict]) -> list[str]:
-    """The precisions the cells trained at (each cell's ``plan``), sorted. The key leaves the precision out, so that a
-    table resumes on another machine; ``auto`` trains bf16 only on a CPU with AMX, and more than one value here means
-    the table mixes cells of both kinds of machine."""
+    """The precisions the cells trained at (each cell's ``plan``), sorted. The key leaves the precision out, so that
+    a table resumes on another machine; ``auto`` trains bf16 only on a CPU with native bf16, and more than one value
+    here means the table mixes cells of both kinds of machine."""
     return sorted({c["plan"]["precision"] for c in cells if "precision" in c.get("plan", {})})
 
 

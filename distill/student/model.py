@@ -10,6 +10,7 @@ units (distill/student/units.py); ``predict`` returns positive px.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import torch
@@ -34,8 +35,11 @@ class DWARF(nn.Module):
     -> [sf2, sf3, sf4, sf5, sf6]: B×4×H/2^k×W/2^k [D1, D2, u, v] in model units, finest (level 2, refined) first.
 
     ``backend`` ("fused", the default, or "reference"; distill/student/backend.py) chooses how the forward is
-    evaluated, not what it computes.
+    evaluated, not what it computes. ``fp32_encoder`` (True): under autocast the encoder still runs in fp32
+    (see forward; experiments/bf16_inference measures both).
     """
+
+    fp32_encoder = True
 
     def __init__(self, config: DwarfConfig) -> None:
         super().__init__()
@@ -123,7 +127,8 @@ class DWARF(nn.Module):
         # the encoder runs in fp32 even under autocast: bf16 features moved the trained tiny student's outputs
         # by 5 % relative (the normalised correlations amplify their rounding), fp32 ones by 0.4 %, for 6 % of
         # the forward's FLOPs (docs/speed.md)
-        with torch.autocast(images.device.type, enabled=False):
+        fp32 = torch.autocast(images.device.type, enabled=False) if self.fp32_encoder else contextlib.nullcontext()
+        with fp32:
             feats = self.encoder(images)
         pyramid = {k: feats[k].split(b, 0) for k in LEVELS}
         estimates: list[torch.Tensor] = []

@@ -151,9 +151,11 @@ def forward_loss(net, model: torch.nn.Module, b: dict, loss_cfg: LossConfig, pre
 
 
 def make_optimizer(model: torch.nn.Module, lr: float) -> torch.optim.Adam:
-    """Adam (0.9, 0.999, 1e-8), the official optimiser, as one fused kernel over all parameters: the per-tensor
-    loop ran ~10 small ops for each of tiny's 246 tensors (docs/speed.md). Same state_dict as the loop's."""
-    return torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.999), eps=1e-8, fused=True)
+    """Adam (0.9, 0.999, 1e-8), the official optimiser, over all parameters at once (``foreach``): the same
+    numbers bit for bit as torch's per-tensor loop (so committed cells and shipped students retrain to their
+    bytes), in a few multi-tensor ops instead of ~10 small ops for each of tiny's 246 tensors. The fused kernel
+    is faster still but rounds differently (docs/speed.md)."""
+    return torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.999), eps=1e-8, foreach=True)
 
 
 def train_step(net, model: torch.nn.Module, optim: torch.optim.Optimizer, b: dict, loss_cfg: LossConfig,
