@@ -8,5 +8,7 @@ EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_FAILED_SAMPLES = 3
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT), as shells report it
 
-__all__ = ["EXIT_FAILED_SAMPLES", "EXIT_FAILURE", "EXIT_OK", "EXIT_USAGE", "ConfigError", "DataError"]
+__all__ = ["EXIT_FAILED_SAMPLES", "EXIT_FAILURE", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_USAGE", "ConfigError",
+           "DataError"]

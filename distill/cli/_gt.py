@@ -16,10 +16,11 @@ def gt_folder(root: Path | None, gt: Path | None) -> Path:
         return _checks.in_dir(gt, "--gt")
     from distill.kitti.layout import locate
 
+    root = _checks.in_dir(root, "--root")  # its own message names --root
     try:
-        _, sources, _ = locate(_checks.in_dir(root, "--root"))
-    except DataError as e:
-        raise DataError(e.path, f"{e.problem} (--root)") from None
+        _, sources, _ = locate(root)
+    except DataError as e:  # the same class (a missing tree: 1, a folder that is no tree: 2), naming --root
+        raise type(e)(e.path, f"{e.problem} (--root)") from None
     found = next((s.dir for s in sources if s.split == "training"), None)
     if found is None:
         raise DataError(root, "holds no training split with GT (--root)")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import typer
 
-from distill.errors import EXIT_FAILURE, EXIT_USAGE, ConfigError
+from distill.errors import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, ConfigError
 from distill.version import __version__
 
 app = typer.Typer(
@@ -73,6 +73,23 @@ def os_error_line(e: OSError) -> str:
     return f"{where}{e.strerror or os.strerror(e.errno)} ({errno.errorcode[e.errno]})"
 
 
+# Commands that a Ctrl-C leaves resumable, and what their command line needs to resume (rerun as it is, or with
+# --resume): the interrupted line names the exact command.
+RESUMABLE = {("generate",): (), ("train",): ("--resume",), ("manifest", "repair"): ()}
+
+
+def interrupted_line(args: list[str]) -> str:
+    """What a Ctrl-C of ``distill ARGS`` says: "interrupted", and for a resumable command the command that
+    resumes it (the same line, plus --resume for train)."""
+    import shlex
+
+    for words, extra in RESUMABLE.items():
+        if tuple(args[:len(words)]) == words:
+            again = [*args, *(e for e in extra if e not in args)]
+            return f"interrupted; what was committed is kept: resume with `{shlex.join(['distill', *again])}`"
+    return "interrupted"
+
+
 def main() -> None:
     """Console entry point: run the app, turning known errors into messages and exit codes."""
     from distill.labels.errors import DataError
@@ -98,8 +115,8 @@ def main() -> None:
         err(os_error_line(e))
         sys.exit(EXIT_FAILURE)
     except KeyboardInterrupt:
-        err("interrupted")
-        sys.exit(130)
+        err(interrupted_line(sys.argv[1:]))
+        sys.exit(EXIT_INTERRUPTED)
     except Exception as e:
         # click's usage errors (no such command, bad option) carry their own exit code (2). typer >= 0.20
         # vendors click as typer._click, so match by behaviour, not by the `click` package's classes.
@@ -111,4 +128,6 @@ def main() -> None:
             err("aborted")
             sys.exit(EXIT_FAILURE)
         raise
+    if rc == EXIT_INTERRUPTED:  # typer turns a Ctrl-C (KeyboardInterrupt) into a silent return of 130
+        err(interrupted_line(sys.argv[1:]))
     sys.exit(rc if isinstance(rc, int) else 0)

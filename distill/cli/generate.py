@@ -52,7 +52,8 @@ def generate_cmd(
     weights: Path = typer.Option(None, "--teacher-weights", help="Teacher weights file (netdef teachers: from "
                                  "`distill teachers import`; raft, raft-small: that file or the released .pth)."),
     teacher_option: list[str] = typer.Option([], "--teacher-option", help="KEY=VALUE passed to the teacher "
-                                             "(repeatable)."),
+                                             "(repeatable): true/false, a number, text, or a TOML file for a "
+                                             "config (opencv: config=FILE.toml)."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan; write nothing."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace labels made with another config "
                                    "(of the selected samples; the plan lists them)."),

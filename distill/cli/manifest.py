@@ -88,9 +88,15 @@ def stats_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
 
 @manifest_app.command("verify")
 def verify_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
+               root: Path = typer.Option(None, "--root", help="Also check that this KITTI tree holds the images "
+                                         "the samples were labelled from (their sizes; default with --hash: the "
+                                         "tree the rows record)."),
+               hashes: bool = typer.Option(False, "--hash", help="Also compare the images' content (sha256, "
+                                           "recorded at labelling) with the tree's: for trees whose images have "
+                                           "the labelled sizes. Reads every image."),
                as_json: bool = typer.Option(False, "--json", help="Print the problems found as JSON.")) -> None:
-    """Check that a label set is intact: every shard present with its sha256, every sample readable, no
-    unfinished repair.
+    """Check that a label set is intact: every shard present with its sha256, every sample readable, every image
+    path inside its KITTI root (symlinks followed), no unfinished repair.
 
     Also reports damaged chunks, orphan shards, duplicate ids and the samples left unlabelled. Exit 1 when
     anything is wrong (the message says which command repairs it), 3 when the set is intact but holds failed
@@ -100,12 +106,18 @@ def verify_cmd(labels: Path = typer.Argument(..., help=LABELS_HELP),
     from distill.errors import EXIT_FAILED_SAMPLES, EXIT_FAILURE
     from distill.generate.inspect import verify
 
-    v = verify(labels_dir(labels))
+    if root is not None:
+        from distill.checks import in_dir
+
+        in_dir(root, "--root")
+    v = verify(labels_dir(labels), tree=root, hashes=hashes)
     if as_json:
         typer.echo(json.dumps(v, indent=1))
     else:
         for p in v["problems"]:
             typer.echo(f"problem: {p}")
+        for n in v["notes"]:
+            typer.echo(f"note: {n}")
         typer.echo(f"{'ok' if v['ok'] else 'FAILED'}: {v['samples']} samples ({v['labelled']} labelled, "
                    f"{v['unlabelled']} unlabelled, {v['failed']} failed), {v['shards']} shards, "
                    f"{len(v['problems'])} problems")

@@ -55,7 +55,7 @@ def show(
     if labels is not None:
         _checks.labels_dir(labels, "--labels")
         try:
-            sample = sample_from_labels(labels, sample_id, gt_dir)
+            sample = sample_from_labels(labels, sample_id, gt_dir, root)
         except KeyError as e:
             raise ConfigError(str(e).strip("'\"")) from e
     else:

@@ -44,18 +44,21 @@ def splits(
     root: Path = typer.Option(..., "--root", help="KITTI root: holds data_scene_flow/, "
                               "data_scene_flow_multiview/, or an unpacked training/ (and testing/)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON (summary, every sample, problems)."),
+    headers_only: bool = typer.Option(False, "--headers-only", help="Read each PNG's header and end only (about "
+                                      "a second for a 10,000-file tree), not its image data."),
 ) -> None:
     """List the KITTI splits under ROOT: samples, GT folders, image sizes and every problem.
 
-    Reads PNG headers only. Exits 3 when any sample is unusable (or a split is empty), 1 when ROOT
-    holds no split.
+    Checks every PNG's image data (chunk CRCs, the inflated size its header implies: a few ms a file) unless
+    --headers-only. Exits 3 when any sample is unusable (or a split is empty), 1 when ROOT is missing, 2 when
+    it is not a KITTI tree.
     """
     import json
 
     from distill.errors import EXIT_FAILED_SAMPLES
     from distill.kitti import discover
 
-    d = discover(root)
+    d = discover(root, data=not headers_only)
     if as_json:
         typer.echo(json.dumps(d.to_dict(), indent=2))
     else:

@@ -9,8 +9,9 @@ from pathlib import Path
 from distill.labels.errors import DataError
 from distill.labels.journal import REPAIRED, read_journal, resume_command, unfinished
 from distill.labels.manifest import Manifest, inside, label_set_problem
-from distill.labels.shard import open_shard, read_labels, sha256_file, verify_shard
+from distill.labels.shard import IMAGE_KEYS, open_shard, read_labels, sha256_file, verify_shard
 from distill.labels.store import LabelStore, row_quant
+from distill.labels.tree import image_path, recorded_hashes, tree_problem
 
 SHOW_COLUMNS = ("sample_id", "source", "status", "shard", "shard_index", "valid_d1", "valid_d2", "valid_flow",
                 "error")
@@ -102,13 +103,44 @@ def _resume_root(journal: dict | None, rows: list[dict]) -> str | None:
     return journal["root"] if gone else None
 
 
-def verify(labels: Path, read_back: bool = True) -> dict:
+def image_problems(rows: list[dict], labels: Path, tree: Path | None, hashes: bool) -> tuple[list[str], list[str]]:
+    """(problems, notes) of the rows' input images: every path inside its KITTI root, symlinks followed
+    (distill.labels.tree.image_path); with ``tree`` or ``hashes``, the images under ``tree`` (None: each row's
+    recorded root) are the labelled files, by size, and with ``hashes`` by sha256 where the rows record it."""
+    problems, inside_rows = [], []
+    for r in rows:
+        try:
+            for k in IMAGE_KEYS:
+                if r.get(k):
+                    image_path(r, k, tree, labels)
+            inside_rows.append(r)
+        except DataError as e:
+            problems.append(e.problem)
+    notes = []
+    if tree is not None or hashes:
+        ok = [r for r in inside_rows if r["status"] == "ok"]
+        found = tree_problem(ok, tree, labels, hashes)
+        if found is not None:
+            recorded, what = found
+            where = f"--root {tree}" if tree is not None else recorded
+            problems.append(f"{where}: not the images {labels} was labelled from: {what}")
+        unhashed = sum(1 for r in ok if not recorded_hashes(r))
+        if hashes and unhashed:
+            notes.append(f"--hash: {unhashed} of {len(ok)} samples record no content hash (labelled under manifest "
+                         "schema 3 or older): their images were compared by size only")
+    return problems, notes
+
+
+def verify(labels: Path, read_back: bool = True, tree: Path | None = None, hashes: bool = False) -> dict:
     """Every shard present with its sha256 and intact chunks, every ok row readable, no orphans or duplicates,
-    no unfinished repair and no sample whose shard a repair removed. ``labelled``, ``unlabelled`` (their shard is
-    missing or damaged) and ``failed`` (recorded failures, retried by generate) count the samples."""
+    no unfinished repair and no sample whose shard a repair removed; every row's image paths inside its KITTI
+    root, and with ``tree`` (another root for the images) or ``hashes`` (compare sha256 too) the images the
+    labelled files (:func:`image_problems`). ``labelled``, ``unlabelled`` (their shard is missing or damaged)
+    and ``failed`` (recorded failures, retried by generate) count the samples; ``notes`` says what was not
+    checked."""
     labels = Path(labels)
     problems: list[str] = []
-    empty = {"labels": str(labels), "ok": False, "shards": 0, "samples": 0, "labelled": 0, "unlabelled": 0,
+    empty = {"labels": str(labels), "ok": False, "notes": [], "shards": 0, "samples": 0, "labelled": 0, "unlabelled": 0,
              "failed": 0, "repair_unfinished": False}
     if not labels.is_dir():  # a typo must not verify as an empty, healthy label set
         return {**empty, "problems": [f"{labels}: {label_set_problem(labels)}"]}
@@ -155,6 +187,8 @@ def verify(labels: Path, read_back: bool = True) -> dict:
         reasons = "; ".join(f"{n}: {w}" if len(why) > 1 else w for w, n in sorted(why.items()))
         problems.append(f"{unlabelled} samples unlabelled ({reasons}): run `{resume_command(labels, root)}`")
     failed = sum(1 for r in rows if r["status"] != "ok") - why["a repair removed their damaged shard"]
-    return {"labels": str(labels), "ok": not problems, "problems": problems, "shards": len(by_shard),
+    found, notes = image_problems(rows, labels, tree, hashes)
+    problems += found
+    return {"labels": str(labels), "ok": not problems, "problems": problems, "notes": notes, "shards": len(by_shard),
             "samples": len(rows), "labelled": len(rows) - failed - unlabelled, "unlabelled": unlabelled,
             "failed": failed, "repair_unfinished": journal is not None}

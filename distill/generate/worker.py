@@ -26,7 +26,7 @@ from distill.labels.kitti_png import read_image
 from distill.labels.manifest import inside
 from distill.labels.memory import keep_freed_memory
 from distill.labels.schema import Labels
-from distill.labels.shard import IMAGE_KEYS, ShardEntry, write_shard
+from distill.labels.shard import IMAGE_KEYS, ShardEntry, sha256_file, write_shard
 from distill.labels.tree import relative
 from distill.teachers.base import reads_files
 from distill.teachers.registry import get_teacher
@@ -87,6 +87,26 @@ def label_stats(labels: Labels) -> dict:
     return out
 
 
+_SHA: dict[tuple[str, int, int], str] = {}  # (path, size, mtime_ns) -> sha256: consecutive samples share frames
+
+
+def input_sha256(s: SampleTask) -> str:
+    """JSON {image: sha256} of the sample's input files (those that can be read), the content identity that
+    ``manifest verify --hash`` compares (distill.labels.tree). Each file is hashed once per process."""
+    out = {}
+    for k in IMAGE_KEYS:
+        path = getattr(s, k)
+        try:
+            st = os.stat(path)
+            key = (path, st.st_size, st.st_mtime_ns)
+            if key not in _SHA:
+                _SHA[key] = sha256_file(path)
+            out[k] = _SHA[key]
+        except OSError:
+            continue
+    return json.dumps(out, sort_keys=True)
+
+
 def _base_row(task: ShardTask, s: SampleTask, device: str | None = None) -> dict:
     """A sample's row before its outcome; image paths relative to the KITTI root (distill.labels.tree), ``device``
     where it was labelled (None: nothing ran)."""
@@ -94,7 +114,7 @@ def _base_row(task: ShardTask, s: SampleTask, device: str | None = None) -> dict
     return {
         "sample_id": s.sample_id, "split": s.split, "seq": s.seq, "t": s.t, "source": p.source,
         "kitti_root": task.kitti_root, **{k: relative(getattr(s, k), task.kitti_root) for k in IMAGE_KEYS},
-        "inputs": s.inputs, "height": s.height, "width": s.width, "teacher": p.teacher,
+        "inputs": s.inputs, "input_sha256": input_sha256(s), "height": s.height, "width": s.width, "teacher": p.teacher,
         "teacher_version": p.teacher_version, "weights_sha256": p.weights_sha256, "config_hash": p.config_hash,
         "run_key": p.run_key, "code_version": p.code_version, "codec": p.codec, "device": device,
         "worker": f"{socket.gethostname()}:{os.getpid()}", "status": "failed", "error": None,

@@ -29,8 +29,9 @@ def _check_split(split: str) -> None:
         raise ConfigError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
 
 
-def discover(root: str | Path, splits: Sequence[str] | None = None) -> Discovery:
-    """List every split under ``root`` (or only ``splits``), reading PNG headers only.
+def discover(root: str | Path, splits: Sequence[str] | None = None, data: bool = False) -> Discovery:
+    """List every split under ``root`` (or only ``splits``), reading PNG headers only, or with ``data`` each PNG's
+    image data too (its CRCs and inflated size: a corrupt file is a problem of its sample).
 
     Raises DataError if ``root`` is missing or holds no KITTI split; ConfigError for an unknown split name.
     """
@@ -40,7 +41,7 @@ def discover(root: str | Path, splits: Sequence[str] | None = None) -> Discovery
     layout, sources, info = locate(root)
     order = {name: i for i, name in enumerate(SPLITS)}
     sources = sorted(sources, key=lambda s: order[s.split])
-    checker = Checker(root)
+    checker = Checker(root, data)
     found: dict[str, list[Sample]] = {}
     dirs: dict[str, Path] = {}
     problems: dict[str, list[str]] = {}

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from distill.kitti.model import GT_FOLDERS, GT_PAIR, MULTIVIEW_FRAMES
-from distill.labels.errors import DataError
+from distill.labels.errors import DataError, WrongKindError
 
 ZIP_SCENE_FLOW = "data_scene_flow"
 ZIP_MULTIVIEW = "data_scene_flow_multiview"
@@ -68,10 +68,13 @@ def _pairs_frames(ts: tuple[int, ...]) -> frozenset[int]:
 def locate(root: Path) -> tuple[str, list[SplitSource], list[str]]:
     """Find the splits under ``root``. Returns (layout, sources, info lines).
 
-    Raises DataError when ``root`` is not a folder or holds no KITTI split at all.
+    Raises DataError when ``root`` does not exist, WrongKindError (a usage error) when it is not a folder or holds
+    no KITTI split at all.
     """
     if not root.is_dir():
-        raise DataError(root, "KITTI root folder does not exist" if not root.exists() else "KITTI root is not a folder")
+        if not root.exists():
+            raise DataError(root, "KITTI root folder does not exist")
+        raise WrongKindError(root, "KITTI root is not a folder")
     info = [f"unrecognised top-level folder {p.name}/ (ignored)" for p in sorted(root.iterdir())
             if p.is_dir() and p.name not in KNOWN_TOP and not p.name.startswith(".")]
     sub = {"training": "training", "testing": "testing"}
@@ -114,7 +117,7 @@ def locate(root: Path) -> tuple[str, list[SplitSource], list[str]]:
                                            _first_dir(root / SYNTH_GT / part)))
                 info.append(f"{part}/ holds multiview frames: read as the {mv[part]} split")
     if not sources:
-        raise DataError(root, f"no KITTI split found: expected {ZIP_SCENE_FLOW}/, {ZIP_MULTIVIEW}/, "
+        raise WrongKindError(root, f"no KITTI split found: expected {ZIP_SCENE_FLOW}/, {ZIP_MULTIVIEW}/, "
                               "or training/ / testing/ directly under the root")
     for s in sources:
         if s.calib_dir is None:

@@ -1,4 +1,5 @@
-"""Folder listings and header-only file checks (no decoding: a 10,000-file tree lists in about a second)."""
+"""Folder listings and file checks: headers only by default (no decoding: a 10,000-file tree lists in about a
+second), or the image data too (``Checker(data=True)``, what `distill splits` runs)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from distill.labels.errors import DataError
-from distill.labels.kitti_png import png_info
+from distill.labels.kitti_png import png_data_problem, png_info
 
 NAME = re.compile(r"^(\d{6})_(\d{2})\.png$")
 SEQ_PREFIX = re.compile(r"^(\d{6})(?:_(\d{2}))?")
@@ -83,10 +84,13 @@ def scan_folder(path: Path, allowed_frames: frozenset[int], rel: Path) -> Folder
 
 
 class Checker:
-    """Header checks with a cache: a multiview frame is shared by two pairs but read once."""
+    """Header checks with a cache: a multiview frame is shared by two pairs but read once. ``data``: also check
+    each PNG's image data (chunk CRCs and the inflated size, distill.labels.kitti_png.png_data_problem; one
+    read and inflate per file instead of 38 bytes)."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, data: bool = False) -> None:
         self.root = root
+        self.data = data
         self._cache: dict[tuple[Path, str], tuple[tuple[int, int] | None, str | None]] = {}
 
     def rel(self, path: Path) -> str:
@@ -112,4 +116,6 @@ class Checker:
             return None, f"{self.rel(path)}: expected {DESCRIBE[kind]}, found a {depth}-bit {colour} PNG"
         if w == 0 or h == 0:
             return None, f"{self.rel(path)}: PNG header gives an empty size {w}×{h}"
+        if self.data and (problem := png_data_problem(path)) is not None:
+            return None, f"{self.rel(path)}: {problem}"
         return (w, h), None

@@ -29,6 +29,12 @@ class ConfigError(ValueError):
     """
 
 
+class WrongKindError(DataError, ConfigError):
+    """An input path that exists but is not what the command reads (a file for a folder, a folder that is no KITTI
+    tree, a KITTI tree given as LABELS): a usage error, exit 2, as ``ConfigError``; still a DataError naming the
+    path, for callers that catch those."""
+
+
 class WriteError(DataError):
     """The OS refused a write: ``path`` (what the command was writing) and ``reason``, e.g.
     ``No space left on device (ENOSPC)``. Raised by :func:`distill.labels.atomic.atomic_path` for every write

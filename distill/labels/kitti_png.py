@@ -8,6 +8,11 @@ truncates flow (the devkit's 16-bit PNGs: disparity value/256 px, flow (value âˆ
 from __future__ import annotations
 
 import os
+import sys
+import tempfile
+import threading
+import zlib
+from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
@@ -32,15 +37,48 @@ def _read_png(path: str | Path) -> np.ndarray:
     w, h, depth, colour = png_info(path)
     buf = np.fromfile(path, dtype=np.uint8)
     _check_claimed_size(path, w, h, depth, colour, buf.size)
+    said: list[str] = []
     try:
-        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+        with c_stderr_lines(said):  # libpng writes its reasons to fd 2 itself: they go into the message instead
+            img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     except cv2.error as e:  # e.g. a size past OpenCV's limit: an assertion, not a None
         raise DataError(path, f"PNG could not be decoded ({str(e).strip().splitlines()[-1]})") from e
     if img is None:
-        raise DataError(path, "PNG could not be decoded (corrupt image data)")
+        reason = "; ".join(line for line in said if "libpng" in line) or "corrupt image data"
+        raise DataError(path, f"PNG could not be decoded ({reason})")
     if img.shape[:2] != (h, w):
         raise DataError(path, f"PNG decoded to {img.shape[1]}x{img.shape[0]}, its header says {w}x{h}")
     return img
+
+
+_FD2 = threading.Lock()  # one redirection of fd 2 at a time in this process
+
+
+@contextmanager
+def c_stderr_lines(into: list[str]):
+    """Collect what C code (libpng inside OpenCV) writes to file descriptor 2 meanwhile into ``into``: its
+    "libpng error"/"libpng warning" lines; any other line written meanwhile is passed on to stderr as it was.
+
+    fd 2 points at a temporary file for the duration, under a process-wide lock (so it nests with no other
+    redirection); Python's sys.stderr is flushed first so nothing of it is caught.
+    """
+    with _FD2:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 2)
+            try:
+                yield into
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+                tmp.seek(0)
+                lines = tmp.read().decode(errors="replace").splitlines()
+        for line in lines:
+            if "libpng" in line:
+                into.append(line.strip())
+            else:
+                os.write(2, (line + "\n").encode())
 
 
 _CHANNELS = {"gray": 1, "RGB": 3, "palette": 1, "gray+alpha": 2, "RGBA": 4}
@@ -228,3 +266,48 @@ def png_info(path: str | Path) -> tuple[int, int, int, str]:
         raise DataError(path, f"PNG is truncated ({size} bytes, no IEND chunk at the end)")
     w, h = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
     return w, h, head[24], _COLOR_TYPES.get(head[25], f"colour type {head[25]}")
+
+
+def png_data_problem(path: str | Path) -> str | None:
+    """Why the image data of the PNG at ``path`` is corrupt (None when it is whole), without decoding pixels and
+    without libpng: every chunk's CRC, then the IDAT stream inflated to exactly the bytes IHDR implies.
+
+    Costs one read and one inflate of the file (a few ms for a KITTI frame), so `distill splits` can check every
+    image of a tree. A file png_info already refuses gets its message too.
+    """
+    try:
+        w, h, depth, colour = png_info(path)
+        data = Path(path).read_bytes()
+    except DataError as e:
+        return e.problem
+    except OSError as e:
+        return f"cannot read: {e.strerror}"
+    pos, idat, interlaced = 8, zlib.decompressobj(), False
+    raw = 0
+    limit = h * (1 + (w * _CHANNELS.get(colour, 4) * max(depth, 1) + 7) // 8)  # each row: a filter byte + pixels
+    cap = 2 * limit + 1024  # Adam7's seven passes hold a few more filter bytes than the plain rows
+    while pos + 12 <= len(data):
+        n = int.from_bytes(data[pos:pos + 4], "big")
+        kind = data[pos + 4:pos + 8]
+        body = data[pos + 8:pos + 8 + n]
+        if len(body) != n or pos + 12 + n > len(data):
+            return f"PNG chunk {kind.decode('latin-1')!r} runs past the end of the file"
+        if zlib.crc32(kind + body) != int.from_bytes(data[pos + 8 + n:pos + 12 + n], "big"):
+            return f"PNG chunk {kind.decode('latin-1')!r} at byte {pos} fails its CRC (corrupt image data)"
+        if kind == b"IHDR":
+            interlaced = len(body) == 13 and body[12] == 1
+        elif kind == b"IDAT":
+            try:
+                raw += len(idat.decompress(body, cap + 1 - raw))
+            except zlib.error as e:
+                return f"PNG image data does not inflate ({e}) (corrupt image data)"
+            if raw > (cap if interlaced else limit):
+                return f"PNG image data inflates past the {limit} bytes its {w}x{h} header implies"
+        elif kind == b"IEND":
+            break
+        pos += 12 + n
+    if not idat.eof:
+        return "PNG image data ends before its zlib stream does (corrupt image data)"
+    if raw != limit and not interlaced:  # Adam7 rows are shorter and more: the stream's end suffices there
+        return f"PNG image data inflates to {raw} bytes, its {w}x{h} header implies {limit} (corrupt image data)"
+    return None

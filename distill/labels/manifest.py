@@ -12,7 +12,9 @@ sample fragment (the commit point: a shard fragment no sample row refers to is i
 written through ``distill.labels.atomic`` (a temporary name, fsynced, ``os.replace``d, folder fsynced). Reading
 unions the compacted tables and the fragments and keeps, per sample id, the row committed last. Shard
 paths are relative to LABELS; a path that resolves outside LABELS is rejected. Image paths are relative to
-the row's KITTI root (distill.labels.tree); tables of schema version 2 (absolute image paths) still read.
+the row's KITTI root (distill.labels.tree), and a row whose image path leads out of it (``..``, an absolute path
+elsewhere) is rejected too; tables of schema version 2 (absolute image paths) and 3 (no ``input_sha256``) still
+read.
 """
 
 from __future__ import annotations
@@ -30,10 +32,14 @@ import pyarrow.parquet as pq
 from distill.labels.atomic import atomic_path, write_text_atomic
 from distill.labels.errors import DataError
 from distill.labels.faults import fault_point
+from distill.labels.shard import IMAGE_KEYS
+from distill.labels.tree import check_row_paths
+from distill.labels.within import within
 
-SCHEMA_VERSION = 3  # 2: shard_version 2 (predictor residuals, folded/packed masks); 3: image paths relative
-# to kitti_root (distill.labels.tree)
-READABLE_VERSIONS = (2, 3)  # schema 2's absolute image paths still resolve (distill.labels.tree.image_path)
+SCHEMA_VERSION = 4  # 2: shard_version 2 (predictor residuals, folded/packed masks); 3: image paths relative
+# to kitti_root (distill.labels.tree); 4: input_sha256, the content hashes of the input images
+READABLE_VERSIONS = (2, 3, 4)  # schema 2's absolute image paths still resolve (distill.labels.tree.image_path)
+ADDED_COLUMNS = {"input_sha256": 4}  # column -> the schema version that added it: older tables read it as null
 _META_KEY = b"distill_schema_version"
 # What every row must hold (first column of the table -> names): the keys that merging and locating rows rely on.
 _REQUIRED = {"sample_id": ("sample_id", "status", "committed_at"),
@@ -45,6 +51,7 @@ SAMPLE_SCHEMA = pa.schema([
     ("source", pa.string()), ("kitti_root", pa.string()),  # the absolute root the sample was labelled from
     ("l1", pa.string()), ("r1", pa.string()), ("l2", pa.string()), ("r2", pa.string()),  # relative to kitti_root
     ("inputs", pa.string()),  # JSON {image: [bytes, mtime_ns]}: the input file identities (distill.labels.tree)
+    ("input_sha256", pa.string()),  # JSON {image: sha256} of the input files (schema 4; verify --hash)
     ("height", pa.int32()), ("width", pa.int32()),
     ("shard", pa.string()), ("shard_index", pa.int32()),
     ("status", pa.string()), ("error", pa.string()), ("attempt", pa.int32()),
@@ -66,12 +73,9 @@ SHARD_SCHEMA = pa.schema([
 
 
 def inside(labels_dir: str | Path, rel: str) -> Path:
-    """Absolute path of manifest path ``rel``; DataError if it is absolute or resolves outside LABELS."""
-    root = Path(labels_dir).resolve()
-    p = (root / rel).resolve()
-    if Path(rel).is_absolute() or (p != root and root not in p.parents):
-        raise DataError(Path(labels_dir) / "manifest", f"path {rel!r} resolves outside the labels folder")
-    return p
+    """Absolute path of manifest path ``rel``; DataError if it is absolute or resolves outside LABELS
+    (distill.labels.within, symlinks followed)."""
+    return within(labels_dir, rel, Path(labels_dir) / "manifest", "shard", "the labels folder")
 
 
 def label_set_problem(labels_dir: str | Path) -> str | None:
@@ -134,7 +138,10 @@ def _read_table(path: Path, schema: pa.Schema) -> pa.Table:
         raise
     except (OSError, pa.ArrowException, ValueError) as e:
         raise DataError(path, f"not a readable Parquet file ({e})") from e
-    _version_of(t, path)
+    version = _version_of(t, path)
+    for name, since in ADDED_COLUMNS.items():  # a column a newer schema added: null in older tables
+        if version < since and name in schema.names and name not in t.schema.names:
+            t = t.append_column(pa.field(name, schema.field(name).type), pa.nulls(len(t), schema.field(name).type))
     missing = [n for n in schema.names if n not in t.schema.names]
     if missing:
         raise DataError(path, f"manifest lacks columns {missing}")
@@ -281,6 +288,7 @@ class Manifest:
         sh = sh.filter(pa.array([x in used for x in sh.column("shard").to_pylist()], type=pa.bool_()))
         for rel in used:
             inside(self.root, rel)
+        check_row_paths(s.select(["sample_id", "kitti_root", *IMAGE_KEYS]).to_pylist(), self.root)
         return s, sh
 
     def commit(self, rows: list[Mapping], shard: Mapping | None = None, name: str = "task") -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from distill.labels.errors import ConfigError, DataError
+from distill.labels.errors import ConfigError, DataError, WrongKindError
 
 KINDS = ("labels", "run", "table")
 
@@ -27,12 +27,13 @@ def kind_of(path: str | Path) -> str:
     if not path.exists():
         raise DataError(path, "does not exist")
     if not path.is_dir():
-        raise DataError(path, "not a folder: distill report takes a label set, a training run or a table folder")
+        raise WrongKindError(path, "not a folder: distill report takes a label set, a training run or a table "
+                                   "folder")
     for kind, test in (("labels", is_label_set), ("run", is_run), ("table", is_table)):
         if test(path):
             return kind
-    raise DataError(path, "neither a label set (manifest/), a training run (config.toml with val.jsonl or stage*.pt) "
-                    "nor a table folder (results.json or scarcity.json)")
+    raise WrongKindError(path, "neither a label set (manifest/), a training run (config.toml with val.jsonl or "
+                               "stage*.pt) nor a table folder (results.json or scarcity.json)")
 
 
 def write_report(path: str | Path, out: str | Path, panels: int | None = None) -> dict:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import io
 import json
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,11 @@ from distill.labels.errors import ConfigError, DataError
 
 FORMAT = "distill-dwarf-checkpoint"
 VERSION = 1
+# Why a torch.load(weights_only=True) refused a file, in place of torch's text (which suggests weights_only=False,
+# i.e. running whatever code the pickle holds).
+UNPICKLING_REFUSED = ("holds pickled Python objects other than tensors and plain values; refused: distill never "
+                      "runs code from a checkpoint (re-save its tensors with torch.save(state_dict) where you "
+                      "trust it)")
 _PLAIN = (str, int, float, bool, type(None), torch.Tensor, torch.Size)
 
 
@@ -140,6 +146,8 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         return blob
     try:
         blob = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as e:  # torch's own text advises weights_only=False: running the file's code
+        raise DataError(path, UNPICKLING_REFUSED) from e
     except Exception as e:  # torch raises several types for truncated / foreign files
         raise DataError(path, f"not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:200]})") from e
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:

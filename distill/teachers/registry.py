@@ -13,6 +13,7 @@ from typing import Any
 
 from distill.labels.errors import ConfigError, DataError
 from distill.teachers.base import LabelSource, TeacherInfo, reads_files
+from distill.teachers.options import convert_options, describe, option_types
 
 TEACHERS: dict[str, str] = {
     "gt": "distill.teachers.gt:KittiGTSource",
@@ -71,8 +72,10 @@ def check_options(name: str, options: dict, weights_arg: str = "--teacher-weight
             continue
         if key == "weights":
             raise ConfigError(f"{weights_arg}: teacher {name} takes no weights file")
-        listed = ", ".join(k for k in takes if k != "weights") or "none"
+        forms = option_types(teacher_class(name))
+        listed = ", ".join(f"{k}=<{describe(forms[k])}>" for k in takes if k != "weights") or "none"
         raise ConfigError(f"--teacher-option {key}: teacher {name} takes no option {key!r} (its options: {listed})")
+    convert_options(name, teacher_class(name), options)  # a value not of its type: refused before anything runs
 
 
 def check_labels(name: str, split: str | None = None) -> None:
@@ -94,7 +97,7 @@ def get_teacher(name: str, device: str = "cpu", **options: Any) -> LabelSource:
     cls = teacher_class(name)
     check_options(name, options)
     try:
-        return cls(device=device, **options)
+        return cls(device=device, **convert_options(name, cls, options))
     except (ConfigError, DataError):
         raise
     except (TypeError, ValueError) as e:

@@ -94,7 +94,8 @@ class StoreSource:
             return imgs, labels
         row = store.row(item.sample_id)
         check_tree([row], self.root, store.root)  # 4 stats: never one tree's labels with another's images
-        return {k: read_image(image_path(row, k, self.root)) for k in IMAGE_KEYS}, labels
+        # each path resolved and held inside its root (symlinks followed): a row never opens a file outside it
+        return {k: read_image(image_path(row, k, self.root, store.root)) for k in IMAGE_KEYS}, labels
 
 
 def masked_components(labels: Labels, prefix: str) -> list[str]:

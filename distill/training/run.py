@@ -75,8 +75,32 @@ def check_run_dir(plan: Plan) -> None:
         raise ConfigError(f"{out}: holds a run already (state.pt); pass --resume or choose another --out")
     if plan.request.resume and (out / STATE).exists():
         stored, ours = read_state(out / STATE)["provenance"].get("config", {}), resolved_config(plan)
-        if any(stored.get(k) != ours[k] for k in ("run", "train")):
-            raise ConfigError(f"{out / STATE}: the run was started with a different configuration; refusing to resume")
+        keys = ("run", "train")
+        differ = config_differences({k: stored.get(k) for k in keys}, {k: ours[k] for k in keys})
+        if differ:
+            raise ConfigError(f"{out / STATE}: the run was started with a different configuration; refusing to resume "
+                              f"({'; '.join(differ)})")
+
+
+def config_differences(stored: object, ours: object, path: tuple = ()) -> list[str]:
+    """``[section] key: started with A, now B`` for every key whose value differs between two resolved
+    configurations (nested tables walked; a key only one side has shows ``unset`` on the other)."""
+    if isinstance(stored, dict) and isinstance(ours, dict):
+        out = []
+        for k in sorted(set(stored) | set(ours), key=str):
+            out += config_differences(stored.get(k, _UNSET), ours.get(k, _UNSET), (*path, k))
+        return out
+    if stored == ours:
+        return []
+    name = f"[{path[0]}] {'.'.join(map(str, path[1:]))}".strip() if path else "configuration"
+    return [f"{name}: started with {_shown(stored)}, now {_shown(ours)}"]
+
+
+_UNSET = object()
+
+
+def _shown(value: object) -> str:
+    return "unset" if value is _UNSET or value is None else repr(value)
 
 
 def val_samples(plan: Plan) -> list[ValSample]:

@@ -145,25 +145,32 @@ def training_gt(root: str | Path) -> Path | None:
     return next((s.dir for s in sources if s.split == "training"), None)
 
 
-def _label_images(store, row: dict, sample_id: str) -> dict[str, np.ndarray]:
+def _label_images(store, row: dict, sample_id: str, tree: Path | None = None) -> dict[str, np.ndarray]:
+    """The row's input images: from its shard where stored, else from ``tree`` (None: the recorded root), each path
+    held inside that root (distill.labels.tree.image_path)."""
     try:
         images = store.read_images(sample_id)
     except KeyError:
-        paths = {k: image_path(row, k) for k in ("l1", "r1", "l2", "r2") if row.get(k)}
+        paths = {k: image_path(row, k, tree, store.root) for k in ("l1", "r1", "l2", "r2") if row.get(k)}
         images = {k: read_image(p) for k, p in paths.items() if p.is_file()}
     return {k.upper(): v for k, v in images.items()}
 
 
-def sample_from_labels(labels_dir: str | Path, sample_id: str, gt_dir: str | Path | None = None) -> Sample:
+def sample_from_labels(labels_dir: str | Path, sample_id: str, gt_dir: str | Path | None = None,
+                       tree: str | Path | None = None) -> Sample:
     """One LABELS row: its proxies (with their validity) as the estimate, against ``gt_dir``'s GT, or, when
-    ``gt_dir`` is None, the GT of the tree the row was labelled from where that tree has it.
+    ``gt_dir`` is None, the GT of the tree the row was labelled from where that tree has it. ``tree``: the KITTI
+    root to read the images from (None: the recorded one); it must hold the files the row was labelled from.
 
     KeyError for an unknown sample or one without labels; ConfigError when ``gt_dir`` is given for a sample that
-    is not a training pair (only those have GT)."""
+    is not a training pair (only those have GT), or ``tree`` is another tree than the row's."""
     from distill.labels.store import LabelStore
+    from distill.labels.tree import check_tree
 
     store = LabelStore(labels_dir)
     row = store.row(sample_id)
+    if tree is not None:  # --root names the tree: its GT with another tree's images would be a contradiction
+        check_tree([row], tree, labels_dir)
     labels = store.read(sample_id)
     split, seq, t = row.get("split"), row.get("seq"), row.get("t")
     has_pair_gt = split == "training" and seq is not None and t == GT_PAIR
@@ -188,5 +195,5 @@ def sample_from_labels(labels_dir: str | Path, sample_id: str, gt_dir: str | Pat
     title = f"{sample_id} ({row.get('source', '?')}, {labels_dir})"
     if gt_dir is not None:
         title += f" vs {gt_dir}"
-    return Sample(title, f"label ({row.get('source', '?')})", quantities, _label_images(store, row, sample_id),
-                  pair_metrics(quantities), tuple(notes))
+    return Sample(title, f"label ({row.get('source', '?')})", quantities, _label_images(store, row, sample_id,
+                  Path(tree) if tree is not None else None), pair_metrics(quantities), tuple(notes))

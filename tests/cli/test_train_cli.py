@@ -59,6 +59,8 @@ def test_train_cli_end_to_end(tree, monkeypatch):
     _resume_is_a_no_op(tree, finished)
     _config_reproduces_the_run(tree, finished)
     _init_from_an_export(tree, finished)
+    _safetensors_export_is_accepted(tree, finished)
+    _resume_conflict_names_the_keys(tree, finished)
 
 
 def _record_curves_png(monkeypatch) -> list[tuple[int, str]]:
@@ -259,6 +261,51 @@ def _init_from_an_export(tree, finished):
                   tree["base"] / "wrong", "--config", cfg, "--init", ex, "--preset", "smoke", "--variant", "baseline",
                   "--workers", "0")
     assert bad.code == 2 and str(ex) in bad.stderr
+
+
+def _safetensors_export_is_accepted(tree, finished):
+    """The .safetensors + .json export train writes is what predict --checkpoint and train --init take too."""
+    from distill.student.checkpoint import load_checkpoint
+
+    out, _ = finished
+    ex = out / "stage1_gt.safetensors"
+    pred = tree["base"] / "pred_st"
+    r = run_cli("predict", "--checkpoint", ex, "--root", tree["root"], "--split", "training", "--sequences", "0",
+                "--out", pred)
+    assert r.code == 0, r.stderr[-3000:]
+    assert sorted(p.name for p in (pred / "flow").iterdir()) == ["000000_10.png"]
+    cfg = tree["base"] / "one.toml"
+    run = tree["base"] / "init_st"
+    r = run_cli("train", "--schedule", "gt", "--root", tree["root"], "--gt-labels", tree["gt"], "--out", run,
+                "--config", cfg, "--init", ex, *TINY)
+    assert r.code == 0, r.stderr[-3000:]
+    start, _ = load_checkpoint(out / "stage1_gt.pt", variant="tiny")
+    end, _ = load_checkpoint(run / "stage0_gt.pt", variant="tiny")
+    diffs = [float((a - b).abs().max()) for a, b in zip(start.state_dict().values(), end.state_dict().values(),
+                                                          strict=True) if a.is_floating_point()]
+    assert 0 < max(diffs) < 1e-3  # one step from the export's weights, as from the .pt
+
+
+def _resume_conflict_names_the_keys(tree, finished):
+    """--resume with another configuration: refused naming each differing key with both values."""
+    out, _ = finished
+    r = run_cli(*_args(tree, out, "--resume", "--seed", "2", "--set", "train.lr0=2e-4"))
+    assert r.code == 2, r.stderr
+    line = " ".join(r.stderr.split())
+    assert "refusing to resume" in line and "[run] seed: started with 1, now 2" in line, line
+    assert "[train] lr0: started with unset, now 0.0002" in line or "[train] lr0: started with" in line, line
+    assert "[run] schedule" not in line  # only what differs
+
+
+def test_config_differences_names_each_key_with_both_values():
+    from distill.training.run import config_differences
+
+    a = {"run": {"seed": 1, "root": "/a", "train_sequences": [0, 1]}, "train": {"lr0": 1e-4}}
+    b = {"run": {"seed": 1, "root": "/b", "train_sequences": [0]}, "train": {"lr0": 1e-4, "crop": [64, 64]}}
+    assert config_differences(a, b) == ["[run] root: started with '/a', now '/b'",
+                                        "[run] train_sequences: started with [0, 1], now [0]",
+                                        "[train] crop: started with unset, now [64, 64]"]
+    assert config_differences(a, a) == []
 
 
 def test_config_reads_validations_per_stage_and_refuses_a_negative_count(tmp_path):

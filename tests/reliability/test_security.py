@@ -107,3 +107,27 @@ def test_no_package_evals_execs_or_unpickles():
     probe = "import pickle, torch\npickle.loads(b'')\ntorch.load('x')\neval('1')\ntorch.load('y', weights_only=True)\n"
     assert _bad_calls(ast.parse(probe)) == ["pickle.loads()", "torch.load() without weights_only=True", "eval()"]
     record("security")
+
+
+def test_refused_pickle_message_is_ours_not_torchs(cli, tmp_path):
+    """torch's text for a refused pickle suggests ``weights_only=False`` (running the file's code): every reader
+    says our one line instead (predict, train --init, the resume state, the RAFT import)."""
+    import torch
+
+    from distill.student.checkpoint import UNPICKLING_REFUSED, load_checkpoint
+    from distill.teachers.raft.weights import read_checkpoint as read_raft
+    from distill.training.loop import read_state
+
+    marker = tmp_path / "pwned"
+    bad = tmp_path / "evil.pt"
+    torch.save({"format": "distill-dwarf-checkpoint", "version": 1, "x": _Boom(str(marker))}, bad)
+    for read in (read_state, read_raft, load_checkpoint):  # load_checkpoint: what train --init loads
+        with pytest.raises(DataError) as e:
+            read(bad)
+        assert UNPICKLING_REFUSED in str(e.value) and "weights_only" not in str(e.value)
+    for args in (("predict", "--checkpoint", bad, "--root", tmp_path, "--split", "training", "--out", tmp_path / "p"),
+                 ("teachers", "import", "raft", bad, "--out", tmp_path / "raft.safetensors")):
+        r = cli(*args)
+        assert r.code == 1, (args, r.stderr)
+        assert r.stderr.strip() == f"error: {bad}: {UNPICKLING_REFUSED}", (args, r.stderr)
+    assert not marker.exists()

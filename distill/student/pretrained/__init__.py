@@ -19,6 +19,7 @@ from pathlib import Path
 
 from distill.labels.errors import ConfigError, DataError
 from distill.labels.shard import sha256_file
+from distill.labels.within import within
 from distill.student.pretrained.catalog import CATALOG, DEFAULT, Entry
 
 HERE = Path(__file__).resolve().parent
@@ -56,7 +57,7 @@ def pretrained_path(name: str) -> tuple[Path, dict]:
     if not record_file.is_file():
         raise DataError(record_file, "the shipped record is missing (an install without package data?)")
     record = json.loads(record_file.read_text())
-    path = HERE / record["file"]
+    path = within(HERE, record["file"], record_file, "key file", "the shipped students' folder")
     if not path.is_file():
         raise DataError(path, "the shipped weights are missing (a clone without them?)")
     digest = sha256_file(path)

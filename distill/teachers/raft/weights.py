@@ -10,6 +10,7 @@ mis-shaped key is refused with one line naming them) and writes a safetensors fi
 
 from __future__ import annotations
 
+import pickle
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,7 @@ import torch
 from distill.labels.atomic import atomic_path
 from distill.labels.errors import DataError
 from distill.labels.shard import sha256_file
+from distill.student.checkpoint import UNPICKLING_REFUSED
 from distill.teachers.raft.model import ARCHS, RAFT
 
 FORMAT = "distill-raft-torch/1"
@@ -85,6 +87,8 @@ def read_checkpoint(path: str | Path) -> dict[str, torch.Tensor]:
         raise DataError(path, "checkpoint not found")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:  # torch's text advises weights_only=False: running the file's code
+        raise DataError(path, UNPICKLING_REFUSED) from None
     except Exception as e:  # a pickle that is not a tensor dict, a truncated file, ...
         raise DataError(path, f"not a readable PyTorch checkpoint: {type(e).__name__}: {e}") from None
     if isinstance(state, dict) and isinstance(state.get("state_dict"), dict):
