@@ -42,6 +42,8 @@ def discover(root: str | Path, splits: Sequence[str] | None = None, data: bool =
     order = {name: i for i, name in enumerate(SPLITS)}
     sources = sorted(sources, key=lambda s: order[s.split])
     checker = Checker(root, data)
+    if data:
+        checker.prefetch_data(sorted(root.rglob("*.png")))
     found: dict[str, list[Sample]] = {}
     dirs: dict[str, Path] = {}
     problems: dict[str, list[str]] = {}

@@ -91,7 +91,17 @@ class Checker:
     def __init__(self, root: Path, data: bool = False) -> None:
         self.root = root
         self.data = data
+        self._data: dict[Path, str | None] = {}  # path -> png_data_problem, filled by prefetch_data
         self._cache: dict[tuple[Path, str], tuple[tuple[int, int] | None, str | None]] = {}
+
+    def prefetch_data(self, paths: list[Path]) -> None:
+        """Check the image data of ``paths`` on a thread per core (the reads and zlib's inflate release the GIL;
+        a real KITTI tree is ~15 GB of PNGs), so that :meth:`check` finds each answer ready."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        todo = [p for p in paths if p not in self._data]
+        with ThreadPoolExecutor(max_workers=max(1, min(16, os.cpu_count() or 1))) as pool:
+            self._data.update(zip(todo, pool.map(png_data_problem, todo), strict=True))
 
     def rel(self, path: Path) -> str:
         try:
@@ -116,6 +126,7 @@ class Checker:
             return None, f"{self.rel(path)}: expected {DESCRIBE[kind]}, found a {depth}-bit {colour} PNG"
         if w == 0 or h == 0:
             return None, f"{self.rel(path)}: PNG header gives an empty size {w}×{h}"
-        if self.data and (problem := png_data_problem(path)) is not None:
+        problem = (self._data[path] if path in self._data else png_data_problem(path)) if self.data else None
+        if problem is not None:
             return None, f"{self.rel(path)}: {problem}"
         return (w, h), None
