@@ -23,7 +23,8 @@ from distill.version import __version__
 app = typer.Typer(
     name="distill",
     help="Distil stereo/flow teachers into a DWARF scene-flow student on KITTI 2015.\n\n"
-    "Exit codes: 0 ok, 1 failure, 2 usage or config error, 3 finished with failed samples.",
+    "Exit codes: 0 ok, 1 a missing or broken file, 2 usage or config error (an input of the wrong kind "
+    "included), 3 finished and found problems (failed or unusable samples), 130 interrupted.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

@@ -99,6 +99,9 @@ def _calib(src: SplitSource, seq: int, checker: Checker, problems: list[str]) ->
     if not path.is_file():
         problems.append(f"{checker.rel(path)}: missing (calib = None for sequence {seq:06d})")
         return None
+    if (outside := checker.outside(path)) is not None:
+        problems.append(f"{checker.rel(path)}: {outside}; calib = None for sequence {seq:06d}")
+        return None
     if path.stat().st_size == 0:
         problems.append(f"{checker.rel(path)}: file is empty (0 bytes); calib = None for sequence {seq:06d}")
         return None

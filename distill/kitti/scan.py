@@ -84,12 +84,15 @@ def scan_folder(path: Path, allowed_frames: frozenset[int], rel: Path) -> Folder
 
 
 class Checker:
-    """Header checks with a cache: a multiview frame is shared by two pairs but read once. ``data``: also check
+    """Header checks with a cache: a multiview frame is shared by two pairs but read once. A file whose real path
+    (symlinks followed) lies outside the root is a problem, as the readers of a label set refuse such paths
+    (distill.labels.within). ``data``: also check
     each PNG's image data (chunk CRCs and the inflated size, distill.labels.kitti_png.png_data_problem; one
     read and inflate per file instead of 38 bytes)."""
 
     def __init__(self, root: Path, data: bool = False) -> None:
         self.root = root
+        self.real_root = Path(os.path.realpath(root))  # a file whose real path lies elsewhere is refused
         self.data = data
         self._data: dict[Path, str | None] = {}  # path -> png_data_problem, filled by prefetch_data
         self._cache: dict[tuple[Path, str], tuple[tuple[int, int] | None, str | None]] = {}
@@ -116,7 +119,16 @@ class Checker:
             self._cache[key] = self._check(path, kind)
         return self._cache[key]
 
+    def outside(self, path: Path) -> str | None:
+        """Why ``path`` is refused when its real path (symlinks followed) lies outside the root, else None."""
+        real = Path(os.path.realpath(path))
+        if real == self.real_root or self.real_root in real.parents:
+            return None
+        return f"a symlink that leads outside the KITTI root (to {real})"
+
     def _check(self, path: Path, kind: str) -> tuple[tuple[int, int] | None, str | None]:
+        if (outside := self.outside(path)) is not None:  # what a label set's reader refuses (distill.labels.within)
+            return None, f"{self.rel(path)}: {outside}"
         try:
             w, h, depth, colour = png_info(path)
         except DataError as e:

@@ -38,7 +38,22 @@ VERSION = 1
 # i.e. running whatever code the pickle holds).
 UNPICKLING_REFUSED = ("holds pickled Python objects other than tensors and plain values; refused: distill never "
                       "runs code from a checkpoint (re-save its tensors with torch.save(state_dict) where you "
-                      "trust it)")
+                      "trust it); it names")
+
+
+def unpickler_reason(e: BaseException) -> tuple[bool, str]:
+    """(refused, reason) of torch.load(weights_only=True)'s UnpicklingError, without torch's advice to load with
+    weights_only=False: refused is True for a pickle that names a Python object (a global: code it would run),
+    False for bytes that are no pickle at all; reason is the unpickler's own words (e.g. "Unsupported operand
+    110", "GLOBAL builtins.print")."""
+    text = str(e)
+    _, _, after = text.partition("WeightsUnpickler error:")
+    reason = next((line.strip() for line in after.splitlines() if line.strip()), text.splitlines()[0][:200])
+    if reason.startswith("Unsupported global:"):
+        return True, reason.split(" was not", 1)[0].removeprefix("Unsupported global:").strip()
+    return False, reason[:200]
+
+
 _PLAIN = (str, int, float, bool, type(None), torch.Tensor, torch.Size)
 
 
@@ -147,7 +162,9 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     try:
         blob = torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as e:  # torch's own text advises weights_only=False: running the file's code
-        raise DataError(path, UNPICKLING_REFUSED) from e
+        refused, reason = unpickler_reason(e)
+        raise DataError(path, f"{UNPICKLING_REFUSED}: {reason}" if refused else
+                        f"not a readable checkpoint (UnpicklingError: {reason})") from e
     except Exception as e:  # torch raises several types for truncated / foreign files
         raise DataError(path, f"not a readable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:200]})") from e
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from distill.labels.manifest import SCHEMA_VERSION
 from tests.cli._report_html import parse, table_with
 from tests.conftest import run_cli
 
@@ -53,7 +54,7 @@ def test_label_set_page(label_set, tmp_path):
     assert p.facts["samples"] == str(st["samples"]) == "11"
     assert p.facts["status ok"] == str(st["ok"]) == "10" and p.facts["status failed"] == str(st["failed"]) == "1"
     assert p.facts["shards"] == str(st["shards"]) and p.facts["bytes"].startswith(f"{st['bytes']} ")
-    assert p.facts["teacher"] == "opencv" and p.facts["manifest schema version"] == "3"
+    assert p.facts["teacher"] == "opencv" and p.facts["manifest schema version"] == str(SCHEMA_VERSION)
     counts = table_with(p, "status")
     assert counts[1:] == [[c["split"], c["source"], c["status"], str(c["samples"])]
                           for c in st["by_split_source_status"]]
@@ -186,11 +187,13 @@ def test_sweep_folder_with_its_recipe(tmp_path):
     assert "counts = [8, 16]" in html and "scarcity_recipe.toml" in html
 
 
-def test_anything_else_is_one_line_exit_1(tmp_path):
+def test_anything_else_is_one_line_exit_1_or_2(tmp_path):
+    """A missing PATH is a bad file (1); a file or a folder that is no label set, run or table is the wrong kind of
+    input (2, as in every command)."""
     (tmp_path / "notes.txt").write_text("x")
-    for path in (tmp_path, tmp_path / "notes.txt", tmp_path / "missing"):
+    for path, code in ((tmp_path, 2), (tmp_path / "notes.txt", 2), (tmp_path / "missing", 1)):
         r = run_cli("report", path, "--out", tmp_path / "page")
-        assert r.code == 1, (path, r.code, r.stderr)
+        assert r.code == code, (path, r.code, r.stderr)
         lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
         assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
     assert not (tmp_path / "page").exists()

@@ -204,3 +204,39 @@ def test_schema3_tables_still_read(cli, labelled):
     r = cli("manifest", "verify", out, "--hash")
     assert r.code == 0, r.stdout
     assert f"note: --hash: {len(rows)} of {len(rows)} samples record no content hash" in r.stdout
+
+
+def test_discovery_refuses_a_symlink_that_leads_out(cli, labelled):
+    """generate discovers its images afresh: a symlink out of the tree makes its samples unusable (a failed row
+    naming it), so no label set is written that its readers would then refuse."""
+    import json as _json
+
+    root, out, secret = labelled
+    img = root / MV / "image_2" / "000000_00.png"
+    img.unlink()
+    img.symlink_to(secret)
+    r = cli("splits", "--root", root, "--json", "--headers-only")
+    assert r.code == 3
+    hits = [p for p in _json.loads(r.stdout)["problems"] if "leads outside the KITTI root" in p]
+    assert hits == [f"{SID}: {MV}/image_2/000000_00.png: a symlink that leads outside the KITTI root (to "
+                    f"{secret.resolve()})"], hits
+    fresh = out.parent / "fresh"
+    assert _gen(cli, root, fresh, "--sequences", "0").code == 3  # found problems: the sample failed
+    row = Manifest(fresh).read()[0].to_pylist()[0]
+    assert row["sample_id"] == SID and row["status"] == "failed" and "leads outside" in row["error"]
+
+
+def test_show_refuses_labels_with_another_trees_root(cli, labelled, tmp_path):
+    """show --labels --root: the images come from --root, which must be the tree the labels were made from (its
+    GT beside another tree's images and labels would be a contradiction, not a picture)."""
+    root, out, _ = labelled
+    other = tmp_path / "other"
+    shutil.copytree(root, other)
+    p = other / MV / "image_2" / "000000_00.png"
+    cv2.imwrite(str(p), cv2.imread(str(p)))  # compressed again: another size
+    r = cli("show", "--labels", out, "--id", SID, "--root", other, "--out", tmp_path / "x.png")
+    assert r.code == 2, r.stderr
+    assert f"--root {other}: not the KITTI tree {out} was labelled from" in r.stderr
+    assert not (tmp_path / "x.png").exists()
+    r = cli("show", "--labels", out, "--id", SID, "--out", tmp_path / "y.png")
+    assert r.code == 0, r.stderr

@@ -124,10 +124,15 @@ def test_refused_pickle_message_is_ours_not_torchs(cli, tmp_path):
     for read in (read_state, read_raft, load_checkpoint):  # load_checkpoint: what train --init loads
         with pytest.raises(DataError) as e:
             read(bad)
-        assert UNPICKLING_REFUSED in str(e.value) and "weights_only" not in str(e.value)
+        assert f"{UNPICKLING_REFUSED}: GLOBAL io.open" in str(e.value) and "weights_only" not in str(e.value)
     for args in (("predict", "--checkpoint", bad, "--root", tmp_path, "--split", "training", "--out", tmp_path / "p"),
                  ("teachers", "import", "raft", bad, "--out", tmp_path / "raft.safetensors")):
         r = cli(*args)
         assert r.code == 1, (args, r.stderr)
-        assert r.stderr.strip() == f"error: {bad}: {UNPICKLING_REFUSED}", (args, r.stderr)
+        assert r.stderr.strip() == f"error: {bad}: {UNPICKLING_REFUSED}: GLOBAL io.open", (args, r.stderr)
     assert not marker.exists()
+    junk = tmp_path / "junk.pt"  # bytes that are no pickle: a broken file, not a refused one
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(DataError) as e:
+        load_checkpoint(junk)
+    assert str(e.value) == f"{junk}: not a readable checkpoint (UnpicklingError: Unsupported operand 110)"

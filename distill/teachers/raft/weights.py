@@ -20,7 +20,7 @@ import torch
 from distill.labels.atomic import atomic_path
 from distill.labels.errors import DataError
 from distill.labels.shard import sha256_file
-from distill.student.checkpoint import UNPICKLING_REFUSED
+from distill.student.checkpoint import UNPICKLING_REFUSED, unpickler_reason
 from distill.teachers.raft.model import ARCHS, RAFT
 
 FORMAT = "distill-raft-torch/1"
@@ -87,8 +87,10 @@ def read_checkpoint(path: str | Path) -> dict[str, torch.Tensor]:
         raise DataError(path, "checkpoint not found")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:  # torch's text advises weights_only=False: running the file's code
-        raise DataError(path, UNPICKLING_REFUSED) from None
+    except pickle.UnpicklingError as e:  # torch's text advises weights_only=False: running the file's code
+        refused, reason = unpickler_reason(e)
+        raise DataError(path, f"{UNPICKLING_REFUSED}: {reason}" if refused else
+                        f"not a readable PyTorch checkpoint: UnpicklingError: {reason}") from None
     except Exception as e:  # a pickle that is not a tensor dict, a truncated file, ...
         raise DataError(path, f"not a readable PyTorch checkpoint: {type(e).__name__}: {e}") from None
     if isinstance(state, dict) and isinstance(state.get("state_dict"), dict):
