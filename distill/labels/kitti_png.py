@@ -64,8 +64,18 @@ def c_stderr_lines(into: list[str]):
     """
     with _FD2:
         sys.stderr.flush()
-        saved = os.dup(2)
-        with tempfile.TemporaryFile() as tmp:
+        try:
+            tmp = tempfile.TemporaryFile()
+        except OSError:  # no room for the file: decode uncaptured
+            yield into
+            return
+        try:
+            saved = os.dup(2)
+        except OSError:  # no fd 2 (a daemon's closed stderr): nothing to keep libpng off
+            tmp.close()
+            yield into
+            return
+        with tmp:
             os.dup2(tmp.fileno(), 2)
             try:
                 yield into
