@@ -104,11 +104,12 @@ def _resume_root(journal: dict | None, rows: list[dict]) -> str | None:
 
 
 def image_problems(rows: list[dict], labels: Path, tree: Path | None, hashes: bool) -> tuple[list[str], list[str]]:
-    """(problems, notes) of the rows' input images: every path inside its KITTI root, symlinks followed
-    (distill.labels.tree.image_path); with ``tree`` or ``hashes``, the images under ``tree`` (None: each row's
-    recorded root) are the labelled files, by size, and with ``hashes`` by sha256 where the rows record it."""
+    """(problems, notes) of the ok rows' input images (a failed row's are never read): every path inside its KITTI
+    root, symlinks followed (distill.labels.tree.image_path); with ``tree`` or ``hashes``, the images under
+    ``tree`` (None: each row's recorded root) are the labelled files, by size, and with ``hashes`` by sha256 where
+    the rows record it."""
     problems, inside_rows = [], []
-    for r in rows:
+    for r in (r for r in rows if r["status"] == "ok"):
         try:
             for k in IMAGE_KEYS:
                 if r.get(k):
@@ -118,7 +119,7 @@ def image_problems(rows: list[dict], labels: Path, tree: Path | None, hashes: bo
             problems.append(e.problem)
     notes = []
     if tree is not None or hashes:
-        ok = [r for r in inside_rows if r["status"] == "ok"]
+        ok = inside_rows
         found = tree_problem(ok, tree, labels, hashes)
         if found is not None:
             recorded, what = found

@@ -224,6 +224,7 @@ def test_discovery_refuses_a_symlink_that_leads_out(cli, labelled):
     assert _gen(cli, root, fresh, "--sequences", "0").code == 3  # found problems: the sample failed
     row = Manifest(fresh).read()[0].to_pylist()[0]
     assert row["sample_id"] == SID and row["status"] == "failed" and "leads outside" in row["error"]
+    assert cli("manifest", "verify", fresh).code == 3  # intact, with a failed sample whose images are never read
 
 
 def test_show_refuses_labels_with_another_trees_root(cli, labelled, tmp_path):
