@@ -1,4 +1,5 @@
-"""Folder listings and header-only file checks (no decoding: a 10,000-file tree lists in about a second)."""
+"""Folder listings and file checks: headers only by default (no decoding: a 10,000-file tree lists in about a
+second), or the image data too (``Checker(data=True)``, what `distill splits` runs)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from distill.labels.errors import DataError
-from distill.labels.kitti_png import png_info
+from distill.labels.kitti_png import png_data_problem, png_info
 
 NAME = re.compile(r"^(\d{6})_(\d{2})\.png$")
 SEQ_PREFIX = re.compile(r"^(\d{6})(?:_(\d{2}))?")
@@ -83,11 +84,27 @@ def scan_folder(path: Path, allowed_frames: frozenset[int], rel: Path) -> Folder
 
 
 class Checker:
-    """Header checks with a cache: a multiview frame is shared by two pairs but read once."""
+    """Header checks with a cache: a multiview frame is shared by two pairs but read once. A file whose real path
+    (symlinks followed) lies outside the root is a problem, as the readers of a label set refuse such paths
+    (distill.labels.within). ``data``: also check
+    each PNG's image data (chunk CRCs and the inflated size, distill.labels.kitti_png.png_data_problem; one
+    read and inflate per file instead of 38 bytes)."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, data: bool = False) -> None:
         self.root = root
+        self.real_root = Path(os.path.realpath(root))  # a file whose real path lies elsewhere is refused
+        self.data = data
+        self._data: dict[Path, str | None] = {}  # path -> png_data_problem, filled by prefetch_data
         self._cache: dict[tuple[Path, str], tuple[tuple[int, int] | None, str | None]] = {}
+
+    def prefetch_data(self, paths: list[Path]) -> None:
+        """Check the image data of ``paths`` on a thread per core (the reads and zlib's inflate release the GIL;
+        a real KITTI tree is ~15 GB of PNGs), so that :meth:`check` finds each answer ready."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        todo = [p for p in paths if p not in self._data]
+        with ThreadPoolExecutor(max_workers=max(1, min(16, os.cpu_count() or 1))) as pool:
+            self._data.update(zip(todo, pool.map(png_data_problem, todo), strict=True))
 
     def rel(self, path: Path) -> str:
         try:
@@ -102,7 +119,16 @@ class Checker:
             self._cache[key] = self._check(path, kind)
         return self._cache[key]
 
+    def outside(self, path: Path) -> str | None:
+        """Why ``path`` is refused when its real path (symlinks followed) lies outside the root, else None."""
+        real = Path(os.path.realpath(path))
+        if real == self.real_root or self.real_root in real.parents:
+            return None
+        return f"a symlink that leads outside the KITTI root (to {real})"
+
     def _check(self, path: Path, kind: str) -> tuple[tuple[int, int] | None, str | None]:
+        if (outside := self.outside(path)) is not None:  # what a label set's reader refuses (distill.labels.within)
+            return None, f"{self.rel(path)}: {outside}"
         try:
             w, h, depth, colour = png_info(path)
         except DataError as e:
@@ -112,4 +138,7 @@ class Checker:
             return None, f"{self.rel(path)}: expected {DESCRIBE[kind]}, found a {depth}-bit {colour} PNG"
         if w == 0 or h == 0:
             return None, f"{self.rel(path)}: PNG header gives an empty size {w}×{h}"
+        problem = (self._data[path] if path in self._data else png_data_problem(path)) if self.data else None
+        if problem is not None:
+            return None, f"{self.rel(path)}: {problem}"
         return (w, h), None
