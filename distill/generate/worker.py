@@ -21,6 +21,7 @@ import numpy as np
 
 from distill.generate.plan import SampleTask, ShardTask
 from distill.labels.codec import quant_for
+from distill.labels.errors import ConfigError
 from distill.labels.faults import fault_point
 from distill.labels.kitti_png import read_image
 from distill.labels.manifest import inside
@@ -150,10 +151,31 @@ class _ImageCache:
         return out
 
 
+def check_same_source(teacher: object, task: ShardTask) -> None:
+    """ConfigError unless this process's label source is the one the client planned with: the same version, weights
+    sha256 and config hash, and the same distill version. A worker on another host builds the teacher from its own
+    files and environment (--teacher-weights at that path, $DISTILL_NETDEF_WEIGHTS, its installed distill), and
+    labels made with other weights would be committed under the client's provenance."""
+    from distill.version import __version__
+
+    p, info = task.provenance, teacher.info()  # type: ignore[attr-defined]
+    mine = {"teacher version": info.version, "weights sha256": info.weights_sha256,
+            "config hash": teacher.config_hash(), "distill version": __version__}  # type: ignore[attr-defined]
+    client = {"teacher version": p.teacher_version, "weights sha256": p.weights_sha256,
+              "config hash": p.config_hash, "distill version": p.code_version}
+    differ = [f"{k} {mine[k]} (client: {client[k]})" for k in mine if mine[k] != client[k]]
+    if differ:
+        raise ConfigError(f"worker {socket.gethostname()}:{os.getpid()} builds {p.teacher} with another "
+                          f"{'; '.join(differ)}: every worker must read the same weights file at the same path and "
+                          "run the same distill as the client (docs/cluster.md)")
+
+
 def run_shard(task: ShardTask) -> TaskResult:
-    """Label and write one shard; never raises for a per-sample problem."""
+    """Label and write one shard; never raises for a per-sample problem (a worker whose label source differs from
+    the client's raises ConfigError: the task fails, nothing is labelled)."""
     t_start = time.perf_counter()
     teacher = load_teacher(task.provenance.teacher, dict(task.teacher_kwargs), task.device)
+    check_same_source(teacher, task)
     from_files = reads_files(teacher)
     device = ran_on(teacher)
     rows = {s.sample_id: _base_row(task, s, device) for s in task.samples}

@@ -3,11 +3,15 @@
 ``LABELS/.lock`` is held with ``fcntl.flock``: the kernel drops the lock when its holder dies (even by
 SIGKILL), so a stale file is simply re-locked, with no check-then-delete race between two newcomers. The
 file holds {"pid", "host", "started"} of the holder so that a refused writer can say who holds it. flock is
-advisory and per host; LABELS on a network file system shared by several hosts needs one writer host.
+advisory. A Linux NFS client carries flock out as a POSIX lock on the whole file, held by the server, so it
+excludes writers on other hosts too (unless the mount is ``nolock`` or ``local_lock=flock|all``: then only on the
+same host). A file system that refuses flock (NFSv3 without a lock daemon: ENOLCK; Lustre mounted without
+``-o flock``: ENOSYS) is reported as a DataError naming the lock file. docs/cluster.md: what a cluster shares.
 """
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import os
@@ -52,6 +56,7 @@ class LabelsLock:
         """Take the lock or raise LockedError naming the holder."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
         for _ in range(10):
+            existed = self.path.exists()
             fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -64,6 +69,14 @@ class LabelsLock:
                     f"locked by another distill process (pid {info.get('pid', '?')} on "
                     f"{info.get('host', '?')}); wait for it to finish",
                 ) from None
+            except OSError as e:  # ENOLCK, ENOSYS, EOPNOTSUPP: a file system without (shared) locks
+                os.close(fd)
+                if not existed:  # leave the folder as it was
+                    self.path.unlink(missing_ok=True)
+                raise DataError(self.path, f"cannot take the lock: the file system refuses flock "
+                                           f"({os.strerror(e.errno or 0)}, {errno.errorcode.get(e.errno or 0, '?')}); "
+                                           "mount it with lock support (NFSv3: rpc.statd running; Lustre: "
+                                           "-o flock) or put this folder on a local disk") from None
             # The previous holder unlinks the file on release: make sure we locked the file that is there now.
             try:
                 same = os.fstat(fd).st_ino == os.stat(self.path).st_ino

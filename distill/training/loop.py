@@ -173,6 +173,8 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
     model.to(device)
     blob = read_state(run_dir / STATE) if resume and (run_dir / STATE).exists() else None
     state = blob["trainer_state"] if blob else None
+    if world > 1:
+        same_position(run_dir / STATE, (state["stage"], state["step"]) if state else None)
     start_stage = state["stage"] if state else 0
     if blob:
         model.load_state_dict(blob["model"])
@@ -237,6 +239,21 @@ def train(model: torch.nn.Module, stages: tuple[Stage, ...], datasets: Callable[
         _barrier()
         offset += stage.steps
     return {"stage": len(stages), "step": 0, "finished": True, "val": last_val}
+
+
+def same_position(path: Path, position: tuple[int, int] | None) -> None:
+    """Every rank of a DDP run must resume from the same (stage, step) (None: from the start). A rank that reads
+    another position (its node sees another RUN folder, or none) would draw other batches and run another number
+    of steps than the others, and the collectives would pair up wrong steps or wait forever: a DataError on every
+    rank instead, naming what each read."""
+    _, world = rank_world()
+    got: list = [None] * world
+    dist.all_gather_object(got, position)
+    if any(g != got[0] for g in got):
+        seen = ", ".join(f"rank {r}: " + ("no state" if g is None else f"stage {g[0]} step {g[1]}")
+                         for r, g in enumerate(got))
+        raise DataError(path, f"the ranks read different resume states ({seen}); every node must see the same "
+                              "run folder (--out on a shared file system)")
 
 
 def _barrier() -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import torch
 
-from distill.labels.errors import ConfigError
+from distill.labels.errors import ConfigError, DataError
 from distill.labels.memory import keep_freed_memory
 from distill.training.config_file import resolved_config, write_config
 from distill.training.curve_png import refresh_curves_png
@@ -35,6 +35,18 @@ def _init_distributed(device: str) -> tuple[str, int]:
         torch.cuda.set_device(local)
         device = f"cuda:{local}"
     return device, dist.get_rank()
+
+
+# What gloo and NCCL say when the other end of a collective has gone (its process died, its node is lost)
+PEER_LOST = ("Connection closed by peer", "Connection reset by peer", "Broken pipe", "NCCL communicator was aborted")
+
+
+def lost_peer(e: BaseException) -> str | None:
+    """Which PEER_LOST words a collective's error ``e`` holds (DDP run only), or None for any other error."""
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1:
+        return None
+    text = str(e)
+    return next((w for w in PEER_LOST if w in text), None)
 
 
 def build_model(plan: Plan):
@@ -192,8 +204,16 @@ def run(plan: Plan, log=None, on_progress=None) -> dict:
         log(line)
     if rank == 0 and vals and not any(r["global_step"] == 0 for r in read_curve(out / CURVE)):
         validate(model.to(device), 0, 0)  # the curve's first point: the initial weights
-    result = train(model, plan.stages, _datasets(plan), out, plan.loop, hooks, plan.request.resume, device,
-                   provenance={"config": resolved_config(plan)})
+    try:
+        result = train(model, plan.stages, _datasets(plan), out, plan.loop, hooks, plan.request.resume, device,
+                       provenance={"config": resolved_config(plan)})
+    except RuntimeError as e:
+        why = lost_peer(e)
+        if why is None:
+            raise
+        raise DataError(out, f"rank {rank} lost a peer mid-run ({why}): a node or one of its ranks died; start "
+                             f"every node again with --resume (the run goes on from {STATE}, written every "
+                             f"{plan.loop.ckpt_every} steps)") from e
     if writer is not None:
         writer.close()
     return result

@@ -24,6 +24,7 @@ from distill.labels.errors import DataError
 from distill.labels.manifest import Manifest
 from distill.labels.store import LabelStore
 from distill.machine import free_port
+from tests.generate._cluster import Cluster
 from tests.reliability import _gen
 from tests.reliability.figures import record
 
@@ -108,49 +109,18 @@ def test_local_scheduler_killed_mid_run_then_same_command(mv_tree, mv_reference,
     record("distributed_faults")
 
 
-class _Cluster:
-    """`dask scheduler` on a fixed loopback port and 2 `dask worker` processes, all started (and ended) here."""
-
-    def __init__(self, port: int, folder: Path) -> None:
-        self.address = f"tcp://127.0.0.1:{port}"
-        self.folder, self.port, self.procs = folder, port, []
-
-    def _dask(self, *args: str) -> subprocess.Popen:
-        import sys
-
-        exe = str(Path(sys.executable).parent / "dask")
-        p = subprocess.Popen([exe, *args], cwd=_gen.REPO, env=_gen.env(DISTILL_TEST_TEACHER_DELAY=DELAY,
-                             DISTILL_TEST_TEACHER_MARK=str(self.folder / "marks")),
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        self.procs.append(p)
-        return p
-
-    def start(self) -> _Cluster:
-        (self.folder / "marks").mkdir(parents=True, exist_ok=True)
-        info = self.folder / f"scheduler-{len(self.procs)}.json"
-        self.scheduler = self._dask("scheduler", "--host", "127.0.0.1", "--port", str(self.port), "--no-dashboard",
-                                    "--scheduler-file", str(info))
-        assert _gen.wait_for(info, WAIT_S), "scheduler did not start"
-        for _ in range(2):
-            self._dask("worker", self.address, "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1")
-        from distributed import Client
-
-        with Client(self.address, timeout="30s") as c:
-            c.wait_for_workers(2, timeout=WAIT_S)
-        return self
-
-    def stop(self) -> None:
-        for p in self.procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGKILL)
-            p.wait(timeout=30)
+def _cluster(port: int, folder: Path) -> Cluster:
+    """`dask scheduler` and 2 `dask worker` processes on 127.0.0.1:port whose teacher marks its batches in
+    folder/marks."""
+    (folder / "marks").mkdir(parents=True, exist_ok=True)
+    return Cluster(port, folder, DISTILL_TEST_TEACHER_DELAY=DELAY, DISTILL_TEST_TEACHER_MARK=str(folder / "marks"))
 
 
 def test_external_scheduler_killed_mid_run_then_same_command(mv_tree, mv_reference, tmp_path):
     """generate --scheduler ADDR: the scheduler dies mid-run. The run ends in one error line naming it (what arrived
     is committed, nothing else), and the same command against a new scheduler at that address completes."""
     out, port = tmp_path / "labels", free_port()
-    first = _Cluster(port, tmp_path / "c1").start()
+    first = _cluster(port, tmp_path / "c1").start()
     try:
         args = _args(mv_tree, out, "--scheduler", first.address)
         p = _gen.popen(args, DISTILL_TEST_TEACHER_DELAY=DELAY)
@@ -163,7 +133,7 @@ def test_external_scheduler_killed_mid_run_then_same_command(mv_tree, mv_referen
     assert p.returncode == 1 and "Traceback" not in err, err[-3000:]
     assert len(lines) == 1 and first.address in lines[0] and str(out) in lines[0], err[-3000:]
     _after_fault(out)
-    second = _Cluster(port, tmp_path / "c2").start()
+    second = _cluster(port, tmp_path / "c2").start()
     try:
         r = _gen.run(args)
     finally:

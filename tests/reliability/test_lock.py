@@ -23,3 +23,29 @@ def test_second_writer_is_refused_and_nothing_is_corrupted(mv_tree, mv_reference
     assert not _gen.same_labels(_gen.labels_of(out), mv_reference[1])
     assert not _gen.leftovers(out) and not (out / ".lock").exists()
     record("lock_races")
+
+
+def test_a_file_system_without_flock_is_one_line(cli, tmp_path, monkeypatch):
+    """flock refused by the file system (ENOLCK: NFSv3 without its lock daemon; ENOSYS: Lustre without -o flock):
+    generate stops with one line naming the lock file and the reason, exit 1, before anything is written."""
+    import errno
+    import fcntl
+
+    import distill.labels.lock as lock_mod
+    from tests.generate._tree import make_multiview
+
+    root = make_multiview(tmp_path / "kitti", seqs=1, frames=2)
+    out = tmp_path / "labels"
+    for code in (errno.ENOLCK, errno.ENOSYS):
+        def refuse(fd, op, code=code):
+            raise OSError(code, "refused")
+
+        monkeypatch.setattr(lock_mod.fcntl, "flock", refuse)
+        r = cli("generate", "--root", root, "--split", "multiview", "--teacher", "tests.teachers._teacher:DetTeacher",
+                "--out", out, "--workers", "0")
+        monkeypatch.setattr(lock_mod.fcntl, "flock", fcntl.flock)
+        lines = r.stderr.strip().splitlines()
+        assert r.code == 1 and len(lines) == 1, r.stderr
+        assert lines[0].startswith(f"error: {out / '.lock'}: cannot take the lock: the file system refuses flock")
+        assert errno.errorcode[code] in lines[0] and "Traceback" not in r.stderr
+        assert not out.exists()  # the folder it created is removed again: nothing was committed
