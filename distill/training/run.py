@@ -37,8 +37,9 @@ def _init_distributed(device: str) -> tuple[str, int]:
     return device, dist.get_rank()
 
 
-# What gloo and NCCL say when the other end of a collective has gone (its process died, its node is lost)
-PEER_LOST = ("Connection closed by peer", "Connection reset by peer", "Broken pipe", "NCCL communicator was aborted")
+# What gloo says when the other end of a collective has gone (its process died, its node is lost); other backends'
+# errors pass through as they are
+PEER_LOST = ("Connection closed by peer", "Connection reset by peer", "Broken pipe")
 
 
 def lost_peer(e: BaseException) -> str | None:
