@@ -22,7 +22,8 @@ import pytest
 import torch
 
 from distill.machine import free_port
-from distill.student.checkpoint import read_checkpoint
+from distill.student.checkpoint import load_checkpoint, read_checkpoint
+from distill.training.curves import CURVE, read_curve
 from tests.conftest import REPO, run_cli
 
 STEPS = 6
@@ -114,6 +115,9 @@ def test_two_nodes_one_killed_then_resumed_equals_an_uninterrupted_run(gt_set, t
     assert (state["stage"], state["step"], state["done"]) == (1, 0, ["gt"])
     export = read_checkpoint(run / "stage0_gt.pt")
     assert export["provenance"]["steps"] == STEPS
+    model, _ = load_checkpoint(run / "stage0_gt.safetensors")  # the other export reads back too
+    assert sum(p.numel() for p in model.parameters()) > 0
+    assert read_curve(run / CURVE) == read_curve(ref / CURVE)  # the same validation scores, step 0 and the end
     a, b = _weights(ref), _weights(run)
     assert a.keys() == b.keys()
     assert not [k for k in a if not torch.equal(a[k], b[k])]
