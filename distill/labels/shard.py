@@ -87,7 +87,10 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
     try:
         with atomic_path(path) as tmp:
             # built in memory, then written by Python: HDF5 writing to disk itself reports a refused write late,
-            # from object deallocation, as ignored exceptions with tracebacks
+            # from object deallocation, as ignored exceptions with tracebacks. Each dataset is flushed once written:
+            # HDF5 places a chunk in the file when the dataset is flushed or closed, and h5py closes it when the
+            # Python object is freed, a moment that varied in `dask worker` processes (the same entries gave
+            # other bytes); flushed, the same entries give the same bytes in every process.
             buf = io.BytesIO()
             with h5py.File(buf, "w", libver=LIBVER) as f:
                 f.attrs.update(format=np.bytes_(SHARD_FORMAT), shard_version=SHARD_VERSION, samples=len(entries))
@@ -98,7 +101,7 @@ def write_shard(path: str | Path, entries: Sequence[ShardEntry], filters: Filter
                     clipped.append(_write_labels(g, entry.labels, filters))
                     for key, img in (entry.images or {}).items():
                         g.create_dataset(f"img_{key}", data=np.ascontiguousarray(img, dtype=np.uint8),
-                                         chunks=img.shape, **image_kw)
+                                         chunks=img.shape, **image_kw).flush()
                     fault_point("shard-write")
             tmp.write_bytes(buf.getbuffer())
         fault_point("shard-renamed")
@@ -116,6 +119,7 @@ def _write_labels(g: h5py.Group, labels: Labels, filters: Filters) -> dict[str, 
         side = not (a.name in COMPONENTS or a.name.startswith("valid_"))  # what a read may skip
         ds = g.create_dataset(a.name, data=a.data, chunks=a.data.shape, **kw[side])
         ds.attrs.update(scale=a.meta["q"][1], offset=a.meta["q"][2])  # for h5 inspectors; readers use "arrays"
+        ds.flush()  # its chunk placed now, not when the object is freed (see write_shard)
     g.attrs["arrays"] = np.bytes_(json.dumps({a.name: {**a.meta, "shape": list(a.data.shape),
                                                         "stored": str(a.data.dtype)} for a in stored}))
     return clipped

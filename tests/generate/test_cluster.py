@@ -25,10 +25,6 @@ SLOW = "tests.reliability._teacher:SlowDetTeacher"
 DELAY = "0.3"
 # where and when a sample was labelled: the only manifest values a cluster run may hold differently
 RUN_COLUMNS = {"worker", "seconds_teacher", "seconds_total", "committed_at"}
-# a shard file's bytes: HDF5 places the same objects (every dataset, attribute and stored chunk equal) at other file
-# offsets in some writer processes, so two writes of one shard can differ in sha256 (verify checks each against
-# its own row)
-FILE_COLUMNS = {"sha256", "bytes"}
 
 
 def _args(root, out, *where: str) -> list[str]:
@@ -66,8 +62,7 @@ def _table(out) -> tuple[list[dict], list[dict]]:
     samples, shards = Manifest(out).read()
     rows = sorted(({k: v for k, v in r.items() if k not in RUN_COLUMNS} for r in samples.to_pylist()),
                   key=lambda r: r["sample_id"])
-    return rows, sorted(({k: v for k, v in r.items() if k not in RUN_COLUMNS | FILE_COLUMNS}
-                         for r in shards.to_pylist()),
+    return rows, sorted(({k: v for k, v in r.items() if k not in RUN_COLUMNS} for r in shards.to_pylist()),
                         key=lambda r: r["shard"])
 
 
@@ -126,7 +121,7 @@ def test_cluster_worker_lost_mid_shard_and_scheduler_restarted(cli, tmp_path):
     assert not _gen.same_labels(_gen.labels_of(out), ref_labels)
     rows, shards = _table(out)
     assert rows == ref_rows
-    assert shards == ref_shards
+    assert shards == ref_shards  # the shard files too, sha256 included: the same bytes as the local run's
     assert not _gen.leftovers(out)
     assert len(list((out / "shards").rglob("*.h5"))) == len(shards)
 

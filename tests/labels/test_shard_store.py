@@ -140,3 +140,25 @@ def test_lock_names_the_holder_and_takes_over_stale_locks(tmp_path):
     (tmp_path / ".lock").write_text(json.dumps({"pid": 2**22 + 12345, "host": os.uname().nodename}))
     with LabelsLock(tmp_path) as lock:
         assert lock.holder()["pid"] == os.getpid()
+
+
+def test_shard_bytes_do_not_depend_on_when_h5py_frees_its_objects(tmp_path, monkeypatch):
+    """The same entries give the same bytes when every h5py dataset and group stays referenced until the file is
+    closed (as when something else in the process holds on to them): HDF5 places a chunk when its dataset is
+    flushed or closed, so write_shard flushes each dataset once written. Without it the two sha256 differed."""
+    imgs = {k: np.full((24, 40, 3), i, np.uint8) for i, k in enumerate(("l1", "r1", "l2", "r2"))}
+    entries = [ShardEntry(f"id{i}", _labels(i), imgs if i == 1 else None) for i in range(3)]
+    first = write_shard(tmp_path / "a.h5", entries)
+    held = []
+    for name in ("create_dataset", "create_group"):
+        real = getattr(h5py.Group, name)
+
+        def keep(self, *a, _real=real, **kw):
+            obj = _real(self, *a, **kw)
+            held.append(obj)
+            return obj
+
+        monkeypatch.setattr(h5py.Group, name, keep)
+    again = write_shard(tmp_path / "b.h5", entries)
+    assert len(held) > 3 * 5  # every sample's group and datasets were kept alive
+    assert (again.sha256, again.bytes) == (first.sha256, first.bytes)
