@@ -124,9 +124,9 @@ class DWARF(nn.Module):
             raise ValueError(f"DWARF needs H and W divisible by 64, got {h}×{w} (use predict(), which pads)")
         # step 1, features φ: one encoder, one set of weights, the four images in one batch
         images = network_layout(torch.cat((l1, r1, l2, r2), 0), self.backend)
-        # the encoder runs in fp32 even under autocast: bf16 features moved the trained tiny student's outputs
-        # by 5 % relative (the normalised correlations amplify their rounding), fp32 ones by 0.4 %, for 6 % of
-        # the forward's FLOPs (docs/speed.md)
+        # the encoder runs in fp32 even under autocast: the normalised correlations amplify the rounding of bf16
+        # features, which moved trained students' outputs by up to 16 % (fp32 features: under 0.5 %;
+        # experiments/bf16_inference), and its convs are a small share of the FLOPs
         fp32 = torch.autocast(images.device.type, enabled=False) if self.fp32_encoder else contextlib.nullcontext()
         with fp32:
             feats = self.encoder(images)
