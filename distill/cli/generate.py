@@ -10,15 +10,26 @@ import typer
 from distill.cli._choices import Device, Split, resolve_device
 
 
-def _teacher_runs_a_network(teacher: str) -> bool:
-    """Whether TEACHER can use a GPU: weight-free sources (gt, opencv) run on the CPU only."""
-    from distill.teachers.registry import ALIASES, TEACHERS, describe_teacher
+def _teacher_runs_a_network(teacher: str, options: dict | None = None) -> bool:
+    """Whether TEACHER (or an inner teacher its OPTIONS choose, ``flow=raft``) can use a GPU: weight-free sources
+    (gt, opencv) run on the CPU only."""
+    from distill.labels.errors import ConfigError
+    from distill.teachers.registry import ALIASES, TEACHERS, describe_teacher, teacher_names
 
-    teacher = ALIASES.get(teacher, teacher)
-    if teacher not in TEACHERS:
-        return ":" in teacher  # module:Class may be a network; an unknown name is refused later
-    info = describe_teacher(teacher)
-    return not isinstance(info, str) and info.parameters > 0
+    try:
+        names = teacher_names(teacher, options or {})
+    except ConfigError:  # an unknown name: refused, with its message, by generate's checks
+        names = [teacher]
+    for name in names:
+        name = ALIASES.get(name, name)
+        if name not in TEACHERS:
+            if ":" in name:  # module:Class may be a network
+                return True
+            continue
+        info = describe_teacher(name)
+        if not isinstance(info, str) and info.parameters > 0:
+            return True
+    return False
 
 
 def _kv(items: list[str]) -> dict[str, str]:
@@ -54,7 +65,9 @@ def generate_cmd(
                                  "file or the released .pth)."),
     teacher_option: list[str] = typer.Option([], "--teacher-option", help="KEY=VALUE passed to the teacher "
                                              "(repeatable): true/false, a number, text, or a TOML file for a "
-                                             "config (opencv: config=FILE.toml)."),
+                                             "config (opencv: config=FILE.toml). HEAD.KEY=VALUE goes to the inner "
+                                             "teacher HEAD of flow-stereo, raft-stereo (flow) or compose (d1, d2, "
+                                             "flow), e.g. flow.iters=12, flow.weights=FILE."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan; write nothing."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace labels made with another config "
                                    "(of the selected samples; the plan lists them)."),
@@ -82,7 +95,7 @@ def generate_cmd(
         if not weights.exists():
             raise DataError(weights, "does not exist (--teacher-weights)")
         kwargs["weights"] = str(weights)
-    device = resolve_device(device, use_cuda=_teacher_runs_a_network(teacher))
+    device = resolve_device(device, use_cuda=_teacher_runs_a_network(teacher, kwargs))
     cfg = GenerateConfig(root=root, split=split.value, teacher=teacher, out=out,
                          sequences=parse_sequences(sequences) if sequences else None, workers=workers,
                          scheduler=scheduler, device=device, batch_size=batch_size, shard_size=shard_size,

@@ -3,19 +3,25 @@
     distill generate --teacher compose --teacher-option d1=flow-stereo --teacher-option flow=opencv-flow ...
 
 Each component's values, validity, confidence and extras named ``*_<component>`` come unchanged from its
-teacher's Labels (D2 is on the L1 grid through that teacher's own flow). A teacher chosen for several components
-runs once. The manifest records each component's teacher: ``teacher_version`` reads
+teacher's Labels (D2 is on the L1 grid through that teacher's own flow). Each component's teacher takes its options
+as ``<component>.KEY=VALUE`` (``d1.config=stereo.toml``, ``flow.iters=12``, ``flow.weights=FILE``;
+distill.teachers.nested). A teacher chosen for several components with the same options runs once. The manifest
+records each component's teacher: ``teacher_version`` reads
 ``1[d1=NAME@VERSION,d2=NAME@VERSION,flow=NAME@VERSION]`` and the config hash digests each component's name,
-version and config hash, so changing one component's teacher changes the run key.
+version and config hash (which digests that teacher's options), so changing one component's teacher or one of its
+options changes the run key.
 """
 
 from __future__ import annotations
+
+import json
 
 import numpy as np
 
 from distill.labels.errors import ConfigError
 from distill.labels.schema import COMPONENTS, Labels
 from distill.teachers.base import TeacherInfo, check_batch, config_digest, reads_files
+from distill.teachers.nested import TeacherSpec, build_inner
 
 
 class ComposeTeacher:
@@ -24,23 +30,30 @@ class ComposeTeacher:
     name = "compose"
     version = "1"
     components = COMPONENTS
+    nested_teachers = COMPONENTS
 
-    def __init__(self, d1: str = "opencv", d2: str = "opencv", flow: str = "opencv", device: str = "cpu") -> None:
-        from distill.teachers.registry import get_teacher
-
-        self.choice = {"d1": str(d1), "d2": str(d2), "flow": str(flow)}
+    def __init__(self, d1: str | TeacherSpec = "opencv", d2: str | TeacherSpec = "opencv",
+                 flow: str | TeacherSpec = "opencv", device: str = "cpu") -> None:
+        specs = {c: v if isinstance(v, TeacherSpec) else TeacherSpec(str(v), {}, c)
+                 for c, v in zip(COMPONENTS, (d1, d2, flow), strict=True)}
+        self.choice = {c: s.name for c, s in specs.items()}
+        # one instance per (name, options): components that share both share one run
+        self.key = {c: json.dumps([s.name, dict(s.options)], sort_keys=True, default=str) for c, s in specs.items()}
         self.teachers = {}
-        for name in dict.fromkeys(self.choice.values()):
-            teacher = get_teacher(name, device)
+        for c, spec in specs.items():
+            if self.key[c] in self.teachers:
+                continue
+            teacher = build_inner(spec, device, c)
             if reads_files(teacher):
-                raise ConfigError(f"--teacher compose: {name} reads files; compose takes teachers that predict")
-            self.teachers[name] = teacher
-        for c, name in self.choice.items():
-            if c not in self.teachers[name].components:
-                raise ConfigError(f"--teacher-option {c}={name}: teacher {name} does not label {c}")
+                raise ConfigError(f"--teacher-option {spec.option}={spec.name}: {spec.name} reads files; compose "
+                                  "takes teachers that predict")
+            self.teachers[self.key[c]] = teacher
+        for c, spec in specs.items():
+            if c not in self.teachers[self.key[c]].components:
+                raise ConfigError(f"--teacher-option {spec.option}={spec.name}: teacher {spec.name} does not label {c}")
 
     def _info(self, c: str) -> TeacherInfo:
-        return self.teachers[self.choice[c]].info()
+        return self.teachers[self.key[c]].info()
 
     def info(self) -> TeacherInfo:
         infos = [self._info(c) for c in COMPONENTS]
@@ -53,8 +66,8 @@ class ComposeTeacher:
                            config_digest(shas) if shas else None, infos[0].device)
 
     def config_hash(self) -> str:
-        return config_digest({c: [self._info(c).name, self._info(c).version, self.teachers[n].config_hash()]
-                              for c, n in self.choice.items()})
+        return config_digest({c: [self._info(c).name, self._info(c).version, self.teachers[k].config_hash()]
+                              for c, k in self.key.items()})
 
     def to(self, device: str) -> ComposeTeacher:
         for t in self.teachers.values():
@@ -64,8 +77,8 @@ class ComposeTeacher:
     def predict(self, l1: np.ndarray, r1: np.ndarray, l2: np.ndarray, r2: np.ndarray) -> list[Labels]:
         """Label a batch: each input N×H×W×3 uint8 RGB; N Labels of d1, d2, flow from their chosen teachers."""
         n, _, _ = check_batch(l1, r1, l2, r2)
-        got = {name: t.predict(l1, r1, l2, r2) for name, t in self.teachers.items()}
-        return [self._pick({c: got[name][i] for c, name in self.choice.items()}) for i in range(n)]
+        got = {key: t.predict(l1, r1, l2, r2) for key, t in self.teachers.items()}
+        return [self._pick({c: got[key][i] for c, key in self.key.items()}) for i in range(n)]
 
     def _pick(self, by: dict[str, Labels]) -> Labels:
         kw = {c: by[c].get(c) for c in COMPONENTS}

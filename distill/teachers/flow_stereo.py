@@ -10,7 +10,9 @@ Per sample (docs/design.md conventions, all on the L1 grid, positive px):
 Confidence in [0, 1], 0 where invalid: exp(−½ (e / lr_max_diff)²) · exp(−½ (v / v_max)²) for D, with e the LR
 disagreement and v the vertical flow of the rectified pair (0 for a perfect match); the flow teacher's own for F1;
 for D2 the warped D confidence times F1's. The flow teacher (``flow=``, a registered name or module:Class) must
-label the flow component; it is run as ``predict(a, a, b, b)`` for the flow a → b.
+label the flow component; it is run as ``predict(a, a, b, b)`` for the flow a → b. Its options are
+``flow.KEY=VALUE`` (``flow.iters=12``, ``flow.weights=FILE``; distill.teachers.nested) and reach the config hash
+through its own config hash.
 """
 
 from __future__ import annotations
@@ -20,18 +22,20 @@ import numpy as np
 from distill.labels.errors import ConfigError
 from distill.labels.schema import Labels
 from distill.teachers.base import TeacherInfo, check_batch, config_digest, inference_mode
+from distill.teachers.nested import TeacherSpec, build_inner
 from distill.teachers.opencv_stereo import lr_check
 from distill.teachers.warp import backward_warp
 
 
-def flow_teacher(name: str, device: str):
-    """The flow teacher ``name`` on ``device``; ConfigError when it is a FileSource or labels no flow."""
+def flow_teacher(flow: str | TeacherSpec, device: str, option: str = "flow"):
+    """The flow teacher ``flow`` (a name, or a TeacherSpec with its options) on ``device``; ConfigError naming the
+    option that chose it when it is a FileSource or labels no flow."""
     from distill.teachers.base import reads_files
-    from distill.teachers.registry import get_teacher
 
-    teacher = get_teacher(str(name), device)
+    teacher = build_inner(flow, device, option)
     if reads_files(teacher) or "flow" not in teacher.components:
-        raise ConfigError(f"--teacher-option flow={name}: not a teacher that predicts flow")
+        where = flow.option if isinstance(flow, TeacherSpec) else option
+        raise ConfigError(f"--teacher-option {where}={flow}: not a teacher that predicts flow")
     return teacher
 
 
@@ -41,14 +45,15 @@ class FlowStereoTeacher:
     name = "flow-stereo"
     version = "1.0"
     components = ("d1", "d2", "flow")
+    nested_teachers = ("flow",)
 
-    def __init__(self, flow: str = "opencv-flow", device: str = "cpu", lr_max_diff: float | str = 1.0,
-                 v_max: float | str = 1.0, d2_min_weight: float | str = 0.75) -> None:
+    def __init__(self, flow: str | TeacherSpec = "opencv-flow", device: str = "cpu", lr_max_diff: float = 1.0,
+                 v_max: float = 1.0, d2_min_weight: float = 0.75) -> None:
         self.flow_name = str(flow)
         self.lr_max_diff, self.v_max, self.d2_min_weight = float(lr_max_diff), float(v_max), float(d2_min_weight)
         if self.lr_max_diff <= 0 or self.v_max <= 0:
             raise ConfigError("flow-stereo: lr_max_diff and v_max must be > 0 px")
-        self.flow = flow_teacher(self.flow_name, device)
+        self.flow = flow_teacher(flow, device)
 
     @property
     def device(self) -> str:

@@ -5,7 +5,8 @@ The forms (what the CLI's messages name): ``KEY=VALUE`` with KEY a keyword param
 (also ``1``/``0``, ``yes``/``no``, ``on``/``off``) for a bool, a decimal for an int or float, text for a str or
 path, and the path of a TOML file for a frozen-dataclass config (e.g. the OpenCV teachers' ``config``:
 ``[stereo]``, ``[flow]`` tables and their keys, as ``distill.tomlconf`` reads any config). A value that is not of
-its type is a ConfigError naming the option and the type.
+its type is a ConfigError naming the option and the type. ``HEAD.KEY=VALUE`` is KEY=VALUE for the inner teacher
+HEAD of a composite teacher (``flow.iters=12``; distill.teachers.nested).
 """
 
 from __future__ import annotations
@@ -57,14 +58,15 @@ def describe(tp: Any) -> str:
     return "text"
 
 
-def convert(name: str, key: str, value: Any, tp: Any) -> Any:
-    """``value`` (text from the command line; anything else is kept) as annotation ``tp`` asks."""
+def convert(name: str, key: str, value: Any, tp: Any, prefix: str = "") -> Any:
+    """``value`` (text from the command line; anything else is kept) as annotation ``tp`` asks; messages name the
+    option as ``prefix + key`` (``flow.iters`` for the inner teacher of a composite, distill.teachers.nested)."""
     if not isinstance(value, str) or tp is None:
         return value
     kinds = _members(tp)
     if any(t is str or t is Path or t is Any for t in kinds):
         return value
-    option = f"--teacher-option {key}={value}"
+    option = f"--teacher-option {prefix}{key}={value}"
     if bool in kinds:
         if value.lower() in _TRUE + _FALSE:
             return value.lower() in _TRUE
@@ -86,7 +88,7 @@ def convert(name: str, key: str, value: Any, tp: Any) -> Any:
     return value
 
 
-def convert_options(name: str, cls: type, options: dict) -> dict:
+def convert_options(name: str, cls: type, options: dict, prefix: str = "") -> dict:
     """Every option converted by :func:`convert` (keys the constructor does not take are left to the caller)."""
     types_ = option_types(cls)
-    return {k: convert(name, k, v, types_.get(k)) for k, v in options.items()}
+    return {k: convert(name, k, v, types_.get(k), prefix) for k, v in options.items()}

@@ -13,6 +13,7 @@ from typing import Any
 
 from distill.labels.errors import ConfigError, DataError
 from distill.teachers.base import LabelSource, TeacherInfo, reads_files
+from distill.teachers.nested import TeacherSpec, inner_name, nested_teachers, split_options
 from distill.teachers.options import convert_options, describe, option_types
 
 TEACHERS: dict[str, str] = {
@@ -64,20 +65,52 @@ def teacher_options(cls: type) -> list[str]:
             and p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)]
 
 
-def check_options(name: str, options: dict, weights_arg: str = "--teacher-weights") -> None:
-    """ConfigError for an option (or weights) the source ``name`` does not take: it would be ignored silently."""
-    takes = teacher_options(teacher_class(name))
-    if options and not takes:
-        raise ConfigError(f"--teacher {name} takes no {weights_arg} or --teacher-option (got {sorted(options)})")
-    for key in options:
+def check_options(name: str, options: dict, weights_arg: str = "--teacher-weights", prefix: str = "") -> None:
+    """ConfigError for an option (or weights) the source ``name`` does not take: it would be ignored silently.
+
+    Options ``HEAD.KEY`` go to the inner teacher HEAD of a composite (distill.teachers.nested) and are checked
+    against it, recursively; ``prefix`` is the dotted option of ``name`` itself (``flow.`` inside flow-stereo), so
+    every message names the full dotted option.
+    """
+    cls = teacher_class(name)
+    own, inner = split_options(options)
+    takes, heads = teacher_options(cls), nested_teachers(cls)
+    if own and not takes:
+        what = f"--teacher-option {prefix}..." if prefix else f"{weights_arg} or --teacher-option"
+        raise ConfigError(f"--teacher {name} takes no {what} (got {sorted(prefix + k for k in own)})")
+    for key in own:
         if key in takes:
             continue
         if key == "weights":
-            raise ConfigError(f"{weights_arg}: teacher {name} takes no weights file")
-        forms = option_types(teacher_class(name))
-        listed = ", ".join(f"{k}=<{describe(forms[k])}>" for k in takes if k != "weights") or "none"
-        raise ConfigError(f"--teacher-option {key}: teacher {name} takes no option {key!r} (its options: {listed})")
-    convert_options(name, teacher_class(name), options)  # a value not of its type: refused before anything runs
+            raise ConfigError(f"{f'--teacher-option {prefix}weights' if prefix else weights_arg}: "
+                              f"teacher {name} takes no weights file")
+        forms = option_types(cls)
+        listed = ", ".join([f"{prefix}{k}=<{describe(forms[k])}>" for k in takes if k != "weights"]
+                           + [f"{prefix}{h}.<an option of its {h} teacher>" for h in heads]) or "none"
+        raise ConfigError(f"--teacher-option {prefix}{key}: teacher {name} takes no option {key!r} (its options: "
+                          f"{listed})")
+    for head, opts in inner.items():
+        if head not in heads:
+            first = f"{prefix}{head}.{next(iter(opts))}"
+            nests = f"its inner teachers: {', '.join(prefix + h for h in heads)}" if heads else "it nests no teacher"
+            raise ConfigError(f"--teacher-option {first}: teacher {name} has no inner teacher {head!r} ({nests})")
+        chosen = inner_name(cls, head, own)
+        try:
+            teacher_class(chosen)
+        except ConfigError as e:
+            raise ConfigError(f"--teacher-option {prefix}{head}={chosen}: {e}") from None
+        check_options(chosen, opts, weights_arg, f"{prefix}{head}.")
+    convert_options(name, cls, own, prefix)  # a value not of its type: refused before anything runs
+
+
+def teacher_names(name: str, options: dict) -> list[str]:
+    """``name`` and the names of all its inner teachers, recursively, as ``options`` choose them (unchecked)."""
+    cls = teacher_class(name)
+    own, inner = split_options(options)
+    out = [name]
+    for head in nested_teachers(cls):
+        out += teacher_names(inner_name(cls, head, own), inner.get(head, {}))
+    return out
 
 
 def check_labels(name: str, split: str | None = None) -> None:
@@ -92,18 +125,30 @@ def check_labels(name: str, split: str | None = None) -> None:
 
 
 def get_teacher(name: str, device: str = "cpu", **options: Any) -> LabelSource:
-    """The one factory: the source ``name`` on ``device`` with its keyword options (weights=..., ...).
+    """The one factory: the source ``name`` on ``device`` with its keyword options (weights=..., ...; ``flow.iters``
+    and other dotted keys for a composite's inner teachers, distill.teachers.nested).
 
     ConfigError for an option it does not take or a value its constructor refuses (e.g. scale=abc).
     """
+    return build_teacher(name, device, options)
+
+
+def build_teacher(name: str, device: str, options: dict, prefix: str = "") -> LabelSource:
+    """:func:`get_teacher` for the teacher whose own options are named ``prefix + KEY`` (``flow.`` for the flow
+    teacher inside flow-stereo): each nested parameter reaches the constructor as a TeacherSpec."""
     cls = teacher_class(name)
-    check_options(name, options)
+    check_options(name, options, prefix=prefix)
+    own, inner = split_options(options)
+    kwargs = convert_options(name, cls, own, prefix)
+    for head in nested_teachers(cls):
+        kwargs[head] = TeacherSpec(inner_name(cls, head, own), inner.get(head, {}), prefix + head)
     try:
-        return cls(device=device, **convert_options(name, cls, options))
+        return cls(device=device, **kwargs)
     except (ConfigError, DataError):
         raise
     except (TypeError, ValueError) as e:
-        raise ConfigError(f"--teacher {name}: cannot build it with options {options} ({e})") from None
+        where = f"--teacher-option {prefix[:-1]}={name}" if prefix else f"--teacher {name}"
+        raise ConfigError(f"{where}: cannot build it with options {options} ({e})") from None
 
 
 def labels_from_files(source: str) -> bool:

@@ -14,8 +14,9 @@ Per sample (docs/design.md conventions, positive px on the L1 grid):
 Options: ``weights`` (an imported safetensors file, the released ``.pth``, or a folder holding
 ``<name>.safetensors``; else ``$DISTILL_RAFT_WEIGHTS``), ``iters`` (32 for raft-stereo and 7 for the realtime model,
 upstream's evaluation settings), ``precision`` (``fp32`` or ``bf16`` autocast of encoders and GRUs; the correlation
-stays fp32), ``lr_max_diff``, ``d2_min_weight``, ``flow``. Inputs are replicate-padded to multiples of 32 (split
-floor/ceil, upstream's evaluation padding) and the output cropped back.
+stays fp32), ``lr_max_diff``, ``d2_min_weight``, ``flow`` and the flow teacher's own options as ``flow.KEY=VALUE``
+(``flow.weights=FILE`` for ``flow=raft``; distill.teachers.nested). Inputs are replicate-padded to multiples of 32
+(split floor/ceil, upstream's evaluation padding) and the output cropped back.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from distill.labels.schema import Labels
 from distill.labels.shard import sha256_file
 from distill.teachers.base import TeacherInfo, check_batch, check_device, config_digest
 from distill.teachers.flow_stereo import flow_teacher, scene_labels
+from distill.teachers.nested import TeacherSpec
 from distill.teachers.opencv_stereo import lr_check
 from distill.teachers.raft.model import unpad
 from distill.teachers.raft.stereo_model import STEREO_ARCHS, min_width, stereo_padding
@@ -50,10 +52,11 @@ class RaftStereoTeacher:
     components = ("d1", "d2", "flow")
     extras = ("valid", "confidence")
     without_weights = "none: docs/teachers_raft.md"  # `distill teachers list`
+    nested_teachers = ("flow",)
 
-    def __init__(self, weights: str | Path | None = None, device: str = "cpu", iters: int | str | None = None,
-                 precision: str = "fp32", flow: str = "opencv-flow", lr_max_diff: float | str = 1.0,
-                 d2_min_weight: float | str = 0.75) -> None:
+    def __init__(self, weights: str | Path | None = None, device: str = "cpu", iters: int | None = None,
+                 precision: str = "fp32", flow: str | TeacherSpec = "opencv-flow", lr_max_diff: float = 1.0,
+                 d2_min_weight: float = 0.75) -> None:
         self.iters = STEREO_ARCHS[self.name].default_iters if iters is None else int(iters)
         if self.iters < 1:
             raise ConfigError(f"{self.name}: iters must be ≥ 1 (got {iters})")
@@ -68,7 +71,7 @@ class RaftStereoTeacher:
             raise ConfigError(f"{self.name}: no weights; {WHERE}")
         load_weights(self.model, self.weights_path, self.name)
         self.weights_sha256 = sha256_file(self.weights_path)
-        self.flow = flow_teacher(str(flow), device)
+        self.flow = flow_teacher(flow, device)
         self.device = torch.device("cpu")
         self.to(device)
 

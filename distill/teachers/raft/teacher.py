@@ -53,7 +53,7 @@ class RaftTeacher:
     extras = ("valid",)
     without_weights = "none: docs/teachers_raft.md"  # `distill teachers list`
 
-    def __init__(self, weights: str | Path | None = None, device: str = "cpu", iters: int | str = 12,
+    def __init__(self, weights: str | Path | None = None, device: str = "cpu", iters: int = 12,
                  padding: str = "kitti", precision: str = "fp32") -> None:
         self.iters = int(iters)
         if self.iters < 1:
