@@ -88,4 +88,6 @@ def build_inner(value: str | TeacherSpec, device: str, option: str) -> Any:
     except ConfigError as e:
         if str(e).startswith("--teacher-option "):  # already names the dotted option
             raise
-        raise ConfigError(f"--teacher-option {spec.option}={spec.name}: {e}") from None
+        # an inner teacher's weights file is its option HEAD.weights; --teacher-weights is the outer teacher's
+        why = str(e).replace("--teacher-weights FILE", f"--teacher-option {spec.option}.weights=FILE")
+        raise ConfigError(f"--teacher-option {spec.option}={spec.name}: {why}") from None

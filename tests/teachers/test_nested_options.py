@@ -106,6 +106,7 @@ def test_nested_composites_take_doubly_dotted_options(farneback):
                           "(its inner teachers: flow)"),
     (["flow=nosuch", "flow.iters=2"], "--teacher-option flow=nosuch: unknown teacher 'nosuch'"),
     (["flow=raft"], "--teacher-option flow=raft: raft: no weights; get the released checkpoints"),
+    (["flow=raft"], "then pass --teacher-option flow.weights=FILE (after `distill teachers import`"),
 ])
 def test_cli_refuses_bad_inner_options_in_one_line(cli, tmp_path, opts, message):
     if message is None:
