@@ -20,7 +20,7 @@ with the key named.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from distill import tomlconf
@@ -28,42 +28,68 @@ from distill.checks import check_fields, ranged
 from distill.labels.errors import ConfigError
 from distill.recipes import preset_names, shipped
 from distill.synth import SynthConfig
-from distill.training.stages import MAX_BATCH, MAX_SIDE, MAX_STEPS, check_batch_memory
+from distill.training.stages import (
+    MAX_BATCH,
+    MAX_SIDE,
+    MAX_STEPS,
+    PRESETS,
+    check_batch_memory,
+    preset_defaults,
+    schedule_field,
+)
 
 MAX_SEEDS = 100  # seeds per cell or point
 MAX_WORKERS = 256  # processes (labelling, loading)
 MAX_THREADS = 1024  # torch threads of a process
 
 
+# the [train] knobs every cell key holds: a table that leaves one out takes its train_preset's value
+_CELL_KNOBS = ("batch", "crop", "pad_to", "lr0", "stage2_lr")
+
+
 @dataclass(frozen=True)
 class TrainKnobs:
-    """The [train] section handed to `distill train` (distill.training.stages.ScheduleConfig) for every cell."""
+    """A table's [train]: the ScheduleConfig knobs of `distill train` for every cell (each field is
+    ScheduleConfig's, with its range and None = preset_defaults' value under the recipe's ``train_preset``), and
+    the table's own: ``steps`` (the whole run), ``gt_fraction``, ``val_points``, ``val_per_stage``."""
 
     # one-stage schedules; px-then-gt: steps = proxy stage + gt stage (split by gt_fraction)
     steps: int = ranged(low=1, high=MAX_STEPS)
     gt_fraction: float = ranged(0.2, 0, 1, open_low=True, open_high=True)  # Px→Gt: the paper's 40k + 10k of 50k
-    batch: int = ranged(4, 1, MAX_BATCH)
-    crop: tuple[int, int] = ranged((896, 320), 64, MAX_SIDE)
-    pad_to: tuple[int, int] = ranged((1280, 384), 1, MAX_SIDE)
-    lr0: float = ranged(3e-5, 0, 1, open_low=True)
-    stage2_lr: str = "continue"
+    batch: int | None = schedule_field("batch")
+    crop: tuple[int, int] | None = schedule_field("crop")
+    pad_to: tuple[int, int] | None = schedule_field("pad_to")
+    lr0: float | None = schedule_field("lr0")
+    stage2_lr: str | float | None = schedule_field("stage2_lr")
     # held-out validations per cell (the learning curve; training.curves judges it)
     val_points: int = ranged(10, 0, 10_000)
     val_per_stage: bool = False  # val_points validations in each stage instead (LoopConfig.stage_val_points)
-    color_p: float | None = ranged(None, 0, 1)  # None: the schedule's (the paper's KITTI augmentation)
-    zoom_p: float | None = ranged(None, 0, 1)
-    # decay of the weights' moving average (None: none, as the official code)
-    ema: float | None = ranged(None, 0, 1, open_high=True)
-    ema_warmup: bool = False  # ramp the average's decay up from each stage's start (Stage.ema_warmup)
-    # fractions of the steps after which lr0 is halved (None: 0.5, 0.7, 0.9)
-    halvings: tuple[float, ...] | None = ranged(None, 0, 1, open_low=True, open_high=True)
+    color_p: float | None = schedule_field("color_p")  # None: the schedule's (the paper's KITTI augmentation)
+    zoom_p: float | None = schedule_field("zoom_p")
+    ema: float | None = schedule_field("ema")  # decay of the weights' moving average (None: none)
+    ema_warmup: bool | None = schedule_field("ema_warmup")  # ramp the decay up from each stage's start
+    # fractions of the steps after which lr0 is halved (None: 0.5, 0.7, 0.9 of the official integer boundaries)
+    halvings: tuple[float, ...] | None = schedule_field("halvings", 0, 1)
 
     def __post_init__(self) -> None:
+        for key in ("crop", "pad_to", "halvings"):
+            if getattr(self, key) is not None:
+                object.__setattr__(self, key, tuple(getattr(self, key)))
         check_fields(self)
-        check_batch_memory(self.batch, self.crop, "batch")
+        if self.batch is not None and self.crop is not None:
+            check_batch_memory(self.batch, self.crop, "batch")
+
+    def resolved(self, train_preset: str) -> TrainKnobs:
+        """These knobs with the ones every cell's key carries (batch, crop, pad_to, lr0, stage2_lr) filled in from
+        preset_defaults under ``train_preset`` where left out; the others stay None (the schedule's own)."""
+        base = preset_defaults("px-then-gt", train_preset)
+        return replace(self, **{k: getattr(base, k) for k in _CELL_KNOBS if getattr(self, k) is None})
 
     def schedule_config(self, schedule: str, valid_with: str | None = None) -> dict:
-        """The [train] TOML table for ``schedule``."""
+        """The [train] TOML table for ``schedule`` (the knobs resolved: see ``resolved``)."""
+        missing = [k for k in _CELL_KNOBS if getattr(self, k) is None]
+        if missing:
+            raise ConfigError(f"[train] {', '.join(missing)}: not resolved against a preset (TrainKnobs.resolved)")
         out = {"batch": self.batch, "crop": list(self.crop), "pad_to": list(self.pad_to), "lr0": self.lr0}
         if schedule == "px-then-gt":
             gt = max(1, round(self.steps * self.gt_fraction))
@@ -81,20 +107,26 @@ class TrainKnobs:
         return out
 
 
+# a student's [pretrain] knobs that are ScheduleConfig's, defaulting to preset_defaults("ft3d", "paper")
+_PRETRAIN_KNOBS = ("lr0", "batch", "crop", "color_p", "zoom_p", "ema")
+
+
 @dataclass(frozen=True)
 class Pretrain:
-    """The FlyingThings3D stand-in: a separate synthetic tree with dense GT, trained with the FT3D loss form."""
+    """The FlyingThings3D stand-in: a separate synthetic tree with dense GT, trained with the FT3D loss form.
+
+    lr0, batch, crop, color_p, zoom_p and ema are ScheduleConfig's knobs: left out, they take FlyingThings3D's
+    values (preset_defaults("ft3d", "paper"): 1e-4, 4, 768x384, 1.0, 0.5, 0.0), filled in on construction."""
 
     synth: SynthConfig
     # on the tree's dense GT (0: the translations of match_steps alone, then the validated stage)
     steps: int = ranged(low=0, high=MAX_STEPS)
-    lr0: float = ranged(1e-4, 0, 1, open_low=True)
-    batch: int = ranged(4, 1, MAX_BATCH)
-    crop: tuple[int, int] = ranged((768, 384), 64, MAX_SIDE)
-    # FlyingThings3D's colour augmentation (the official pre-training always applies it)
-    color_p: float = ranged(1.0, 0, 1)
-    zoom_p: float = ranged(0.5, 0, 1)
-    ema: float = ranged(0.0, 0, 1, open_high=True)  # decay of the weights' moving average (Stage.ema; 0: none)
+    lr0: float | None = schedule_field("lr0")
+    batch: int | None = schedule_field("batch")
+    crop: tuple[int, int] | None = schedule_field("crop")
+    color_p: float | None = schedule_field("color_p")  # FlyingThings3D's colour augmentation: always, officially
+    zoom_p: float | None = schedule_field("zoom_p")
+    ema: float | None = schedule_field("ema")  # decay of the weights' moving average (Stage.ema; 0: none)
     # a first stage on pure translations of the tree's own training images (distill.training.translations), at lr0
     # constant on random match_crop windows: it teaches the correlations to carry the answer (0: none)
     match_steps: int = ranged(0, 0, MAX_STEPS)
@@ -103,6 +135,12 @@ class Pretrain:
     model: dict = field(default_factory=dict)  # DwarfConfig overrides of the variant (build_student(variant, **model))
 
     def __post_init__(self) -> None:
+        base = preset_defaults("ft3d", "paper")
+        for key in _PRETRAIN_KNOBS:
+            if getattr(self, key) is None:
+                object.__setattr__(self, key, getattr(base, key))
+        for key in ("crop", "match_crop"):
+            object.__setattr__(self, key, tuple(getattr(self, key)))
         check_fields(self)
         check_batch_memory(self.batch, self.crop, "batch")
         check_batch_memory(self.match_batch, self.match_crop, "match_batch")
@@ -128,6 +166,11 @@ class ReproPreset:
     gen_workers: int = ranged(0, 0, MAX_WORKERS)  # 0: in-process (no dask) for small trees
     loader_workers: int = ranged(1, 0, MAX_WORKERS)
     cost: str = ""
+
+    def __post_init__(self) -> None:  # a [train] knob left out takes train_preset's value, so every cell key has it
+        if self.train_preset not in PRESETS:
+            raise ConfigError(f"train_preset must be one of {', '.join(PRESETS)}, got {self.train_preset!r}")
+        object.__setattr__(self, "train", self.train.resolved(self.train_preset))
 
 
 @dataclass(frozen=True)

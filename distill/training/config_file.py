@@ -49,17 +49,19 @@ SEQUENCE_KEYS = ("train_sequences", "val_sequences", "gt_sequences")
 
 @dataclass(frozen=True)
 class RunSection:
-    """The types of the [run] keys that are not sequences (the sequences are lists of integers ≥ 0)."""
+    """The types and ranges of the [run] keys that are not sequences (the sequences are lists of integers ≥ 0).
 
-    schedule: str = ""
-    preset: str = ""
-    variant: str = ""
-    seed: int = ranged(0, 0, MAX_SEED)
-    root: str = ""
-    labels: str = ""
-    gt_labels: str = ""
-    ft3d: str = ""
-    init: str = ""
+    Never built, so without defaults: a [run] key left out takes TrainRequest's."""
+
+    schedule: str
+    preset: str
+    variant: str
+    seed: int = ranged(low=0, high=MAX_SEED)
+    root: str
+    labels: str
+    gt_labels: str
+    ft3d: str
+    init: str
 
 
 # each section's types and ranges are its dataclass's fields (distill.checks.ranged)

@@ -44,14 +44,14 @@ class TrainRequest:
     init: Path | None = None  # a checkpoint, or a shipped student's name (distill student list)
     resume: bool = False
     device: str = "cpu"
-    seed: int = 0
+    seed: int = LoopConfig.seed  # the loop's default (a dataclass field's default is its class attribute)
     train_sequences: tuple[int, ...] | None = None
     val_sequences: tuple[int, ...] | None = None
     # GT rows (gt stages, the px+gt mix) only from these training sequences; proxies still cover them all
     # (how much GT a run has: `distill reproduce gt-scarcity`)
     gt_sequences: tuple[int, ...] | None = None
     images: str = "auto"  # "auto" | "kitti" | "shard" (distill.training.data.StoreSource; the same pixels either way)
-    workers: int = 2
+    workers: int = LoopConfig.workers
     train: ScheduleConfig = field(default_factory=ScheduleConfig)  # over the preset's values
     loop: Mapping[str, int] = field(default_factory=dict)  # LoopConfig fields over the plan's defaults
 

@@ -7,11 +7,16 @@ The schedules of the paper's ablation (docs/design.md, Splits; docs/training.md)
     px-then-gt  px for the first stage, then gt
     ft3d        FlyingThings3D pre-training (its own Dataset, the 1.2M-step schedule)
 Presets: ``ablation`` (Table 2: 50k; Px→Gt = 40k + 10k), ``paper`` (submission: 50k + 5k), ``smoke``.
+
+Every knob of a run (ScheduleConfig: a train config's [train], a table's [train] through
+distill.reproduce.presets.TrainKnobs, a student's [pretrain] through Pretrain) has one default: the value
+``preset_defaults(schedule, preset)`` gives it (the table ``_PRESET`` and ``_FT3D`` below). The config classes
+declare None (= that value) and their ranges, never a number of their own.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 from distill.checks import check_fields, ranged
 from distill.labels.errors import ConfigError
@@ -21,7 +26,6 @@ from distill.training.lr import LRSchedule, halvings, lr_at, scaled, shifted
 SCHEDULES = ("gt", "px", "px+gt", "px-then-gt", "ft3d")
 PROXY_WEIGHTS = ("mask", "confidence")  # Selection.weight
 PRESETS = ("ablation", "paper", "smoke")
-KITTI_LR0 = 3e-5
 KITTI_HALVINGS = (25_000, 35_000, 45_000)
 FT3D_STEPS = 1_200_000
 FT3D_HALVINGS = (400_000, 600_000, 800_000, 1_000_000)
@@ -114,17 +118,58 @@ class ScheduleConfig:
                 object.__setattr__(self, key, tuple(getattr(self, key)))
         check_fields(self)
 
+    def over(self, base: ScheduleConfig) -> ScheduleConfig:
+        """``base`` with every knob this config sets (not None) taking this config's value."""
+        return replace(base, **{f.name: v for f in fields(self) if (v := getattr(self, f.name)) is not None})
+
+
+def schedule_field(name: str, *in_range):
+    """A dataclass field for ScheduleConfig's knob ``name`` in another recipe class (a table's [train], a student's
+    [pretrain]): its default, None (= preset_defaults' value), so the knob has one default, and its range, or
+    ``ranged(None, *in_range)``'s where ScheduleConfig checks the knob otherwise (halvings: check_halvings)."""
+    f = {f.name: f for f in fields(ScheduleConfig)}[name]
+    if in_range:
+        return ranged(f.default, *in_range, open_low=True, open_high=True)
+    return field(default=f.default, metadata=f.metadata)
+
 
 PX = Selection("proxy", "multiview")
 GT = Selection("gt", "training")
 MIX = Selection("proxy", "multiview", replace_pair_with_gt=10)
 
+_OFFICIAL = Augment()  # the official KITTI augmentation: crop, pad_to and the colour and zoom probabilities
+_KITTI = ScheduleConfig(batch=4, crop=_OFFICIAL.crop, pad_to=_OFFICIAL.pad_to, lr0=3e-5, stage2_lr="continue",
+                        proxy_weight="mask", color_p=_OFFICIAL.color_p, zoom_p=_OFFICIAL.zoom_p, ema=0.0,
+                        ema_warmup=False)
+# per preset: the KITTI defaults, the steps of a one-stage schedule and (proxy, GT) steps of px-then-gt
 _PRESET = {
-    #          one-stage steps, (px-then-gt first, second), batch, crop, pad_to, stage2_lr
-    "ablation": (50_000, (40_000, 10_000), 4, (896, 320), (1280, 384), "continue"),
-    "paper": (50_000, (50_000, 5_000), 4, (896, 320), (1280, 384), 0.25),
-    "smoke": (6, (4, 2), 2, (256, 64), (256, 64), "continue"),
+    "ablation": (_KITTI, 50_000, (40_000, 10_000)),
+    "paper": (replace(_KITTI, stage2_lr=0.25), 50_000, (50_000, 5_000)),
+    "smoke": (replace(_KITTI, batch=2, crop=SMALLEST_CROP, pad_to=SMALLEST_CROP), 6, (4, 2)),
 }
+# FlyingThings3D pre-training (also the shipped students' [pretrain]): lr 1e-4, batch 4, crop 768x384, always the
+# colour augmentation; "smoke" a few steps of batch 2 at 256x128, every other preset the 1.2M-step schedule
+_FT3D = ScheduleConfig(steps=FT3D_STEPS, batch=4, crop=(768, 384), pad_to=(768, 384), lr0=1e-4, color_p=1.0,
+                       zoom_p=_OFFICIAL.zoom_p, ema=0.0, ema_warmup=False)
+_FT3D_SMOKE = replace(_FT3D, steps=8, batch=2, crop=(256, 128), pad_to=(256, 128))
+
+
+def preset_defaults(schedule: str, preset: str) -> ScheduleConfig:
+    """The default of every [train] knob of ``schedule`` under ``preset``: the one place a knob's default lives.
+
+    None left in the result means "none" (proxy_valid_with) or "the official form" (halvings: the 25k/35k/45k of
+    50k in integers; under "paper" 25k/35k of the proxy stage); for one-stage schedules gt_steps is unused.
+    """
+    if schedule not in SCHEDULES:
+        raise ConfigError(f"unknown schedule {schedule!r}; choose one of {', '.join(SCHEDULES)}")
+    if schedule == "ft3d":
+        return _FT3D_SMOKE if preset == "smoke" else _FT3D
+    if preset not in _PRESET:
+        raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    kitti, one, (first, second) = _PRESET[preset]
+    if schedule == "px-then-gt":
+        return replace(kitti, steps=first, gt_steps=second)
+    return replace(kitti, steps=one)
 
 
 def check_batch_memory(batch: int, crop: tuple[int, int], arg: str) -> None:
@@ -160,32 +205,24 @@ def build_schedule(name: str, preset: str = "ablation", cfg: ScheduleConfig = Sc
         raise ConfigError(f"unknown schedule {name!r}; choose one of {', '.join(SCHEDULES)}")
     if name == "ft3d":
         return (ft3d_stage(preset, cfg),)
-    if preset not in _PRESET:
-        raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
-    one, two, batch, crop, pad_to, stage2 = _PRESET[preset]
-    batch, crop, pad_to = cfg.batch or batch, tuple(cfg.crop or crop), tuple(cfg.pad_to or pad_to)
-    stage2 = cfg.stage2_lr if cfg.stage2_lr is not None else stage2
-    lr0 = cfg.lr0 or KITTI_LR0
-    if crop[0] % 64 or crop[1] % 64:
-        raise ConfigError(f"crop {crop} must be multiples of 64 (DWARF's 6-level pyramid)")
-    check_batch_memory(batch, crop, "[train] batch")
-    aug = Augment(pad_to=pad_to, crop=crop)
-    aug = replace(aug, color_p=aug.color_p if cfg.color_p is None else cfg.color_p,
-                  zoom_p=aug.zoom_p if cfg.zoom_p is None else cfg.zoom_p)
-    weight = cfg.proxy_weight or "mask"
-    px_sel = replace(PX, valid_with=cfg.proxy_valid_with, weight=weight)
-    ema = {"ema": cfg.ema or 0.0, "ema_warmup": bool(cfg.ema_warmup)}
+    c = cfg.over(preset_defaults(name, preset))
+    if c.crop[0] % 64 or c.crop[1] % 64:
+        raise ConfigError(f"crop {c.crop} must be multiples of 64 (DWARF's 6-level pyramid)")
+    check_batch_memory(c.batch, c.crop, "[train] batch")
+    aug = Augment(pad_to=c.pad_to, crop=c.crop, color_p=c.color_p, zoom_p=c.zoom_p)
+    px_sel = replace(PX, valid_with=c.proxy_valid_with, weight=c.proxy_weight)
+    ema = {"ema": c.ema, "ema_warmup": c.ema_warmup}
     if name != "px-then-gt":
-        sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=cfg.proxy_valid_with, weight=weight)}[name]
-        steps = cfg.steps or one
-        return (Stage(name, sel, steps, batch, _kitti_lr(steps, lr0, preset, cfg.halvings), augment=aug, **ema),)
-    steps, gt_steps = cfg.steps or two[0], cfg.gt_steps or two[1]
+        sel = {"gt": GT, "px": px_sel, "px+gt": replace(MIX, valid_with=c.proxy_valid_with, weight=c.proxy_weight)}
+        return (Stage(name, sel[name], c.steps, c.batch, _kitti_lr(c.steps, c.lr0, preset, c.halvings), augment=aug,
+                      **ema),)
     # ablation: one 50k budget split 40k + 10k (Table 2), so the halvings sit at 25k/35k/45k of the whole;
     # paper: the 50k proxy stage has its own 25k/35k halvings, the 5k GT stage follows.
-    base = _kitti_lr(steps + gt_steps if preset != "paper" else steps, lr0, preset, cfg.halvings)
-    first = Stage("px", px_sel, steps, batch, base, augment=aug, **ema)
-    own = _kitti_lr(gt_steps, lr0, preset, cfg.halvings)  # the run's halving fractions, of the GT stage's steps
-    second = Stage("gt", GT, gt_steps, batch, second_stage_lr(base, steps, stage2, own), augment=aug, **ema)
+    base = _kitti_lr(c.steps + c.gt_steps if preset != "paper" else c.steps, c.lr0, preset, c.halvings)
+    first = Stage("px", px_sel, c.steps, c.batch, base, augment=aug, **ema)
+    own = _kitti_lr(c.gt_steps, c.lr0, preset, c.halvings)  # the run's halving fractions, of the GT stage's steps
+    second = Stage("gt", GT, c.gt_steps, c.batch, second_stage_lr(base, c.steps, c.stage2_lr, own), augment=aug,
+                   **ema)
     return (first, second)
 
 
@@ -211,13 +248,10 @@ def ft3d_lr(lr0: float, steps: int) -> LRSchedule:
 
 
 def ft3d_stage(preset: str = "paper", cfg: ScheduleConfig = ScheduleConfig()) -> Stage:
-    """FlyingThings3D pre-training: lr 1e-4 halved at 400k/600k/800k/1M, 1.2M steps, batch 4, crop 768×384."""
-    steps = cfg.steps or (8 if preset == "smoke" else FT3D_STEPS)
-    lr0 = cfg.lr0 or 1e-4
-    crop = tuple(cfg.crop or ((256, 128) if preset == "smoke" else (768, 384)))
-    batch = cfg.batch or (2 if preset == "smoke" else 4)
-    check_batch_memory(batch, crop, "[train] batch")
-    aug = Augment(pad_to=crop, crop=crop, color_p=1.0)
-    return Stage("ft3d", Selection("ft3d", "train"), steps, batch,
-                 ft3d_lr(lr0, steps), loss="ft3d", augment=aug, ema=cfg.ema or 0.0)
-
+    """FlyingThings3D pre-training (preset_defaults("ft3d", preset), overridden by ``cfg``): lr 1e-4 halved at
+    400k/600k/800k/1M of 1.2M steps, batch 4, crop 768×384, windows of the whole frame (pad_to = crop)."""
+    c = cfg.over(preset_defaults("ft3d", preset))
+    check_batch_memory(c.batch, c.crop, "[train] batch")
+    aug = Augment(pad_to=c.crop, crop=c.crop, color_p=c.color_p, zoom_p=c.zoom_p)
+    return Stage("ft3d", Selection("ft3d", "train"), c.steps, c.batch, ft3d_lr(c.lr0, c.steps), loss="ft3d",
+                 augment=aug, ema=c.ema, ema_warmup=c.ema_warmup)
