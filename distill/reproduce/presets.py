@@ -33,6 +33,7 @@ from distill.training.stages import (
     MAX_SIDE,
     MAX_STEPS,
     PRESETS,
+    VAL_POINTS,
     check_batch_memory,
     preset_defaults,
     schedule_field,
@@ -62,7 +63,7 @@ class TrainKnobs:
     lr0: float | None = schedule_field("lr0")
     stage2_lr: str | float | None = schedule_field("stage2_lr")
     # held-out validations per cell (the learning curve; training.curves judges it)
-    val_points: int = ranged(10, 0, 10_000)
+    val_points: int = ranged(VAL_POINTS, 0, 10_000)
     val_per_stage: bool = False  # val_points validations in each stage instead (LoopConfig.stage_val_points)
     color_p: float | None = schedule_field("color_p")  # None: the schedule's (the paper's KITTI augmentation)
     zoom_p: float | None = schedule_field("zoom_p")

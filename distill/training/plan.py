@@ -25,10 +25,9 @@ from distill.machine import train_precision
 from distill.training.data import StoreItem, masked_components
 from distill.training.loop import LoopConfig
 from distill.training.lr import change_points
-from distill.training.stages import ScheduleConfig, Stage, build_schedule
+from distill.training.stages import VAL_POINTS, ScheduleConfig, Stage, build_schedule
 
 ABLATION_VAL = tuple(range(160, 200))
-VAL_POINTS = 10  # validations per run by default (the learning curve's resolution; [loop] val_every overrides)
 
 
 @dataclass(frozen=True)

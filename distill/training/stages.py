@@ -36,6 +36,9 @@ MAX_SIDE = 16_384  # px of a crop or pad side
 # (4 float32: 16), 3 boolean validity masks (3)
 SAMPLE_BYTES_PER_PX = 67
 SMALLEST_CROP = (256, 64)  # the smallest crop any preset gives (smoke's)
+# validations per run by default, a train run's (make_plan; [loop] val_every overrides) and a table cell's
+# (TrainKnobs.val_points): the learning curve's resolution
+VAL_POINTS = 10
 
 
 @dataclass(frozen=True)
