@@ -27,12 +27,14 @@ otherwise hand back a kernel generated without it).
 MALLOC_CHECK_, threads, backends, the fix) with ``--python``'s torch, and prints one JSON object: per condition the
 exit code and the last line printed, with distill.machine.machine().
 
-Observed on a 2-core AMD EPYC (family 26, AVX-512 with avx512_bf16, KVM), glibc 2.36, GCC 12:
-- torch 2.13.0+cpu, inductor, 2 threads: rc 134 (``malloc_consolidate(): invalid chunk size``), every run;
-  with LD_PRELOAD=libjemalloc.so.2 or libtcmalloc_minimal.so.4: rc 0 but ``grad max |diff|`` 3-5 (wrong);
-  MALLOC_CHECK_=3: rc 134 at the first free after the kernel.
-- torch 2.13.0+cpu, inductor, 1 thread; aot_eager; eager; ``--patch``: rc 0, gradient exact (diff 0).
-- torch 2.14.1: rc 0, gradient exact.
+Observed on a 2-core AMD EPYC (family 26, AVX-512 with avx512_bf16, KVM), Debian glibc 2.36, GCC 12.2
+(2.13: benchmarks/results/compile_epyc_avx512/repro_torch2.13.json, where a signal shows as rc -6 / -11):
+- torch 2.13.0+cpu, inductor, 2 threads: killed by SIGABRT (rc 134; "malloc_consolidate(): invalid chunk size",
+  "malloc(): corrupted top size", "corrupted double-linked list") or SIGSEGV (rc 139), every run; the same with
+  MALLOC_CHECK_=3; with LD_PRELOAD=libjemalloc.so.2 or libtcmalloc_minimal.so.4 it finishes with the gradient
+  wrong (max |diff| 8.6, exit 1; tcmalloc once died of SIGSEGV at exit).
+- torch 2.13.0+cpu, inductor at 1 thread, aot_eager, eager, or inductor with ``--patch``: exact (diff 0).
+- torch 2.14.1, inductor, 2 threads: exact.
 Prints one line: torch version, backend, threads, and the max |difference| of the forward and of the gradient
 against eager; exit 1 when the gradient differs.
 """
