@@ -4,9 +4,10 @@
         [--steps 4] [--arms baseline,auto,bf16,adam_loop,adam_fused,threads1,reference,batch2x] [--no-processes]
 
 Every arm is the trainer's step (benchmarks/bench_train.training_step: distill.training.loop.train_step) on a
-fixed random batch, by default at the cpu recipe's crop and batch. Arms are timed in rounds, each round running
-every arm for ``--steps`` steps in turn, so drift of a shared VM hits all arms alike; an arm's figure is its
-median over rounds of the per-round mean, in seconds per *sample* (batch2x is compared per sample).
+fixed random batch, by default at the cpu recipe's crop and batch, each in a process of its own. Arms are timed
+in rounds, each round running every arm for ``--steps`` steps in turn, so drift of a shared VM hits all arms
+alike; an arm's figure is its median over rounds of the per-round mean, in seconds per *sample* (batch2x is
+compared per sample).
 
   baseline   fp32, the fused backend (channels_last), the trainer's foreach Adam, torch's threads (all cores)
   auto       what `distill train` runs here: the precision distill.machine.train_precision picks
@@ -17,7 +18,8 @@ median over rounds of the per-round mean, in seconds per *sample* (batch2x is co
   reference  the unfused NCHW backend
   batch2x    twice the batch
   compile    torch.compile of the model (inductor; compile time reported apart): not in the default arms,
-             because where inductor's code corrupts the heap the process aborts (benchmarks/compile_repro.py)
+             because torch 2.13's inductor writes out of bounds in the correlation's backward and the arm's
+             process aborts or computes wrong gradients (benchmarks/compile_repro.py)
 
 bf16 on a CPU without native bf16 (distill.machine.native_bf16) runs one step per round: it is 6-10x slower.
 Unless ``--no-processes``, it then measures throughput of two training processes at one thread each against one
@@ -61,30 +63,56 @@ def build_arm(name: str, variant: str, w: int, h: int, batch: int) -> tuple[call
     return step, b, (1 if name == "threads1" else None), time.perf_counter() - t0
 
 
+def _arm_worker(args) -> None:
+    """One arm in its own process: build and warm it up, say ``ready BATCH BUILD_S``, then answer every line
+    holding a step count with the seconds those steps took."""
+    step, b, threads, build_s = build_arm(args.arm_worker, args.variant, *args.wh, args.batch)
+    if threads:
+        torch.set_num_threads(threads)
+    print(f"ready {b} {build_s}", flush=True)
+    for line in sys.stdin:
+        n = int(line)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            step()
+        print(time.perf_counter() - t0, flush=True)
+
+
 def interleaved(arms: list[str], variant: str, w: int, h: int, batch: int, rounds: int, steps: int,
                 peak: dict) -> dict:
-    default_threads = torch.get_num_threads()
-    built, out = {}, {}
+    """Each arm in its own long-lived process (arms sharing one process slowed one another: its allocator and
+    oneDNN caches held the other arms' shapes), asked for ``steps`` steps in turn, round after round; the idle
+    ones wait on their stdin. An arm whose process dies (compile's abort) is reported with its exit code."""
+    procs, out, built = {}, {}, {}
     for a in arms:
-        try:
-            built[a] = build_arm(a, variant, w, h, batch)
-            out[a] = {"build_s": round(built[a][3], 2), "s_per_sample": []}
-        except Exception as e:  # noqa: BLE001 - a lever that does not run here is a result, not a crash
-            out[a] = {"error": f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"}
+        p = subprocess.Popen([sys.executable, __file__, "--arm-worker", a, "--variant", variant, "--size",
+                              f"{w}x{h}", "--batch", str(batch)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             text=True)
+        line = p.stdout.readline().split()
+        if not line or line[0] != "ready":
+            out[a] = {"error": f"the arm's process ended with exit {p.wait()} before its first step"}
+            continue
+        procs[a], built[a] = p, int(line[1])
+        out[a] = {"build_s": round(float(line[2]), 2), "s_per_sample": []}
     for _ in range(rounds):
-        for a, (step, b, threads, _) in built.items():
-            torch.set_num_threads(threads or default_threads)
+        for a, p in list(procs.items()):
             n = 1 if a == "bf16" and not native_bf16() else steps
-            t0 = time.perf_counter()
-            for _ in range(n):
-                step()
-            out[a]["s_per_sample"].append((time.perf_counter() - t0) / (n * b))
-        torch.set_num_threads(default_threads)
+            p.stdin.write(f"{n}\n")
+            p.stdin.flush()
+            answer = p.stdout.readline()
+            if not answer:
+                out[a] = {"error": f"the arm's process ended with exit {p.wait()} during the rounds"}
+                del procs[a], built[a]
+                continue
+            out[a]["s_per_sample"].append(float(answer) / (n * built[a]))
+    for p in procs.values():
+        p.stdin.close()
+        p.wait()
     base = statistics.median(out["baseline"]["s_per_sample"]) if "baseline" in built else None
     flops = {}
     for a in built:
         med = statistics.median(out[a]["s_per_sample"])
-        b = built[a][1]
+        b = built[a]
         if b not in flops:
             flops[b] = sum(step_flops(variant, w, h, b).values())
         prec = {"bf16": "bf16", "auto": train_precision("auto", "cpu")[0]}.get(a, "fp32")
@@ -144,12 +172,15 @@ def main() -> None:
     ap.add_argument("--arms", default=",".join(DEFAULT_ARMS))
     ap.add_argument("--no-processes", action="store_true")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--arm-worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--ddp", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args()
     args.wh = tuple(int(v) for v in args.size.lower().split("x"))
     if args.worker:
         return _worker(args)
+    if args.arm_worker:
+        return _arm_worker(args)
     arms = [a for a in args.arms.split(",") if a]
     bad = sorted(set(arms) - set(ARMS))
     if bad:

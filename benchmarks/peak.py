@@ -8,6 +8,8 @@ do on the same cores. So the probe times, in fp32 and bf16, on each thread count
   matmul  square 1024², 2048², 4096² and the tall im2col shape of a 3×3 conv (M = 32768, K = 1152, N = 128)
   conv    3×3, 128→128 and 256→256 channels on 4×C×96×320, NCHW and channels_last (oneDNN through torch)
 
+(``--quick``: the 2048² matmul and the channels_last convs.)
+
 A measured peak is the best rate over shapes and backends at the thread count a benchmark runs with
 (:func:`measured_peak`); the JSON also gives the theoretical peak where this CPU's vector width and FMA pipes
 are known (:func:`theoretical_peak`: cores × clock × FLOPs per cycle, the clock being /proc/cpuinfo's, which a VM
@@ -35,7 +37,7 @@ from distill.machine import cpu_features, machine  # noqa: E402
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 MATMULS = ((1024, 1024, 1024), (2048, 2048, 2048), (4096, 4096, 4096), (32768, 1152, 128))  # (M, K, N)
 CONVS = ((4, 128, 96, 320), (4, 256, 96, 320))  # (B, C, H, W), 3×3, C→C
-QUICK_MATMULS, QUICK_CONVS = MATMULS[1:2], CONVS[:1]
+QUICK_MATMULS, QUICK_CONVS = MATMULS[1:2], CONVS  # the quick probe (measured_peak): the full probe's best rows
 
 
 def _best_seconds(fn: Callable[[], object], reps: int) -> float:
@@ -76,7 +78,7 @@ def probe(threads: int, reps: int, quick: bool = False) -> list[dict]:
                 rows.append({"op": "matmul", "shape": [m, k, n], "precision": prec, "threads": threads,
                              "gflops": round(matmul_rate(m, k, n, dt, reps) / 1e9, 1)})
             for shape in QUICK_CONVS if quick else CONVS:
-                for cl in (False, True):
+                for cl in (True,) if quick else (False, True):
                     rows.append({"op": "conv3x3_" + ("channels_last" if cl else "nchw"), "shape": list(shape),
                                  "precision": prec, "threads": threads,
                                  "gflops": round(conv_rate(*shape, dt, cl, reps) / 1e9, 1)})
@@ -85,10 +87,10 @@ def probe(threads: int, reps: int, quick: bool = False) -> list[dict]:
     return rows
 
 
-def measured_peak(threads: int | None = None, reps: int = 3, quick: bool = True) -> dict[str, dict]:
+def measured_peak(threads: int | None = None, reps: int = 5, quick: bool = True) -> dict[str, dict]:
     """{precision: {"gflops", "op", "shape"}}: the fastest probe row per precision at ``threads`` (torch's
-    current count unless given). ``quick`` probes one matmul and one conv shape (about 10 s on 2 cores): the
-    full probe's best rows were those shapes on the machines measured (benchmarks/results/peak_*)."""
+    current count unless given). ``quick`` probes one matmul and the channels_last convs (about 15 s on 2
+    cores): the full probe's best rows were those convs on the machines measured (benchmarks/results/peak_*)."""
     rows = probe(threads or torch.get_num_threads(), reps, quick)
     best: dict[str, dict] = {}
     for r in rows:

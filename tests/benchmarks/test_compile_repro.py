@@ -10,10 +10,13 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import FULL
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not FULL, reason="compiles inductor kernels for a minute or more; DISTILL_FULL=1 runs it")
 @pytest.mark.skipif(shutil.which("g++") is None and shutil.which("c++") is None, reason="inductor needs a C++ compiler")
 def test_patched_inductor_gives_the_eager_gradient_at_two_threads():
     # its own process: the fix and the caches it turns off stay out of the test session

@@ -1,4 +1,5 @@
-"""benchmarks/profile_train.py: the convs' FLOPs it counts are the student's, and the shares add up."""
+"""benchmarks/profile_train.py: the conv FLOPs it counts are the student's, the shares add up, and the rates
+follow from the FLOPs, the times and the peak it is given."""
 
 from __future__ import annotations
 
@@ -6,13 +7,23 @@ from benchmarks.profile_train import profile_step
 from distill.student.info import student_info
 
 
-def test_conv_flops_are_the_students_and_the_bound_follows_the_shares(one_thread):
-    run = profile_step("tiny", 128, 64, 1, 1)
-    conv = run["conv"]
-    # the profiler's conv2d/conv_transpose2d FLOPs of one forward = the student's own count (distill.student.info)
+def test_conv_flops_are_the_students_and_rates_follow_from_times(one_thread):
+    peak = {"fp32": {"gflops": 100.0}}
+    run = profile_step("tiny", 128, 64, 1, "fp32", steps=1, top=40, peak=peak)
+    ops = {o["op"]: o for o in run["ops"]}
+    conv = ops["aten::mkldnn_convolution"]
+    # the flop counter's convolution FLOPs of one forward = the student's own count (distill.student.info)
     expect = student_info("tiny", (64, 128))["flops_counted"] / 1e9
-    assert abs(conv["forward_gflop"] - expect) <= 0.02 * expect, (conv["forward_gflop"], expect)
-    assert 0 < conv["share"] < 1 and conv["forward_s"] > 0 and conv["backward_s"] > 0
-    assert abs(run["conv_bound_speedup"] - 1 / conv["share"]) <= 0.01 * run["conv_bound_speedup"]
-    assert sum(op["share"] for op in run["top_ops"]) <= 1.0 + 1e-6
-    assert run["top_ops"][0]["share"] >= run["top_ops"][-1]["share"]
+    assert abs(conv["gflop"] - expect) <= 0.02 * expect, (conv["gflop"], expect)
+    # the backward computes the input and weight gradients: twice the forward's FLOPs, the first layer's input
+    # gradient excepted
+    assert 1.5 * expect < ops["aten::convolution_backward"]["gflop"] <= 2 * expect + 1e-6
+    for o in run["ops"]:
+        ms = o["forward_ms"] + o["backward_ms"]
+        assert abs(ms - o["share"] * run["profiled_ms_per_step"]) <= 0.01 * run["profiled_ms_per_step"]
+        if "gflops" in o:
+            assert abs(o["gflops"] - o["gflop"] / ms * 1e3) <= 0.05 + 0.01 * o["gflops"]
+            assert abs(o["fraction_of_peak"] - o["gflops"] / 100.0) <= 1e-3
+    shares = [o["share"] for o in run["ops"]]
+    assert shares == sorted(shares, reverse=True) and sum(shares) <= 1.0 + 1e-6
+    assert run["fraction_of_peak"] == round(run["achieved_gflops"] / 100.0, 3)

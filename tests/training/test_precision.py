@@ -55,3 +55,33 @@ def test_the_encoder_runs_in_fp32_under_autocast():
     with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
         model(x, x, x, x)
     assert seen == {"enc": torch.float32, "est": torch.bfloat16}
+
+
+def test_a_bf16_step_survives_the_dilated_conv_that_crashes_onednn():
+    """The context nets' dilated convs at the level-2 map of a 448×192 crop (48×112): in bf16 on channels_last,
+    oneDNN's backward killed the process on an AVX-512 bf16 CPU (benchmarks/dilated_bf16_repro.py), so they run
+    in fp32 under autocast; a subprocess, so that a crash fails this test and not the session."""
+    import subprocess
+    import sys
+
+    code = """
+import torch
+from distill.student import build_student
+from distill.training.loop import make_optimizer, train_step
+from distill.training.losses import LossConfig
+from tests.training.test_precision import _batch
+torch.manual_seed(0)
+model = build_student("tiny").train()
+optim = make_optimizer(model, 1e-4)
+b = _batch(448, 192, 1)
+for _ in range(2):
+    train_step(model, model, optim, b, LossConfig("kitti"), "bf16")
+with torch.autocast("cpu", dtype=torch.bfloat16):
+    out = model.refiners["d1"].net[1][0](torch.rand(1, 32, 8, 8).to(memory_format=torch.channels_last))
+print(out.dtype)
+"""
+    from tests.conftest import REPO
+
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.split() == ["torch.float32"]  # the dilated conv left autocast
