@@ -113,7 +113,9 @@ def _prediction(ns, workdir, read_image, read_disp_png):
     from_arrays = predict_pair(model, *imgs)
     assert all(np.array_equal(from_arrays[k], pred[k]) for k in pred)
     written, _ = read_disp_png(workdir / "PRED/disp_0/000000_10.png")
-    assert np.abs(written - np.clip(pred["d1"], 0, None)).max() <= 1 / 256 + 1e-6  # the PNG's 1/256 px steps
+    # predict_split runs at --precision auto (bf16 on a CPU with native bf16), predict_pair by default in fp32
+    auto = predict_pair(model, *imgs, precision="auto")
+    assert np.abs(written - np.clip(auto["d1"], 0, None)).max() <= 1 / 256 + 1e-6  # the PNG's 1/256 px steps
     with pytest.raises(ValueError, match="uint8"):
         predict_pair(model, imgs[0].astype(np.float32), *imgs[1:])
 

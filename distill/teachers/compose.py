@@ -21,7 +21,8 @@ import numpy as np
 from distill.labels.errors import ConfigError
 from distill.labels.schema import COMPONENTS, Labels
 from distill.teachers.base import TeacherInfo, check_batch, config_digest, reads_files
-from distill.teachers.nested import TeacherSpec, build_inner
+from distill.teachers.nested import TeacherSpec
+from distill.teachers.registry import build_inner
 
 
 class ComposeTeacher:

@@ -22,8 +22,9 @@ import numpy as np
 from distill.labels.errors import ConfigError
 from distill.labels.schema import Labels
 from distill.teachers.base import TeacherInfo, check_batch, config_digest, inference_mode
-from distill.teachers.nested import TeacherSpec, build_inner
+from distill.teachers.nested import TeacherSpec
 from distill.teachers.opencv_stereo import lr_check
+from distill.teachers.registry import build_inner
 from distill.teachers.warp import backward_warp
 
 

@@ -13,7 +13,7 @@ composite digests.
 
 The registry (distill.teachers.registry.build_teacher) hands each nested parameter to the constructor as a
 :class:`TeacherSpec` (name, its options, the dotted option that names it); a constructor builds it with
-:func:`build_inner`, which also takes a plain name from Python callers.
+:func:`distill.teachers.registry.build_inner`, which also takes a plain name from Python callers.
 """
 
 from __future__ import annotations
@@ -72,22 +72,3 @@ def inner_name(cls: type, head: str, own: Mapping[str, Any]) -> str:
         return str(own[head])
     default = inspect.signature(cls).parameters[head].default
     return str(default)
-
-
-def build_inner(value: str | TeacherSpec, device: str, option: str) -> Any:
-    """The inner teacher ``value`` (a TeacherSpec, or a plain name chosen by the parameter ``option``) on ``device``.
-
-    ConfigError naming the dotted option when it cannot be built (an unknown name, an option refused, no weights).
-    """
-    from distill.labels.errors import ConfigError
-    from distill.teachers.registry import build_teacher
-
-    spec = value if isinstance(value, TeacherSpec) else TeacherSpec(str(value), {}, option)
-    try:
-        return build_teacher(spec.name, device, dict(spec.options), prefix=f"{spec.option}.")
-    except ConfigError as e:
-        if str(e).startswith("--teacher-option "):  # already names the dotted option
-            raise
-        # an inner teacher's weights file is its option HEAD.weights; --teacher-weights is the outer teacher's
-        why = str(e).replace("--teacher-weights FILE", f"--teacher-option {spec.option}.weights=FILE")
-        raise ConfigError(f"--teacher-option {spec.option}={spec.name}: {why}") from None

@@ -187,3 +187,19 @@ def teacher_status(name: str) -> str:
         return info
     why = getattr(teacher_class(name), "cannot_label", None)
     return f"cannot label: {why}" if why else "ok"
+
+
+def build_inner(value: str | TeacherSpec, device: str, option: str) -> Any:
+    """The inner teacher ``value`` (a TeacherSpec, or a plain name chosen by the parameter ``option``) on ``device``.
+
+    ConfigError naming the dotted option when it cannot be built (an unknown name, an option refused, no weights).
+    """
+    spec = value if isinstance(value, TeacherSpec) else TeacherSpec(str(value), {}, option)
+    try:
+        return build_teacher(spec.name, device, dict(spec.options), prefix=f"{spec.option}.")
+    except ConfigError as e:
+        if str(e).startswith("--teacher-option "):  # already names the dotted option
+            raise
+        # an inner teacher's weights file is its option HEAD.weights; --teacher-weights is the outer teacher's
+        why = str(e).replace("--teacher-weights FILE", f"--teacher-option {spec.option}.weights=FILE")
+        raise ConfigError(f"--teacher-option {spec.option}={spec.name}: {why}") from None

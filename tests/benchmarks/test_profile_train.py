@@ -21,8 +21,9 @@ def test_conv_flops_are_the_students_and_rates_follow_from_times(one_thread):
     for o in run["ops"]:
         ms = o["forward_ms"] + o["backward_ms"]
         assert abs(ms - o["share"] * run["profiled_ms_per_step"]) <= 0.01 * run["profiled_ms_per_step"]
-        if "gflops" in o:
-            assert abs(o["gflops"] - o["gflop"] / ms * 1e3) <= 0.05 + 0.01 * o["gflops"]
+        if "gflops" in o:  # within the rounding of the printed GFLOP (3 decimals) and ms (2 decimals)
+            tol = o["gflops"] * (0.0005 / o["gflop"] + 0.01 / ms) + 0.05
+            assert abs(o["gflops"] - o["gflop"] / ms * 1e3) <= tol
             assert abs(o["fraction_of_peak"] - o["gflops"] / 100.0) <= 1e-3
     shares = [o["share"] for o in run["ops"]]
     assert shares == sorted(shares, reverse=True) and sum(shares) <= 1.0 + 1e-6
