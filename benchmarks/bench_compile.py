@@ -30,25 +30,14 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.bench_train import fixed_batch  # noqa: E402
 from benchmarks.compile_repro import patch_inductor_tile2d_atomic_add  # noqa: E402
 from distill.machine import machine  # noqa: E402
 from distill.student import build_student  # noqa: E402
-from distill.training.loop import forward_loss  # noqa: E402
+from distill.training.loop import forward_loss, make_optimizer  # noqa: E402
 from distill.training.losses import LossConfig  # noqa: E402
 
 ARMS = ("eager", "model", "regions")
-
-
-def batch_of(w: int, h: int, batch: int) -> dict:
-    """bench_train.training_step's fixed random batch: images, targets in px, one shared valid mask."""
-    g = torch.Generator().manual_seed(0)
-    b = {k: torch.rand(batch, 3, h, w, generator=g) for k in ("l1", "r1", "l2", "r2")}
-    b["d1"] = torch.rand(batch, 1, h, w, generator=g) * 60 + 1
-    b["d2"] = b["d1"] * 0.95
-    b["flow"] = torch.randn(batch, 2, h, w, generator=g) * 10
-    valid = torch.rand(batch, 1, h, w, generator=g) > 0.5
-    b.update(valid_d1=valid, valid_d2=valid, valid_flow=valid)
-    return b
 
 
 def make_step(variant: str, arm: str, precision: str, b: dict):
@@ -56,7 +45,7 @@ def make_step(variant: str, arm: str, precision: str, b: dict):
     Adam step)."""
     torch.manual_seed(0)
     model = build_student(variant).train()
-    optim = torch.optim.Adam(model.parameters(), lr=3e-5, betas=(0.9, 0.999), eps=1e-8)
+    optim = make_optimizer(model, 3e-5)
     net = model
     if arm == "model":
         net = torch.compile(model)
@@ -103,7 +92,7 @@ def main() -> int:
     patched = "model" in arms and torch.__version__ < "2.14"
     if patched:
         patch_inductor_tile2d_atomic_add()
-    b = batch_of(w, h, args.batch)
+    b = fixed_batch(w, h, args.batch)
     pairs = [(a, p) for p in precisions for a in arms]
     steps, first, times = {}, {}, {pair: [] for pair in pairs}
     for pair in pairs:
