@@ -85,7 +85,8 @@ def patch_inductor_tile2d_atomic_add() -> None:
         return
     store._double_offset_fix = True
     cpp.CppTile2DKernel.store = store
-    # inductor's caches key on the graph and the config, not on this change: a kernel generated before it would load
+    # inductor's caches key on the graph and the config, not on the patched source: a kernel generated before
+    # it would load
     config.force_disable_caches = True
 
 

@@ -8,7 +8,7 @@
 # and the teachers. Each step has its own time limit so one slow part cannot eat the whole device slot; the
 # rest still runs. The limits add up to 540 s: one device call may run 600 s (give the run timeout_s=590).
 # Checked on the CPU with the device's package set (no hdf5plugin, dask, crc32c): every bench imports and runs
-# there; the CUDA-only paths (graphs, fp16, nccl, compile on CUDA) never ran.
+# there; the CUDA-only paths (graphs, fp16, nccl, compile on CUDA) have no CPU stand-in.
 set -u
 OUT=${OUT:-device_out}
 mkdir -p "$OUT"

@@ -91,7 +91,11 @@ def measured_peak(threads: int | None = None, reps: int = 5, quick: bool = True)
     """{precision: {"gflops", "op", "shape"}}: the fastest probe row per precision at ``threads`` (torch's
     current count unless given). ``quick`` probes one matmul and the channels_last convs (about 15 s on 2
     cores): the full probe's best rows were those convs on the machines measured (benchmarks/results/peak_*)."""
-    rows = probe(threads or torch.get_num_threads(), reps, quick)
+    return best_rows(probe(threads or torch.get_num_threads(), reps, quick))
+
+
+def best_rows(rows: list[dict]) -> dict[str, dict]:
+    """{precision: {"gflops", "op", "shape"}} of the fastest of ``rows`` (probe's) per precision."""
     best: dict[str, dict] = {}
     for r in rows:
         if r["gflops"] > best.get(r["precision"], {}).get("gflops", 0.0):
@@ -167,13 +171,8 @@ def main() -> None:
     args = ap.parse_args()
     counts = [args.threads] if args.threads else list(range(1, (os.cpu_count() or 1) + 1))
     rows = [r for t in counts for r in probe(t, args.reps, args.quick)]
-    peaks = {}
-    for t in counts:
-        best = {}
-        for r in rows:
-            if r["threads"] == t and r["gflops"] > best.get(r["precision"], {}).get("gflops", 0.0):
-                best[r["precision"]] = {"gflops": r["gflops"], "op": r["op"], "shape": r["shape"]}
-        peaks[str(t)] = {"measured": best, "theoretical": theoretical_peak(t)}
+    peaks = {str(t): {"measured": best_rows([r for r in rows if r["threads"] == t]),
+                      "theoretical": theoretical_peak(t)} for t in counts}
     print(json.dumps({"benchmark": "peak", "reps": args.reps, "peak": peaks, "rows": rows,
                       "loadavg": os.getloadavg(), "machine": machine()}, indent=1))
 

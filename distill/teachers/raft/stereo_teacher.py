@@ -29,15 +29,13 @@ import torch.nn.functional as F
 
 from distill.labels.errors import ConfigError
 from distill.labels.schema import Labels
-from distill.labels.shard import sha256_file
 from distill.teachers.base import TeacherInfo, check_batch, check_device, config_digest
 from distill.teachers.flow_stereo import flow_teacher, scene_labels
 from distill.teachers.nested import TeacherSpec
 from distill.teachers.opencv_stereo import lr_check
 from distill.teachers.raft.model import unpad
 from distill.teachers.raft.stereo_model import STEREO_ARCHS, min_width, stereo_padding
-from distill.teachers.raft.teacher import ENV_DIR, PRECISIONS, _resolve
-from distill.teachers.raft.weights import build, load_weights
+from distill.teachers.raft.teacher import ENV_DIR, PRECISIONS, loaded_model, weightless_info
 
 WHERE = ("get the released checkpoints with princeton-vl/RAFT-Stereo's download_models.sh (models.zip: "
          "raftstereo-sceneflow, raftstereo-middlebury, raftstereo-eth3d, raftstereo-realtime .pth), then pass "
@@ -65,22 +63,15 @@ class RaftStereoTeacher:
         self.precision, self.lr_max_diff, self.d2_min_weight = precision, float(lr_max_diff), float(d2_min_weight)
         if self.lr_max_diff <= 0:
             raise ConfigError(f"{self.name}: lr_max_diff must be > 0 px (got {lr_max_diff})")
-        self.model = build(self.name).eval()
-        self.weights_path = _resolve(weights, self.name)
-        if self.weights_path is None:
-            raise ConfigError(f"{self.name}: no weights; {WHERE}")
-        load_weights(self.model, self.weights_path, self.name)
-        self.weights_sha256 = sha256_file(self.weights_path)
+        self.model, self.weights_path, self.weights_sha256 = loaded_model(self.name, weights, WHERE)
         self.flow = flow_teacher(flow, device)
         self.device = torch.device("cpu")
         self.to(device)
 
     @classmethod
     def describe(cls) -> TeacherInfo:
-        """TeacherInfo without weights (a meta-device model); available = in $DISTILL_RAFT_WEIGHTS."""
-        n = sum(p.numel() for p in build(cls.name, "meta").parameters())
-        avail = _resolve(None, cls.name) is not None
-        return TeacherInfo(cls.name, cls.version, cls.components, cls.extras, n, False, avail, None, "cpu")
+        """TeacherInfo without weights (distill.teachers.raft.teacher.weightless_info)."""
+        return weightless_info(cls)
 
     def info(self) -> TeacherInfo:
         """This model's parameters (the flow teacher's are its own); the version names the flow teacher."""

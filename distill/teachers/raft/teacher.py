@@ -44,6 +44,25 @@ def _resolve(weights: str | Path | None, name: str) -> Path | None:
     return None
 
 
+def loaded_model(name: str, weights: str | Path | None, where: str) -> tuple[torch.nn.Module, Path, str]:
+    """(model ``name`` in eval mode with its weights loaded, the weights' path, their sha256): ``weights`` or the
+    file in $DISTILL_RAFT_WEIGHTS; ConfigError saying ``where`` to get them when there is neither."""
+    model = build(name).eval()
+    path = _resolve(weights, name)
+    if path is None:
+        raise ConfigError(f"{name}: no weights; {where}")
+    load_weights(model, path, name)
+    return model, path, sha256_file(path)
+
+
+def weightless_info(cls) -> TeacherInfo:
+    """A RAFT-family teacher class's TeacherInfo without loading weights (a meta-device model); available = its
+    file is in $DISTILL_RAFT_WEIGHTS."""
+    n = sum(p.numel() for p in build(cls.name, "meta").parameters())
+    avail = _resolve(None, cls.name) is not None
+    return TeacherInfo(cls.name, cls.version, cls.components, cls.extras, n, False, avail, None, "cpu")
+
+
 class RaftTeacher:
     """RAFT (5,257,536 parameters) optical flow L1 → L2; see the module docstring."""
 
@@ -63,21 +82,14 @@ class RaftTeacher:
         if precision not in PRECISIONS:
             raise ConfigError(f"{self.name}: precision must be fp32 or bf16 (got {precision!r})")
         self.padding, self.precision = padding, precision
-        self.model = build(self.name).eval()
-        self.weights_path = _resolve(weights, self.name)
-        if self.weights_path is None:
-            raise ConfigError(f"{self.name}: no weights; {WHERE}")
-        load_weights(self.model, self.weights_path, self.name)
-        self.weights_sha256 = sha256_file(self.weights_path)
+        self.model, self.weights_path, self.weights_sha256 = loaded_model(self.name, weights, WHERE)
         self.device = torch.device("cpu")
         self.to(device)
 
     @classmethod
     def describe(cls) -> TeacherInfo:
-        """TeacherInfo without weights (a meta-device model); available = in $DISTILL_RAFT_WEIGHTS."""
-        n = sum(p.numel() for p in build(cls.name, "meta").parameters())
-        avail = _resolve(None, cls.name) is not None
-        return TeacherInfo(cls.name, cls.version, cls.components, cls.extras, n, False, avail, None, "cpu")
+        """TeacherInfo without weights (:func:`weightless_info`)."""
+        return weightless_info(cls)
 
     def info(self) -> TeacherInfo:
         n = sum(p.numel() for p in self.model.parameters())
